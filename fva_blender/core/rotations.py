@@ -1,0 +1,152 @@
+"""Quaternion and Euler helpers, vectorised over leading axes.
+
+All quaternions are wxyz, shape ``(..., 4)``. Euler angles follow the BVH meaning of a channel
+order: ``order="ZXY"`` means ``R = Rz(a0) @ Rx(a1) @ Ry(a2)`` (intrinsic, in the listed order).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _xyzw(q: np.ndarray) -> np.ndarray:
+    return q[..., [1, 2, 3, 0]]
+
+
+def _wxyz(q: np.ndarray) -> np.ndarray:
+    return q[..., [3, 0, 1, 2]]
+
+
+def identity(shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Identity quaternions of the given leading shape: ``shape + (4,)``."""
+    q = np.zeros(tuple(shape) + (4,))
+    q[..., 0] = 1.0
+    return q
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def conj(q: np.ndarray) -> np.ndarray:
+    """Conjugate (= inverse for unit quaternions)."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``, broadcasting."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """``(..., 4)`` wxyz -> ``(..., 3, 3)`` rotation matrices."""
+    w, x, y, z = np.moveaxis(normalize(q), -1, 0)
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - w * z)
+    m[..., 0, 2] = 2 * (x * z + w * y)
+    m[..., 1, 0] = 2 * (x * y + w * z)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - w * x)
+    m[..., 2, 0] = 2 * (x * z - w * y)
+    m[..., 2, 1] = 2 * (y * z + w * x)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def from_matrix(m: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` wxyz with w >= 0."""
+    shape = m.shape[:-2]
+    q = _wxyz(Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()).reshape(shape + (4,))
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def from_euler(angles_rad: np.ndarray, order: str) -> np.ndarray:
+    """Euler angles ``(..., 3)`` in the BVH sense of ``order`` (e.g. ``"ZYX"``) -> wxyz."""
+    shape = angles_rad.shape[:-1]
+    r = Rotation.from_euler(order.upper(), angles_rad.reshape(-1, 3))
+    return _wxyz(r.as_quat()).reshape(shape + (4,))
+
+
+def to_euler(q: np.ndarray, order: str) -> np.ndarray:
+    """Inverse of :func:`from_euler`: wxyz -> angles ``(..., 3)`` in radians."""
+    shape = q.shape[:-1]
+    r = Rotation.from_quat(_xyzw(q).reshape(-1, 4))
+    return r.as_euler(order.upper()).reshape(shape + (3,))
+
+
+def from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+    """Rotation of ``angle_rad (...)`` about unit ``axis (..., 3)`` (broadcasting)."""
+    axis = np.asarray(axis, float)
+    half = 0.5 * np.asarray(angle_rad, float)[..., None]
+    return np.concatenate([np.cos(half) + 0 * axis[..., :1], np.sin(half) * axis], axis=-1)
+
+
+def between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Shortest-arc rotation taking direction ``u`` onto ``v`` (``(..., 3)``, any length)."""
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    d = np.sum(u * v, axis=-1, keepdims=True)
+    c = np.cross(u, v)
+    q = np.concatenate([1.0 + d, c], axis=-1)
+    # Opposite vectors: any axis perpendicular to u works; pick one stably.
+    opposite = (1.0 + d[..., 0]) < 1e-9
+    if np.any(opposite):
+        uo = u[opposite]
+        alt = np.where(np.abs(uo[:, :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        axis = np.cross(uo, alt)
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        q[opposite] = np.concatenate([np.zeros((len(uo), 1)), axis], axis=-1)
+    return normalize(q)
+
+
+def angle(q: np.ndarray) -> np.ndarray:
+    """Rotation angle in radians of each quaternion, in [0, pi]."""
+    return 2.0 * np.arccos(np.clip(np.abs(q[..., 0]), 0.0, 1.0))
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in radians of the rotation taking ``a`` to ``b``."""
+    d = np.abs(np.sum(a * b, axis=-1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+
+
+def make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Flip signs along ``axis`` (frames) so consecutive quaternions lie in one hemisphere."""
+    q = np.moveaxis(np.array(q, float, copy=True), axis, 0)
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+    q[1:] *= flips[..., None]
+    return np.moveaxis(q, 0, axis)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Spherical interpolation, shortest path, broadcasting ``t (...)`` over the leading axes."""
+    t = np.asarray(t, float)[..., None]
+    d = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(theta)
+    small = s < 1e-6
+    s_safe = np.where(small, 1.0, s)
+    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / s_safe)
+    w1 = np.where(small, t, np.sin(t * theta) / s_safe)
+    return normalize(w0 * q0 + w1 * q1)

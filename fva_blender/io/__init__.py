@@ -1,0 +1,1 @@
+"""File formats: parsing and checking into plain data (no Blender)."""

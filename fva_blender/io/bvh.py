@@ -1,0 +1,397 @@
+"""BVH reading and writing.
+
+``read_bvh`` turns a file into a :class:`~fva_blender.core.motion.Motion` in the file's own axes
+and units (BVH is Y-up; ``retarget`` converts to Z-up metres). The reader is split into a
+tokenizer (words with line numbers), a hierarchy parser and a channel decoder. Every problem is a
+``BVHError`` naming the file, the line and what was expected.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.core import rotations as rot
+from fva_blender.core.motion import Motion
+from fva_blender.core.skeleton import Skeleton, forward_kinematics
+from fva_blender.errors import BVHError
+from fva_blender.io.atomic import atomic_path
+
+ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
+POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+KNOWN_CHANNELS = set(ROTATION_CHANNELS) | set(POSITION_CHANNELS)
+MAX_FRAME_TIME_S = 1.0          # slower than 1 fps is not motion capture
+MIN_FRAME_TIME_S = 1e-4         # faster than 10 kHz is not either
+
+
+@dataclass
+class _Token:
+    text: str
+    line: int
+
+
+@dataclass
+class _JointDef:
+    name: str
+    parent: int
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    channels: tuple[str, ...] = ()
+    end_site: tuple[float, float, float] | None = None
+    line: int = 0
+
+
+@dataclass
+class _Hierarchy:
+    joints: list[_JointDef] = field(default_factory=list)
+
+
+class _Tokens:
+    """Whitespace-separated words of the HIERARCHY section, each with its 1-based line number."""
+
+    def __init__(self, lines: list[str], path: str, first_line: int = 1):
+        self.path = path
+        self.items = [_Token(w, n) for n, line in enumerate(lines, first_line) for w in line.split()]
+        self.i = 0
+        self.last_line = first_line + len(lines) - 1
+
+    def peek(self) -> _Token | None:
+        return self.items[self.i] if self.i < len(self.items) else None
+
+    def next(self, expected: str) -> _Token:
+        tok = self.peek()
+        if tok is None:
+            raise BVHError(f"unexpected end of hierarchy, expected {expected}", path=self.path, line=self.last_line)
+        self.i += 1
+        return tok
+
+    def expect(self, word: str) -> _Token:
+        tok = self.next(f"'{word}'")
+        if tok.text != word:
+            raise BVHError(f"expected '{word}', found '{tok.text}'", path=self.path, line=tok.line)
+        return tok
+
+    def number(self, what: str) -> float:
+        tok = self.next(what)
+        try:
+            value = float(tok.text)
+        except ValueError:
+            raise BVHError(f"expected a number for {what}, found '{tok.text}'", path=self.path, line=tok.line) from None
+        if not np.isfinite(value):
+            raise BVHError(f"{what} is {tok.text}; expected a finite number", path=self.path, line=tok.line)
+        return value
+
+    def vector(self, what: str) -> tuple[float, float, float]:
+        return (self.number(what + " x"), self.number(what + " y"), self.number(what + " z"))
+
+
+def _parse_joint(toks: _Tokens, hier: _Hierarchy, name_tok: _Token, parent: int) -> None:
+    index = len(hier.joints)
+    joint = _JointDef(name=name_tok.text, parent=parent, line=name_tok.line)
+    hier.joints.append(joint)
+    toks.expect("{")
+    while True:
+        tok = toks.next("OFFSET, CHANNELS, JOINT, End Site or '}'")
+        if tok.text == "}":
+            return
+        if tok.text == "OFFSET":
+            joint.offset = toks.vector(f"OFFSET of {joint.name}")
+        elif tok.text == "CHANNELS":
+            count_tok = toks.next("channel count")
+            if not count_tok.text.isdigit():
+                raise BVHError(f"expected a channel count, found '{count_tok.text}'", path=toks.path, line=count_tok.line)
+            names = []
+            for _ in range(int(count_tok.text)):
+                ch = toks.next("a channel name")
+                if ch.text not in KNOWN_CHANNELS:
+                    raise BVHError(f"unknown channel '{ch.text}' on joint {joint.name}; expected one of "
+                                   + ", ".join(sorted(KNOWN_CHANNELS)), path=toks.path, line=ch.line)
+                names.append(ch.text)
+            joint.channels = tuple(names)
+        elif tok.text == "JOINT":
+            _parse_joint(toks, hier, toks.next("a joint name"), index)
+        elif tok.text == "End":
+            toks.expect("Site")
+            toks.expect("{")
+            toks.expect("OFFSET")
+            joint.end_site = toks.vector(f"End Site OFFSET of {joint.name}")
+            toks.expect("}")
+        else:
+            raise BVHError(f"expected OFFSET, CHANNELS, JOINT, End Site or '}}' in joint {joint.name}, "
+                           f"found '{tok.text}'", path=toks.path, line=tok.line)
+
+
+def _parse_hierarchy(lines: list[str], path: str) -> _Hierarchy:
+    toks = _Tokens(lines, path)
+    toks.expect("HIERARCHY")
+    hier = _Hierarchy()
+    root = toks.next("ROOT")
+    if root.text != "ROOT":
+        raise BVHError(f"expected ROOT, found '{root.text}'", path=path, line=root.line)
+    _parse_joint(toks, hier, toks.next("the root joint's name"), -1)
+    extra = toks.peek()
+    if extra is not None:
+        raise BVHError(f"expected MOTION after the root joint's closing brace, found '{extra.text}' "
+                       "(unbalanced braces or a second ROOT)", path=path, line=extra.line)
+    return hier
+
+
+def _find_motion_line(lines: list[str], path: str) -> int:
+    for i, line in enumerate(lines):
+        if line.strip() == "MOTION":
+            return i
+    raise BVHError("no MOTION section; expected a line 'MOTION' after the hierarchy", path=path,
+                   line=len(lines))
+
+
+def _header_value(line: str, key: str, path: str, lineno: int) -> str:
+    m = re.fullmatch(rf"\s*{key}\s*:\s*(\S+)\s*", line)
+    if not m:
+        raise BVHError(f"expected '{key}: <value>', found '{line.strip()[:40]}'", path=path, line=lineno)
+    return m.group(1)
+
+
+def _read_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
+    """Frame rows as ``(F, C)``; a fast whole-block parse, with a per-line diagnosis on failure."""
+    rows = [ln for ln in lines[:n_frames + 64]]
+    body = "\n".join(lines)
+    flat = np.fromstring(body, sep=" ") if body.strip() else np.empty(0)  # noqa: NPY201 (C-speed text parse)
+    if flat.size == n_frames * n_channels and np.all(np.isfinite(flat)):
+        data_lines = [ln for ln in lines if ln.strip()]
+        if len(data_lines) == n_frames:
+            return flat.reshape(n_frames, n_channels)
+    _diagnose_values(rows if len(lines) <= n_frames + 64 else lines, first_lineno, n_frames, n_channels, path)
+    raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
+
+
+def _diagnose_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> None:
+    frame = 0
+    for offset, line in enumerate(lines):
+        words = line.split()
+        if not words:
+            continue
+        lineno = first_lineno + offset
+        if frame >= n_frames:
+            raise BVHError(f"more frame lines than the {n_frames} declared in 'Frames:'", path=path, line=lineno)
+        if len(words) != n_channels:
+            raise BVHError(f"frame {frame} has {len(words)} values; expected {n_channels} "
+                           "(one per channel in the hierarchy)", path=path, line=lineno)
+        for col, w in enumerate(words):
+            try:
+                v = float(w)
+            except ValueError:
+                raise BVHError(f"frame {frame}, value {col + 1}: '{w}' is not a number", path=path,
+                               line=lineno) from None
+            if not np.isfinite(v):
+                raise BVHError(f"frame {frame}, value {col + 1} is {w}; expected a finite number", path=path,
+                               line=lineno)
+        frame += 1
+    if frame < n_frames:
+        raise BVHError(f"motion data ends after {frame} frames; 'Frames:' declared {n_frames} "
+                       "(truncated file?)", path=path, line=first_lineno + len(lines))
+
+
+def _decode_channels(hier: _Hierarchy, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Column values -> local rotations (F, J, 4), root positions (F, 3), translations or None."""
+    n_frames = values.shape[0]
+    n_joints = len(hier.joints)
+    rotations = rot.identity((n_frames, n_joints))
+    root = np.tile(np.asarray(hier.joints[0].offset, float), (n_frames, 1))
+    translations = None
+    col = 0
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
+    for j, joint in enumerate(hier.joints):
+        rot_cols, rot_axes, pos = [], [], {}
+        for name in joint.channels:
+            if name in ROTATION_CHANNELS:
+                rot_cols.append(col)
+                rot_axes.append(ROTATION_CHANNELS[name])
+            else:
+                pos[POSITION_CHANNELS[name]] = col
+            col += 1
+        if pos:
+            target = np.tile(np.asarray(joint.offset, float), (n_frames, 1))
+            for axis, c in pos.items():
+                target[:, axis] = values[:, c]
+            if j == 0:
+                root = target
+            else:
+                if translations is None:
+                    translations = np.full((n_frames, n_joints, 3), np.nan)
+                translations[:, j] = target
+        if rot_cols:
+            order = "".join(rot_axes)
+            if len(set(order)) == 3:
+                joints, cols = by_order.setdefault(order, ([], []))
+                joints.append(j)
+                cols.append(rot_cols)
+            else:  # fewer or repeated axes: compose elementary rotations in channel order
+                q = rot.identity((n_frames,))
+                for c, axis in zip(rot_cols, rot_axes):
+                    unit = np.eye(3)["XYZ".index(axis)]
+                    q = rot.mul(q, rot.from_axis_angle(unit, np.radians(values[:, c])))
+                rotations[:, j] = q
+    for order, (joints, cols) in by_order.items():
+        angles = np.radians(values[:, np.asarray(cols)])          # (F, Jg, 3)
+        rotations[:, joints] = rot.from_euler(angles, order)
+    return rot.make_continuous(rotations), root, translations
+
+
+def detect_tpose_frame(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
+                       translations: np.ndarray | None = None) -> bool:
+    """True when frame 0 is a calibration pose prepended to the capture (as cgspeed's are).
+
+    Such a frame jumps to frame 1 by far more than any later frame moves: the test is that the
+    largest joint displacement 0->1 is over 8x the median later per-frame displacement and over
+    5% of the figure's extent. (The median, not a high percentile: Daz-friendly files ease out of
+    the calibration pose over a few frames, which a percentile would count as normal motion.)
+    """
+    n = min(rotations.shape[0], 240)
+    if n < 4:
+        return False
+    tr = None if translations is None else translations[:n]
+    pos, _ = forward_kinematics(skeleton, rotations[:n], root[:n] - root[:1], tr)
+    steps = np.linalg.norm(np.diff(pos, axis=0), axis=-1).max(axis=1)   # (n-1,)
+    extent = float(np.ptp(pos[0], axis=0).max()) or 1.0
+    later = float(np.median(steps[1:]))
+    return bool(steps[0] > 8.0 * max(later, 1e-9) and steps[0] > 0.05 * extent)
+
+
+def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
+    """Read a BVH file into a ``Motion`` (file axes and units).
+
+    keep_tpose : keep a detected calibration frame 0 (cgspeed conversions prepend one); by
+        default it is dropped and ``meta["tpose_dropped"]`` says so.
+    """
+    path = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise BVHError("no such file", path=path) from None
+    except OSError as exc:
+        raise BVHError(f"cannot read: {exc.strerror}", path=path) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    m = _find_motion_line(lines, path)
+    hier = _parse_hierarchy(lines[:m], path)
+    if len(lines) < m + 3:
+        raise BVHError("MOTION section ends early; expected 'Frames:' and 'Frame Time:' lines", path=path,
+                       line=len(lines))
+    frames_txt = _header_value(lines[m + 1], "Frames", path, m + 2)
+    if not frames_txt.isdigit():
+        raise BVHError(f"'Frames:' must be a whole number, found '{frames_txt}'", path=path, line=m + 2)
+    n_frames = int(frames_txt)
+    if n_frames == 0:
+        raise BVHError("the file has 0 frames; expected at least 1", path=path, line=m + 2)
+    ft_txt = _header_value(lines[m + 2], "Frame Time", path, m + 3)
+    try:
+        frame_time = float(ft_txt)
+    except ValueError:
+        raise BVHError(f"'Frame Time:' must be a number of seconds, found '{ft_txt}'", path=path, line=m + 3) from None
+    if not (MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S):
+        raise BVHError(f"Frame Time {ft_txt} s is absurd; expected between {MIN_FRAME_TIME_S} and "
+                       f"{MAX_FRAME_TIME_S} s per frame", path=path, line=m + 3)
+    n_channels = sum(len(j.channels) for j in hier.joints)
+    values = _read_values(lines[m + 3:], m + 4, n_frames, n_channels, path)
+    skeleton = Skeleton(
+        names=[j.name for j in hier.joints],
+        parents=[j.parent for j in hier.joints],
+        offsets=[j.offset for j in hier.joints],
+        end_sites={i: np.asarray(j.end_site, float) for i, j in enumerate(hier.joints) if j.end_site is not None},
+        channels=tuple(j.channels for j in hier.joints),
+    )
+    rotations, root, translations = _decode_channels(hier, values)
+    fps = 1.0 / frame_time
+    # Frame Time is often printed rounded (.0083333 for 1/120): snap to a whole rate within 0.01%.
+    if abs(fps - round(fps)) < 1e-4 * fps:
+        fps = float(round(fps))
+    tpose = n_frames > 1 and detect_tpose_frame(skeleton, rotations, root, translations)
+    meta = {"path": path, "frame_time_s": frame_time, "tpose_detected": tpose, "tpose_dropped": False,
+            "frames_in_file": n_frames}
+    if tpose and not keep_tpose:
+        rotations, root = rotations[1:], root[1:]
+        translations = None if translations is None else translations[1:]
+        meta["tpose_dropped"] = True
+    return Motion(skeleton, rotations, root, fps, translations, meta)
+
+
+# ---------------------------------------------------------------- writing
+
+DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")
+DEFAULT_JOINT_CHANNELS = ("Zrotation", "Yrotation", "Xrotation")
+
+
+def _channels_for(skeleton: Skeleton, j: int, has_translation: bool) -> tuple[str, ...]:
+    chans = skeleton.channels[j] if skeleton.channels and skeleton.channels[j] else ()
+    if not chans:
+        chans = DEFAULT_ROOT_CHANNELS if (j == 0 or has_translation) else DEFAULT_JOINT_CHANNELS
+    return chans
+
+
+def format_bvh(motion: Motion, precision: int = 6) -> str:
+    """BVH text for ``motion`` (its skeleton must have identity rest rotations)."""
+    sk = motion.skeleton
+    if not np.allclose(np.abs(sk.rest_rotations[:, 0]), 1.0, atol=1e-9):
+        raise BVHError("BVH has no rest rotations; convert with core.skeleton.with_identity_rest first")
+    has_tr = [motion.translations is not None and not np.isnan(motion.translations[0, j, 0])
+              for j in range(sk.n_joints)]
+    chans = [_channels_for(sk, j, has_tr[j]) for j in range(sk.n_joints)]
+    fmt = f"{{:.{precision}f}}"
+    out = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        pad = "\t" * depth
+        out.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
+        out.append(pad + "{")
+        out.append(pad + "\tOFFSET " + " ".join(fmt.format(v) for v in sk.offsets[j]))
+        out.append(pad + f"\tCHANNELS {len(chans[j])} " + " ".join(chans[j]))
+        for c in sk.children(j):
+            emit(c, depth + 1)
+        if j in sk.end_sites:
+            out.append(pad + "\tEnd Site")
+            out.append(pad + "\t{")
+            out.append(pad + "\t\tOFFSET " + " ".join(fmt.format(v) for v in sk.end_sites[j]))
+            out.append(pad + "\t}")
+        out.append(pad + "}")
+
+    emit(0, 0)
+    columns = []
+    for j in range(sk.n_joints):
+        rot_axes = "".join(ROTATION_CHANNELS[c] for c in chans[j] if c in ROTATION_CHANNELS)
+        if len(rot_axes) != 3 or len(set(rot_axes)) != 3:
+            if rot_axes and not np.allclose(np.abs(motion.rotations[:, j, 0]), 1.0, atol=1e-9):
+                raise BVHError(f"cannot write joint {sk.names[j]} with rotation channels '{rot_axes}'")
+            angles = {}
+        else:
+            eul = np.degrees(rot.to_euler(motion.rotations[:, j], rot_axes))
+            angles = {a: eul[:, i] for i, a in enumerate(rot_axes)}
+        if j == 0:
+            pos = motion.root_positions
+        elif has_tr[j]:
+            pos = motion.translations[:, j]
+        else:
+            pos = np.broadcast_to(sk.offsets[j], (motion.n_frames, 3))
+        for c in chans[j]:
+            if c in ROTATION_CHANNELS:
+                columns.append(angles.get(ROTATION_CHANNELS[c], np.zeros(motion.n_frames)))
+            else:
+                columns.append(pos[:, POSITION_CHANNELS[c]])
+    out.append("MOTION")
+    out.append(f"Frames: {motion.n_frames}")
+    out.append(f"Frame Time: {1.0 / motion.fps:.10f}")
+    table = np.stack(columns, axis=1) if columns else np.zeros((motion.n_frames, 0))
+    body = np.char.mod(f"%.{precision}f", table)
+    out.extend(" ".join(row) for row in body)
+    return "\n".join(out) + "\n"
+
+
+def write_bvh(motion: Motion, path: str | Path, precision: int = 6) -> Path:
+    """Write ``motion`` as BVH, atomically (temporary name, then rename)."""
+    text = format_bvh(motion, precision)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="ascii")
+    return Path(path)

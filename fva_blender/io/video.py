@@ -1,0 +1,179 @@
+"""Checking rendered videos without Blender: probe, decode, foreground masks, contact sheets.
+
+Pure Python (PyAV for the container facts, OpenCV for pixels); nothing here imports bpy, so the
+checks run on any machine that has the MP4. Frames are ``(H, W, 3) uint8`` arrays in **RGB** order
+(OpenCV's BGR is converted at the edge), frame indices are 0-based.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from fva_blender.errors import RenderError
+from fva_blender.io.atomic import atomic_path
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What the container says about a video stream.
+
+    n_frames : frames actually decoded by OpenCV (not the header's estimate).
+    fps : average frame rate (float, frames per second).
+    codec : codec name as FFmpeg reports it (``"h264"``).
+    pix_fmt : pixel format (``"yuv420p"``).
+    width, height : pixels.
+    constant_rate : True when every frame lasts exactly ``1 / fps`` (no dropped/duplicated stamps).
+    """
+
+    n_frames: int
+    fps: float
+    codec: str
+    pix_fmt: str
+    width: int
+    height: int
+    constant_rate: bool
+
+
+def _open(path: str | Path):
+    import av
+
+    path = Path(path)
+    if not path.is_file():
+        raise RenderError("no such video", path=path)
+    try:
+        return av.open(str(path))
+    except av.FFmpegError as exc:
+        raise RenderError(f"not a readable video: {exc}", path=path) from None
+
+
+def probe(path: str | Path) -> VideoInfo:
+    """Frame count, fps, codec, pixel format and size of the first video stream of ``path``."""
+    with _open(path) as container:
+        if not container.streams.video:
+            raise RenderError("file has no video stream", path=path)
+        stream = container.streams.video[0]
+        codec = stream.codec_context.name
+        pix_fmt = stream.codec_context.format.name if stream.codec_context.format else ""
+        fps = float(stream.average_rate) if stream.average_rate else 0.0
+        width, height = stream.codec_context.width, stream.codec_context.height
+        times = [float(p.pts * p.time_base) for p in container.demux(stream) if p.pts is not None]
+    times.sort()
+    steps = np.diff(times)
+    constant = bool(fps > 0 and (len(steps) == 0 or np.allclose(steps, 1.0 / fps, atol=1e-3)))
+    return VideoInfo(n_frames=count_frames(path), fps=fps, codec=codec, pix_fmt=pix_fmt,
+                     width=width, height=height, constant_rate=constant)
+
+
+def count_frames(path: str | Path) -> int:
+    """Frames OpenCV decodes from ``path`` (decodes them all; exact, unlike the header count)."""
+    return sum(1 for _ in iter_frames(path))
+
+
+def iter_frames(path: str | Path) -> Iterator[np.ndarray]:
+    """Decoded frames of ``path`` in order, each ``(H, W, 3) uint8`` RGB."""
+    import cv2
+
+    if not Path(path).is_file():
+        raise RenderError("no such video", path=path)
+    cap = cv2.VideoCapture(str(path))
+    try:
+        while True:
+            ok, bgr = cap.read()
+            if not ok:
+                break
+            yield bgr[:, :, ::-1]
+    finally:
+        cap.release()
+
+
+def read_frames(path: str | Path, indices: list[int] | None = None) -> np.ndarray:
+    """Frames of ``path`` as ``(N, H, W, 3) uint8`` RGB; all of them, or the 0-based ``indices``."""
+    wanted = None if indices is None else set(int(i) for i in indices)
+    frames = [f for i, f in enumerate(iter_frames(path)) if wanted is None or i in wanted]
+    if not frames:
+        raise RenderError("video has no decodable frames", path=path)
+    return np.stack(frames)
+
+
+def border_colours(frame: np.ndarray, rows: int = 2) -> np.ndarray:
+    """Median colours ``(2, 3)`` of the top and bottom ``rows`` of a frame.
+
+    With the project's framing the top is the studio background and the bottom is the floor in
+    front of the character, so these two colours are "the stage" of a clean render.
+    """
+    f = np.asarray(frame)
+    top = np.median(f[:rows].reshape(-1, 3), axis=0)
+    bottom = np.median(f[-rows:].reshape(-1, 3), axis=0)
+    return np.stack([top, bottom])
+
+
+def foreground_mask(frame: np.ndarray, background: np.ndarray, tol: float = 24.0) -> np.ndarray:
+    """``(H, W) bool``: pixels that differ from the background by more than ``tol`` (0-255 units).
+
+    background : a colour ``(3,)``, several colours ``(K, 3)`` (a pixel is background if it is
+        near any of them), or a clean-plate image ``(H, W, 3)``.
+    The distance is the largest per-channel difference, which H.264's chroma blur affects least.
+    """
+    f = np.asarray(frame, np.int16)
+    bg = np.asarray(background, np.int16)
+    if bg.shape == f.shape:
+        return np.abs(f - bg).max(axis=-1) > tol
+    bg = bg.reshape(-1, 3)
+    dist = np.abs(f[:, :, None, :] - bg[None, None]).max(axis=-1)   # (H, W, K)
+    return dist.min(axis=-1) > tol
+
+
+def bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` inclusive pixel bounds of the True pixels, or None if there are none."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return None
+    return int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())
+
+
+def frame_differences(frames: np.ndarray) -> np.ndarray:
+    """``(N-1,)`` mean absolute difference (0-255 units) between consecutive frames ``(N, H, W, 3)``."""
+    f = np.asarray(frames, np.int16)
+    if len(f) < 2:
+        return np.zeros(0)
+    return np.abs(np.diff(f, axis=0)).mean(axis=(1, 2, 3))
+
+
+def sheet_path(video: str | Path) -> Path:
+    """Where the contact sheet of ``video`` goes: ``walk.mp4`` -> ``walk.sheet.png`` beside it."""
+    video = Path(video)
+    return video.with_name(video.stem + ".sheet.png")
+
+
+def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: int = 4, rows: int = 3,
+                  label: bool = True) -> Path:
+    """A grid of ``cols x rows`` evenly spaced frames of ``video`` as one PNG (written atomically).
+
+    Each tile is labelled with its 1-based frame number (Blender's numbering) so a reviewer can
+    name the frame where something looks wrong. Returns the PNG's path.
+    """
+    import cv2
+
+    out_png = Path(out_png) if out_png is not None else sheet_path(video)
+    n = count_frames(video)
+    if n == 0:
+        raise RenderError("video has no decodable frames", path=video)
+    picks = np.unique(np.linspace(0, n - 1, cols * rows).round().astype(int))
+    frames = read_frames(video, list(picks))
+    h, w = frames.shape[1:3]
+    sheet = np.zeros((rows * h, cols * w, 3), np.uint8)
+    for k, (idx, frame) in enumerate(zip(picks, frames)):
+        r, c = divmod(k, cols)
+        tile = np.ascontiguousarray(frame[:, :, ::-1])        # BGR for OpenCV drawing and writing
+        if label:
+            cv2.putText(tile, str(idx + 1), (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
+        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
+    ok, data = cv2.imencode(".png", sheet)
+    if not ok:
+        raise RenderError("could not encode the contact sheet", path=out_png)
+    with atomic_path(out_png) as tmp:
+        tmp.write_bytes(data.tobytes())
+    return out_png

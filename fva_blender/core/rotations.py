@@ -37,22 +37,29 @@ def conj(q: np.ndarray) -> np.ndarray:
 
 def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``, broadcasting."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    # t = 2 (u x v); v' = v + w t + u x t   (written out: np.cross is slow on small batches)
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    out = np.empty(np.broadcast_shapes(q.shape[:-1], v.shape[:-1]) + (3,))
+    out[..., 0] = vx + w * tx + (y * tz - z * ty)
+    out[..., 1] = vy + w * ty + (z * tx - x * tz)
+    out[..., 2] = vz + w * tz + (x * ty - y * tx)
+    return out
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
@@ -79,10 +86,21 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
 
 
 def from_euler(angles_rad: np.ndarray, order: str) -> np.ndarray:
-    """Euler angles ``(..., 3)`` in the BVH sense of ``order`` (e.g. ``"ZYX"``) -> wxyz."""
-    shape = angles_rad.shape[:-1]
-    r = Rotation.from_euler(order.upper(), angles_rad.reshape(-1, 3))
-    return _wxyz(r.as_quat()).reshape(shape + (4,))
+    """Euler angles ``(..., 3)`` in the BVH sense of ``order`` (e.g. ``"ZYX"``) -> wxyz.
+
+    ``R = R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``; composed from three axis quaternions
+    in numpy (several times faster than scipy's general Euler code on mocap-sized batches).
+    """
+    angles_rad = np.asarray(angles_rad, float)
+    half = 0.5 * angles_rad
+    c, s = np.cos(half), np.sin(half)
+    q = None
+    for k, axis in enumerate(order.upper()):
+        e = np.zeros(angles_rad.shape[:-1] + (4,))
+        e[..., 0] = c[..., k]
+        e[..., "XYZ".index(axis) + 1] = s[..., k]
+        q = e if q is None else mul(q, e)
+    return q
 
 
 def to_euler(q: np.ndarray, order: str) -> np.ndarray:

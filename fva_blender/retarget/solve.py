@@ -1,0 +1,233 @@
+"""Retargeting through the canonical humanoid (the world-delta method).
+
+Source -> canonical: for a source joint ``s`` mapped to canonical joint ``c``,
+``Q_c = D_s * A_s`` where ``D_s`` is the source joint's world rotation relative to its rest world
+rotation and ``A_s`` the shortest arc taking the canonical rest direction onto the source's rest
+segment direction. Canonical -> target bone ``b``: ``M_b = Q_c * A_b * Rest_b`` with ``A_b`` taking
+the target's rest segment direction onto the canonical one, so every mapped segment points exactly
+where the source's does, and twist follows the source's world rotation. Unmapped target bones keep
+their rest pose relative to their parent. Root translation is scaled by the leg-length ratio and
+the feet are put on the floor.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.core import rotations as rot
+from fva_blender.core.motion import BVH_TO_WORLD, Motion, change_basis, resample
+from fva_blender.core.skeleton import Skeleton, bone_matrix, forward_kinematics, skeleton_from_bones
+from fva_blender.errors import RigError
+from fva_blender.retarget.humanoid import (
+    CANONICAL_INDEX, CANONICAL_JOINTS, CANONICAL_PARENT, CANONICAL_PARENT_INDEX, CANONICAL_REST_DIR,
+    CanonicalMotion,
+)
+from fva_blender.retarget.maps import TIP_END, TIP_PARENT, RigMap, detect_map, load_map, read_rig_toml
+
+DEFAULT_LEG_LENGTH_M = 0.85   # used only when a source's units are unknown
+CONTACT_JOINTS = ("left_foot", "left_toe", "right_foot", "right_toe")
+_CHILDREN = {c: [k for k in CANONICAL_JOINTS if CANONICAL_PARENT[k] == c] for c in CANONICAL_JOINTS}
+
+
+def _chain_descendants(c: str, found: dict[str, int]) -> list[str]:
+    """Present canonical joints down ``c``'s main chain (first child first), nearest first."""
+    out = []
+    while _CHILDREN[c]:
+        c = _CHILDREN[c][0]
+        if c in found:
+            out.append(c)
+    return out
+
+
+def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int],
+                       rest_pos: np.ndarray, rest_q: np.ndarray) -> dict[str, np.ndarray]:
+    """Rest-pose world direction of every mapped canonical segment (unit vectors)."""
+    dirs = {}
+    for c, j in found.items():
+        candidates = []
+        tip = rig_map.tip_index(c, skeleton)
+        if isinstance(tip, (int, np.integer)):
+            candidates.append(rest_pos[tip] - rest_pos[j])
+        elif tip == TIP_END and j in skeleton.end_sites:
+            candidates.append(rot.rotate(rest_q[j], skeleton.end_sites[j]))
+        elif tip == TIP_PARENT and skeleton.parents[j] >= 0:
+            candidates.append(rest_pos[j] - rest_pos[skeleton.parents[j]])
+        # Down the chain: a zero-length first link (CMU's Hips -> LowerBack) falls through to the next.
+        candidates.extend(rest_pos[found[k]] - rest_pos[j] for k in _chain_descendants(c, found))
+        if j in skeleton.end_sites:
+            candidates.append(rot.rotate(rest_q[j], skeleton.end_sites[j]))
+        if skeleton.parents[j] >= 0:
+            candidates.append(rest_pos[j] - rest_pos[skeleton.parents[j]])
+        scale = float(np.ptp(rest_pos, axis=0).max()) or 1.0
+        for v in candidates:
+            n = np.linalg.norm(v)
+            if n > 1e-6 * scale:
+                dirs[c] = v / n
+                break
+        else:
+            raise RigError(f"cannot tell which way segment '{c}' ({skeleton.names[j]}) points at rest")
+    return dirs
+
+
+def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) -> float:
+    """Mean thigh + shin length at rest, in the skeleton's units."""
+    total = []
+    for side in ("left", "right"):
+        hip, knee, ankle = (rest_pos[found[f"{side}_{p}"]] for p in ("upleg", "leg", "foot"))
+        total.append(np.linalg.norm(knee - hip) + np.linalg.norm(ankle - knee))
+    return float(np.mean(total))
+
+
+def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMotion:
+    """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
+    where = motion.meta.get("path", "")
+    rig_map = rig_map or detect_map(motion.skeleton, where=where)
+    if rig_map.up_axis == "y":
+        motion = change_basis(motion, BVH_TO_WORLD)
+    sk = motion.skeleton
+    found = rig_map.resolve(sk, where=where)
+    pos, quat = motion.fk()
+    rest_pos, rest_q = sk.rest_world()
+    dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q)
+    n = motion.n_frames
+    world = np.empty((n, len(CANONICAL_JOINTS), 4))
+    for ci, c in enumerate(CANONICAL_JOINTS):
+        if c in found:
+            j = found[c]
+            delta = rot.mul(quat[:, j], rot.conj(rest_q[j]))
+            world[:, ci] = rot.mul(delta, rot.between(CANONICAL_REST_DIR[c], dirs[c]))
+        else:
+            world[:, ci] = world[:, CANONICAL_PARENT_INDEX[ci]]
+    legs = leg_length(sk, found, rest_pos)
+    scale = rig_map.unit_scale_m
+    leg_m = legs * scale if scale else DEFAULT_LEG_LENGTH_M
+    present = np.array([c in found for c in CANONICAL_JOINTS])
+    meta = dict(motion.meta, source_map=rig_map.name)
+    return CanonicalMotion(rot.make_continuous(world), pos[:, found["hips"]] / legs, motion.fps, leg_m,
+                           present, meta)
+
+
+def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dict[str, int],
+                            dirs: dict[str, np.ndarray], rest_q: np.ndarray) -> np.ndarray:
+    """(F, J, 4) world rotations ``M_b`` of every target bone."""
+    by_joint = {j: c for c, j in found.items()}
+    n = canon.n_frames
+    world = np.empty((n, target.n_joints, 4))
+    for j in range(target.n_joints):
+        c = by_joint.get(j)
+        if c is not None:
+            align = rot.between(dirs[c], CANONICAL_REST_DIR[c])
+            world[:, j] = rot.mul(canon.world_rotations[:, CANONICAL_INDEX[c]], rot.mul(align, rest_q[j]))
+        elif target.parents[j] < 0:
+            world[:, j] = rest_q[j]
+        else:
+            p = target.parents[j]
+            world[:, j] = rot.mul(world[:, p], rot.mul(rot.conj(rest_q[p]), rest_q[j]))
+    return world
+
+
+def _basis_from_world(target: Skeleton, world: np.ndarray) -> np.ndarray:
+    """Local pose (basis) rotations from world rotations: ``Rest_local^-1 * M_p^-1 * M_b``."""
+    basis = np.empty_like(world)
+    basis[:, 0] = rot.mul(rot.conj(target.rest_rotations[0]), world[:, 0])
+    par = target.parents[1:]
+    basis[:, 1:] = rot.mul(rot.conj(target.rest_rotations[1:])[None],
+                           rot.mul(rot.conj(world[:, par]), world[:, 1:]))
+    return rot.make_continuous(rot.normalize(basis))
+
+
+def _positions_from_world(target: Skeleton, world: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """FK joint positions when the world rotations are already known (saves a full FK pass)."""
+    pos = np.empty(world.shape[:2] + (3,))
+    pos[:, 0] = root
+    for j in range(1, target.n_joints):
+        p = target.parents[j]
+        pos[:, j] = pos[:, p] + rot.rotate(world[:, p], target.offsets[j])
+    return pos
+
+
+def foot_clearance(motion: Motion, found: dict[str, int], positions: np.ndarray | None = None) -> np.ndarray:
+    """(F,) height of the lowest foot contact above its rest height (metres, Z-up target).
+
+    Contacts are the mapped foot and toe joints; each is measured against its own height in the
+    rest pose (the rest pose stands on z = 0), so a flat foot on the floor reads 0.
+    ``positions`` : the motion's FK joint positions, when already known.
+    """
+    pos = motion.fk()[0] if positions is None else positions
+    rest_pos, _ = motion.skeleton.rest_world()
+    joints = [found[c] for c in CONTACT_JOINTS if c in found]
+    floor_z = min(0.0, float(rest_pos[:, 2].min()))
+    heights = pos[:, joints, 2] - (rest_pos[joints, 2] - floor_z)[None]
+    return heights.min(axis=1)
+
+
+def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap, *,
+                   in_place: bool = False, floor: bool = True) -> Motion:
+    """Bone rotations of ``target`` (world metres, Z-up, facing -Y) that reproduce ``canon``.
+
+    Returns a Motion whose rotations are Blender basis quaternions and whose root_positions are the
+    root head in world metres. The clip starts with the hips above the rest hips' ground point;
+    ``in_place`` removes all horizontal travel; ``floor`` puts the lowest foot contact of the clip
+    on z = 0.
+    """
+    found = target_map.resolve(target)
+    if target.parents[found["hips"]] != -1:
+        raise RigError(f"the hips bone ({target.names[found['hips']]}) must be the root of the target skeleton")
+    rest_pos, rest_q = target.rest_world()
+    dirs = segment_directions(target, target_map, found, rest_pos, rest_q)
+    world = _target_world_rotations(canon, target, found, dirs, rest_q)
+    basis = _basis_from_world(target, world)
+    hips = canon.hips_positions * leg_length(target, found, rest_pos)
+    hips = hips.copy()
+    hips[:, :2] -= hips[:1, :2]
+    if in_place:
+        hips[:, :2] = 0.0
+    hips[:, :2] += rest_pos[found["hips"], :2]
+    motion = Motion(target, basis, hips, canon.fps, meta=dict(canon.meta, target_map=target_map.name,
+                                                                 in_place=in_place))
+    if floor:
+        lift = -float(foot_clearance(motion, found, _positions_from_world(target, world, hips)).min())
+        motion = Motion(target, basis, hips + np.array([0.0, 0.0, lift]), canon.fps, meta=motion.meta)
+    return motion
+
+
+def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = None,
+             target_map: RigMap | None = None, fps: float | None = None, in_place: bool = False,
+             floor: bool = True) -> Motion:
+    """Source motion (any mapped convention) -> bone rotations of ``target``; see ``from_canonical``."""
+    if fps is not None and abs(fps - source.fps) > 1e-9:
+        source = resample(source, fps)
+    canon = to_canonical(source, source_map)
+    target_map = target_map or detect_map(target)
+    return from_canonical(canon, target, target_map, in_place=in_place, floor=floor)
+
+
+def load_rig_skeleton(name_or_path: str | Path) -> tuple[Skeleton, RigMap]:
+    """The rest skeleton in a rig TOML's ``[[bones]]`` (metres, Z-up) and its name map."""
+    data, path = read_rig_toml(name_or_path)
+    bones = data.get("bones")
+    if not bones:
+        raise RigError("no [[bones]] in this rig definition (it is a name map only)", path=path)
+    names, parents, heads, mats, ends = [], [], [], [], {}
+    for i, b in enumerate(bones):
+        for key in ("name", "parent", "head", "tail", "z_axis"):
+            if key not in b:
+                raise RigError(f"bone #{i + 1} ({b.get('name', '?')}) lacks '{key}'", path=path)
+        if b["parent"] and b["parent"] not in names:
+            raise RigError(f"bone '{b['name']}': parent '{b['parent']}' must be defined before it", path=path)
+        try:
+            head, tail, z = (np.asarray(b[k], float).reshape(3) for k in ("head", "tail", "z_axis"))
+            mats.append(bone_matrix(head, tail, z))
+        except ValueError as exc:
+            raise RigError(f"bone '{b['name']}': head/tail/z_axis must be 3 numbers, tail != head, z_axis "
+                           f"not along the bone ({exc})", path=path) from None
+        names.append(b["name"])
+        parents.append(names.index(b["parent"]) if b["parent"] else -1)
+        heads.append(head)
+    if parents.count(-1) != 1 or parents[0] != -1:
+        raise RigError("exactly one root bone (parent = \"\"), listed first, is expected", path=path)
+    for j, (h, b) in enumerate(zip(heads, bones)):
+        if j not in parents:    # leaf: its tail is the segment's end
+            ends[j] = np.array([0.0, np.linalg.norm(np.asarray(b["tail"], float) - h), 0.0])
+    return skeleton_from_bones(names, parents, heads, mats, ends), load_map(path)

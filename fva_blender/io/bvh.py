@@ -310,7 +310,7 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
     if abs(fps - round(fps)) < 1e-4 * fps:
         fps = float(round(fps))
     tpose = n_frames > 1 and detect_tpose_frame(skeleton, rotations, root, translations)
-    meta = {"path": path, "frame_time_s": frame_time, "tpose_detected": tpose, "tpose_dropped": False,
+    meta = {"path": path, "up_axis": "y", "frame_time_s": frame_time, "tpose_detected": tpose, "tpose_dropped": False,
             "frames_in_file": n_frames}
     if tpose and not keep_tpose:
         rotations, root = rotations[1:], root[1:]

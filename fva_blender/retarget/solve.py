@@ -70,6 +70,18 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
     return dirs
 
 
+# Common mocap units, metres per unit: metre, centimetre, inch, cgspeed MB (inch / 0.45), millimetre.
+_KNOWN_UNITS_M = (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001)
+
+
+def plausible_unit_scale(leg_units: float, hint: float | None) -> float | None:
+    """Metres per unit: the map's ``hint`` if it gives a human leg (0.5-1.3 m), else a known unit that does."""
+    for scale in ((hint,) if hint else ()) + _KNOWN_UNITS_M:
+        if 0.5 <= leg_units * scale <= 1.3:
+            return scale
+    return None
+
+
 def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) -> float:
     """Mean thigh + shin length at rest, in the skeleton's units."""
     total = []
@@ -83,7 +95,8 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
     where = motion.meta.get("path", "")
     rig_map = rig_map or detect_map(motion.skeleton, where=where)
-    if rig_map.up_axis == "y":
+    # The file format decides the axes (BVH is Y-up whatever its joint names); the map is the fallback.
+    if motion.meta.get("up_axis", rig_map.up_axis) == "y":
         motion = change_basis(motion, BVH_TO_WORLD)
     sk = motion.skeleton
     found = rig_map.resolve(sk, where=where)
@@ -100,7 +113,7 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
         else:
             world[:, ci] = world[:, CANONICAL_PARENT_INDEX[ci]]
     legs = leg_length(sk, found, rest_pos)
-    scale = rig_map.unit_scale_m
+    scale = plausible_unit_scale(legs, rig_map.unit_scale_m)
     leg_m = legs * scale if scale else DEFAULT_LEG_LENGTH_M
     present = np.array([c in found for c in CANONICAL_JOINTS])
     meta = dict(motion.meta, source_map=rig_map.name)

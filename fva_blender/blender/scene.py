@@ -1,0 +1,302 @@
+"""The stage a character is filmed on: world colour, floor, lights, camera, resolution and fps.
+
+Framing is computed in numpy from the character's joint positions (world metres, Z-up, ``(F, J, 3)``)
+and only then written into Blender, so the same numbers drive the Blender camera and the OpenCV
+fast path. Camera presets are relative to the walk: ``side`` looks at the character's left side,
+``front`` at its face, ``three-quarter`` from 45 degrees front-left, ``viewer`` from a given eye
+position. A following camera keeps its distance to the (smoothed) hips, moving horizontally only.
+
+Colours are given display-referred (sRGB, 0-1) and converted to Blender's linear values, so with
+the ``Standard`` view transform a world of ``(0.8, 0.8, 0.8)`` renders as pixel value 204.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from fva_blender.blender import session
+from fva_blender.errors import RenderError
+
+CAMERA_PRESETS = ("side", "front", "three-quarter", "viewer")
+SENSOR_WIDTH_MM = 36.0
+# Half of the vertical view must cover this many character heights (head room plus a strip of floor).
+HALF_HEIGHT_COVER = 0.68
+EYE_HEIGHT = 0.52                       # camera height as a fraction of character height
+LIMB_REACH = 0.45                       # horizontal reach of limbs around the hips, in heights
+FOLLOW_SMOOTH_S = 0.6                   # Gaussian sigma of the follow camera's path (seconds)
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """How a clip is filmed.
+
+    resolution : (width, height) pixels, both even (H.264 4:2:0 needs it).
+    camera : one of ``CAMERA_PRESETS``.
+    follow : the camera follows the hips horizontally; otherwise it is fixed and frames the path.
+    eye_m : camera position (3,) in world metres for ``camera="viewer"``.
+    background : world colour, sRGB 0-1.  floor : draw a floor at z = 0.  floor_colour : sRGB 0-1.
+    lens_mm : focal length with a 36 mm wide sensor (50 mm ~ 40 degrees horizontal).
+    """
+
+    resolution: tuple[int, int] = (640, 480)
+    fps: float = 30.0
+    camera: str = "side"
+    follow: bool = True
+    eye_m: tuple[float, float, float] | None = None
+    background: tuple[float, float, float] = (0.80, 0.80, 0.82)
+    floor: bool = True
+    floor_colour: tuple[float, float, float] = (0.85, 0.85, 0.85)
+    lens_mm: float = 50.0
+
+
+def srgb_to_linear(c) -> np.ndarray:
+    """sRGB display values (0-1) to scene-linear, the inverse of Blender's Standard view transform."""
+    c = np.asarray(c, float)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def check_resolution(resolution) -> tuple[int, int]:
+    """``(W, H)`` as ints; ``RenderError`` unless both are positive and even."""
+    try:
+        w, h = (int(v) for v in resolution)
+    except (TypeError, ValueError):
+        raise RenderError(f"resolution must be two whole numbers (WIDTHxHEIGHT), got {resolution!r}") from None
+    if w < 16 or h < 16 or w > 8192 or h > 8192:
+        raise RenderError(f"resolution {w}x{h} is out of range; expected 16..8192 pixels per side")
+    if w % 2 or h % 2:
+        raise RenderError(f"resolution {w}x{h} has an odd side; H.264 (yuv420p) needs even width and height")
+    return w, h
+
+
+# ---------------------------------------------------------------- framing (numpy only)
+
+def walk_heading(root_xy: np.ndarray) -> np.ndarray:
+    """Unit horizontal direction ``(2,)`` of travel, or -Y (the rest facing) for an in-place clip."""
+    d = root_xy[-1] - root_xy[0]
+    if np.linalg.norm(d) < 0.3:
+        return np.array([0.0, -1.0])
+    return d / np.linalg.norm(d)
+
+
+def view_direction(preset: str, heading: np.ndarray) -> np.ndarray:
+    """Horizontal unit vector ``(2,)`` the camera looks along for a preset."""
+    left = np.array([-heading[1], heading[0]])           # the character's left (+X for heading -Y)
+    towards_camera = {"side": left, "front": heading, "three-quarter": heading + left}[preset]
+    return -towards_camera / np.linalg.norm(towards_camera)
+
+
+def smooth_path(xy: np.ndarray, fps: float, sigma_s: float = FOLLOW_SMOOTH_S) -> np.ndarray:
+    """Gaussian-smoothed ``(F, 2)`` path; removes the hips' step-by-step sway from a follow camera."""
+    from scipy.ndimage import gaussian_filter1d
+
+    if len(xy) < 3:
+        return xy.copy()
+    return gaussian_filter1d(xy, sigma=max(sigma_s * fps, 1e-3), axis=0, mode="nearest")
+
+
+def tan_half_fov(spec: StageSpec) -> tuple[float, float]:
+    """tan of half the horizontal and vertical field of view (sensor fit horizontal)."""
+    w, h = spec.resolution
+    t_h = SENSOR_WIDTH_MM / 2 / spec.lens_mm
+    return t_h, t_h * h / w
+
+
+def camera_path(spec: StageSpec, joints: np.ndarray, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Camera positions ``(F, 3)`` and look-at points ``(F, 3)`` in world metres.
+
+    joints : ``(F, J, 3)`` world joint positions of the character (joint 0 = hips).
+    """
+    root_xy = joints[:, 0, :2]
+    t_h, t_v = tan_half_fov(spec)
+    z_eye = EYE_HEIGHT * height_m
+    n = len(joints)
+    if spec.camera == "viewer":
+        if spec.eye_m is None:
+            raise RenderError("camera 'viewer' needs an eye position (x, y, z) in metres")
+        eye = np.broadcast_to(np.asarray(spec.eye_m, float), (n, 3)).copy()
+        track = smooth_path(root_xy, spec.fps) if spec.follow else np.broadcast_to(root_xy.mean(0), (n, 2))
+        target = np.c_[track, np.full(n, z_eye)]
+        return eye, target
+    view = view_direction(spec.camera, walk_heading(root_xy))
+    right = np.array([view[1], -view[0]])
+    d_fit = HALF_HEIGHT_COVER * height_m / t_v
+    if spec.follow:
+        track = smooth_path(root_xy, spec.fps)
+        eye_xy = track - d_fit * view
+    else:
+        centre = root_xy.mean(axis=0)
+        along = (root_xy - centre) @ view                  # (F,) depth of the hips past the centre
+        lateral = (root_xy - centre) @ right
+        mid = 0.5 * (lateral.max() + lateral.min())
+        centre = centre + mid * right
+        lateral = lateral - mid
+        reach = LIMB_REACH * height_m
+        back = max(d_fit - along.min(), float(np.max((np.abs(lateral) + reach) / t_h - along)))
+        eye_xy = np.broadcast_to(centre - back * view, (n, 2))
+        track = np.broadcast_to(centre, (n, 2))
+    eye = np.c_[eye_xy, np.full(n, z_eye)]
+    target = np.c_[track, np.full(n, z_eye)]
+    return eye, target
+
+
+def look_at_quaternions(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``(F, 4)`` wxyz world rotations of a Blender camera (looks down its -Z, +Y up) at ``target``."""
+    from fva_blender.core import rotations as rot
+
+    fwd = target - eye
+    fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(fwd, up)
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    y = np.cross(x, fwd)
+    m = np.stack([x, y, -fwd], axis=-1)                  # columns: camera X, Y, Z in world axes
+    return rot.make_continuous(rot.from_matrix(m))
+
+
+# ---------------------------------------------------------------- Blender objects
+
+def _link(ob: bpy.types.Object, scene: bpy.types.Scene) -> bpy.types.Object:
+    scene.collection.objects.link(ob)
+    return ob
+
+
+def material(name: str, colour, *, emission: float = 0.0, roughness: float = 0.6) -> bpy.types.Material:
+    """A material that looks the same in Workbench (viewport colour) and Cycles/EEVEE (nodes)."""
+    lin = srgb_to_linear(colour)
+    mat = bpy.data.materials.new(name)
+    mat.diffuse_color = (*lin, 1.0)
+    mat.roughness = roughness
+    mat.use_nodes = True
+    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    bsdf.inputs["Base Color"].default_value = (*lin, 1.0)
+    bsdf.inputs["Roughness"].default_value = roughness
+    if emission > 0:
+        bsdf.inputs["Emission Color"].default_value = (*lin, 1.0)
+        bsdf.inputs["Emission Strength"].default_value = emission
+    return mat
+
+
+def _key_object(ob: bpy.types.Object, path: str, values: np.ndarray, frame_start: int) -> None:
+    """Key ``ob.<path>`` every frame from ``values (F, n)`` in bulk (linear interpolation)."""
+    n_frames, width = values.shape
+    if ob.animation_data is None or ob.animation_data.action is None:
+        ob.animation_data_create()
+        ob.animation_data.action = bpy.data.actions.new(f"{ob.name}Action")
+    act = ob.animation_data.action
+    co = np.empty((n_frames, 2), np.float32)
+    co[:, 0] = np.arange(frame_start, frame_start + n_frames)
+    for c in range(width):
+        # Creates the slot, layer and strip of a 5.0 slotted action and assigns the slot.
+        fc = act.fcurve_ensure_for_datablock(ob, path, index=c)
+        fc.keyframe_points.add(n_frames)
+        co[:, 1] = values[:, c]
+        fc.keyframe_points.foreach_set("co", co.ravel())
+        fc.keyframe_points.foreach_set("interpolation", np.ones(n_frames, np.int32))
+        fc.update()
+
+
+def add_camera(scene: bpy.types.Scene, spec: StageSpec, eye: np.ndarray, target: np.ndarray,
+               frame_start: int = 1) -> bpy.types.Object:
+    """The scene camera, keyed every frame when it moves (otherwise static)."""
+    cam_data = bpy.data.cameras.new("Camera")
+    cam_data.lens = spec.lens_mm
+    cam_data.sensor_fit = "HORIZONTAL"
+    cam_data.sensor_width = SENSOR_WIDTH_MM
+    cam_data.clip_start, cam_data.clip_end = 0.05, 500.0
+    cam = _link(bpy.data.objects.new("Camera", cam_data), scene)
+    cam.rotation_mode = "QUATERNION"
+    quats = look_at_quaternions(eye, target)
+    cam.location, cam.rotation_quaternion = eye[0], quats[0]
+    if np.ptp(eye, axis=0).max() > 1e-6 or np.ptp(quats, axis=0).max() > 1e-6:
+        _key_object(cam, "location", eye, frame_start)
+        _key_object(cam, "rotation_quaternion", quats, frame_start)
+    scene.camera = cam
+    return cam
+
+
+def add_floor(scene: bpy.types.Scene, spec: StageSpec, centre_xy: np.ndarray, size_m: float = 400.0) -> bpy.types.Object:
+    """A square floor at z = 0 centred under the walk."""
+    half = size_m / 2
+    mesh = bpy.data.meshes.new("Floor")
+    mesh.from_pydata([(-half, -half, 0), (half, -half, 0), (half, half, 0), (-half, half, 0)], [], [(0, 1, 2, 3)])
+    floor = _link(bpy.data.objects.new("Floor", mesh), scene)
+    floor.location = (float(centre_xy[0]), float(centre_xy[1]), 0.0)
+    mesh.materials.append(material("Floor", spec.floor_colour, roughness=0.9))
+    return floor
+
+
+def add_lights(scene: bpy.types.Scene, heading_xy: np.ndarray) -> list[bpy.types.Object]:
+    """Soft key and fill suns (Cycles/EEVEE; Workbench uses its studio light instead)."""
+    lights = []
+    yaw = float(np.arctan2(heading_xy[1], heading_xy[0]))
+    for name, energy, angle_deg, elev_deg, az_deg in (("Key", 3.0, 15.0, 50.0, 35.0), ("Fill", 1.0, 40.0, 25.0, -70.0)):
+        data = bpy.data.lights.new(name, "SUN")
+        data.energy = energy
+        data.angle = np.radians(angle_deg)
+        ob = _link(bpy.data.objects.new(name, data), scene)
+        # Sun points down its -Z: tilt it from straight down, then turn it to come from the front side.
+        ob.rotation_euler = (np.radians(90.0 - elev_deg), 0.0, yaw + np.radians(90.0 + az_deg))
+        lights.append(ob)
+    return lights
+
+
+def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, height_m: float,
+                frame_start: int = 1) -> bpy.types.Object:
+    """World, floor, lights, camera, resolution, fps and frame range for a clip; returns the camera.
+
+    joints : ``(F, J, 3)`` world joint positions over the clip (joint 0 = hips), metres.
+    height_m : the character's standing height, sets the framing.
+    """
+    w, h = check_resolution(spec.resolution)
+    if spec.camera not in CAMERA_PRESETS:
+        raise RenderError(f"unknown camera '{spec.camera}'; expected one of {', '.join(CAMERA_PRESETS)}")
+    joints = np.asarray(joints, float)
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = w, h, 100
+    r.pixel_aspect_x = r.pixel_aspect_y = 1.0
+    session.set_fps(spec.fps, scene)
+    session.set_frame_range(frame_start, len(joints), scene)
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure, scene.view_settings.gamma = 0.0, 1.0
+    r.film_transparent = False
+    world = bpy.data.worlds.new("Studio")
+    world.color = tuple(srgb_to_linear(spec.background))
+    world.use_nodes = True
+    bg = world.node_tree.nodes.get("Background")
+    bg.inputs["Color"].default_value = (*srgb_to_linear(spec.background), 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    scene.world = world
+    if spec.floor:
+        add_floor(scene, spec, joints[:, 0, :2].mean(axis=0))
+    add_lights(scene, walk_heading(joints[:, 0, :2]))
+    eye, target = camera_path(spec, joints, height_m)
+    return add_camera(scene, spec, eye, target, frame_start)
+
+
+def projection_matrices(scene: bpy.types.Scene, frames: range | list[int]) -> np.ndarray:
+    """``(F, 4, 4)`` world -> clip matrices of the scene camera at the given Blender frames.
+
+    ``pixel = ((x/w + 1) / 2 * W, (1 - y/w) / 2 * H)`` for ``(x, y, _, w) = P @ (X, 1)``; this is
+    what Blender's renderer uses (checked against renders in the tests).
+    """
+    cam = scene.camera
+    w, h = scene.render.resolution_x, scene.render.resolution_y
+    out = []
+    current = scene.frame_current
+    for f in frames:
+        scene.frame_set(int(f))
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        proj = np.array(cam.calc_matrix_camera(depsgraph, x=w, y=h))
+        out.append(proj @ np.array(cam.matrix_world.inverted()))
+    scene.frame_set(current)
+    return np.stack(out)
+
+
+def world_matrix(ob: bpy.types.Object) -> np.ndarray:
+    """``(4, 4)`` world matrix of an object as numpy (for callers outside ``blender/``)."""
+    return np.array(ob.matrix_world)
+
+

@@ -8,6 +8,7 @@ tokenizer (words with line numbers), a hierarchy parser and a channel decoder. E
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -154,14 +155,17 @@ def _header_value(line: str, key: str, path: str, lineno: int) -> str:
 
 def _read_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
     """Frame rows as ``(F, C)``; a fast whole-block parse, with a per-line diagnosis on failure."""
-    rows = [ln for ln in lines[:n_frames + 64]]
     body = "\n".join(lines)
-    flat = np.fromstring(body, sep=" ") if body.strip() else np.empty(0)  # noqa: NPY201 (C-speed text parse)
+    with warnings.catch_warnings():
+        # fromstring is numpy's C-speed text parser; on bad data it warns and stops early, and
+        # the per-line diagnosis below then names the offending line.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        flat = np.fromstring(body, sep=" ") if body.strip() else np.empty(0)
     if flat.size == n_frames * n_channels and np.all(np.isfinite(flat)):
         data_lines = [ln for ln in lines if ln.strip()]
         if len(data_lines) == n_frames:
             return flat.reshape(n_frames, n_channels)
-    _diagnose_values(rows if len(lines) <= n_frames + 64 else lines, first_lineno, n_frames, n_channels, path)
+    _diagnose_values(lines, first_lineno, n_frames, n_channels, path)
     raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
 
 

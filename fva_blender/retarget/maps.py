@@ -132,7 +132,7 @@ def detect_map(skeleton: Skeleton, *, where: str = "") -> RigMap:
 
     Raises ``RigError`` naming, for the closest map, the required joints it could not find.
     """
-    best, best_score, best_missing = None, -1, None
+    best, best_score, best_missing = None, float("-inf"), None
     for m in available_maps():
         lookup = {normalize_name(n) for n in skeleton.names}
         matched = {c for c, n in m.joints.items() if normalize_name(n) in lookup}

@@ -49,9 +49,11 @@ def _register() -> None:
     # modules independent of each other.
     from fva_blender.cli.doctor import doctor
     from fva_blender.cli.mocap import mocap
+    from fva_blender.cli.model import model
 
     main.add_command(doctor)
     main.add_command(mocap)
+    main.add_command(model)
 
 
 _register()

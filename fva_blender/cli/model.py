@@ -1,0 +1,102 @@
+"""``fva model``: the friendliness model: fit f from ratings, estimate it from gaits, pick cues."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+import fva_blender
+
+DEFAULT_LIBRARY = Path(fva_blender.__file__).resolve().parents[1] / "mocap" / "gaits.toml"
+
+
+def _fmt(x: float | None, spec: str = ".3f") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+@click.group()
+def model() -> None:
+    """Friendliness model (paper Eq 1-5): gait library from ratings or estimates, f -> cues."""
+
+
+@model.command()
+@click.argument("ratings", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--gaits", "gaits_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder of the rated gait files; a stimulus names the file <stimulus>.bvh.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Gait library TOML to write; entries already there for unrated gaits are kept.")
+def fit(ratings: Path, gaits_dir: Path, output: Path) -> None:
+    """Fit each gait's friendliness f from the ratings CSV RATINGS (Eq 1-2) into a gait library.
+
+    Prints Cronbach's alpha, Welch's t-test of female vs male per-response scores and the mean
+    unnaturalness. Nothing is written if any row is malformed.
+    """
+    from fva_blender.friendliness.fitting import fit_gaits
+    from fva_blender.friendliness.library import write_library
+
+    res = fit_gaits(ratings, gaits_dir, output)
+    write_library(res.library, output)
+    s, g = res.summary, res.summary.gender_test
+    click.echo(f"{s.n_responses} responses from {s.n_participants} participants on {len(s.stimuli)} gaits")
+    click.echo(f"Cronbach's alpha (7 items) = {_fmt(s.alpha)}")
+    if g.t is None:
+        click.echo(f"gender t-test: not run ({g.note}; {g.n_female} female, {g.n_male} male responses)")
+    else:
+        click.echo(f"gender (Welch's t-test, female - male, per response): t = {g.t:.3f}, p = {g.p:.3f}, "
+                   f"df = {g.dof:.1f} ({g.n_female} female, {g.n_male} male responses)")
+    click.echo(f"mean unnaturalness (1-7) = {_fmt(s.unnatural_mean, '.2f')} over {s.n_unnatural} responses")
+    click.echo(f"{'gait':<28} {'f':>6} {'raters':>6}  source")
+    for e in sorted(res.library.entries, key=lambda e: e.name):
+        click.echo(f"{e.name:<28} {e.f:6.3f} {e.n_raters:6d}  {e.source}")
+    if res.unrated_absent:
+        click.echo(f"not rated and not in the library: {', '.join(res.unrated_absent)} "
+                   f"(run `fva model estimate` to give them an estimate)")
+    click.echo(f"wrote {output}")
+
+
+@model.command()
+@click.option("--gaits", "gaits_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder of gait BVH files.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Gait library TOML to write; gaits that already have ratings keep them.")
+def estimate(gaits_dir: Path, output: Path) -> None:
+    """ESTIMATE f from gait features for every gait BVH (source = "estimate"; not a measurement)."""
+    from fva_blender.friendliness.fitting import estimate_gaits
+    from fva_blender.friendliness.library import write_library
+
+    library, rated = estimate_gaits(gaits_dir, output)
+    write_library(library, output)
+    click.echo(f"{'gait':<28} {'f':>6}  source     speed  stride  arm_swing  head  lean")
+    for e in sorted(library.entries, key=lambda e: e.name):
+        ft = e.provenance.get("features", {}) if e.source == "estimate" else {}
+        cols = "".join(f"{ft.get(k, float('nan')):>{w}.2f}" for k, w in
+                       (("speed_m_s", 7), ("stride_norm", 8), ("arm_swing_deg", 11),
+                        ("head_pitch_deg", 6), ("torso_lean_deg", 6)))
+        click.echo(f"{e.name:<28} {e.f:6.3f}  {e.source:<8} {cols if ft else ''}")
+    if rated:
+        click.echo(f"kept ratings (not replaced by estimates): {', '.join(rated)}")
+    click.echo(f"wrote {output} (estimates are heuristics from gait features, not perceived friendliness)")
+
+
+@model.command()
+@click.argument("f", type=str)
+@click.option("--library", "library_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=DEFAULT_LIBRARY, show_default="mocap/gaits.toml in the repo", help="Gait library TOML.")
+@click.option("--json", "as_json", is_flag=True, help="Print the decision as JSON.")
+def pick(f: str, library_path: Path, as_json: bool) -> None:
+    """Decide gait, hand gesture, head gesture and eye contact for desired friendliness F in [0, 1]."""
+    from fva_blender.friendliness.library import load_library
+    from fva_blender.friendliness.model import decide
+
+    d = decide(f, load_library(library_path))
+    if as_json:
+        click.echo(json.dumps(dict(d.to_dict(), library=str(library_path)), indent=2))
+        return
+    click.echo(f"f_des    {d.f_des:g}\n"
+               f"gait     {d.gait} ({d.gait_file}), f_j = {d.gait_f:.3f} ({d.gait_source}), "
+               f"|f_j - f_des| = {d.delta_f:.3f}\n"
+               f"m_hand   {d.m_hand}\n"
+               f"m_head   {d.m_head}\n"
+               f"xi_f     {int(d.xi_f)} (eye contact {'maintained' if d.xi_f else 'absent'}; "
+               f"a BFSM state may still veto it)")

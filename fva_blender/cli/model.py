@@ -87,9 +87,10 @@ def estimate(gaits_dir: Path, output: Path) -> None:
 def pick(f: str, library_path: Path, as_json: bool) -> None:
     """Decide gait, hand gesture, head gesture and eye contact for desired friendliness F in [0, 1]."""
     from fva_blender.friendliness.library import load_library
-    from fva_blender.friendliness.model import decide
+    from fva_blender.friendliness.model import check_f, decide
 
-    d = decide(f, load_library(library_path))
+    f_des = check_f(f, "F")          # before reading the library: a bad F is the likelier mistake
+    d = decide(f_des, load_library(library_path))
     if as_json:
         click.echo(json.dumps(dict(d.to_dict(), library=str(library_path)), indent=2))
         return

@@ -1,0 +1,203 @@
+"""Render jobs: a BVH (or any Motion) on a character, filmed and written as MP4 + sidecar + sheet.
+
+``render_gait`` reads and retargets a BVH, then hands "a Motion for the character" to
+``render_motion``, which every job kind (gait, gesture, gaze) shares: apply the motion, build the
+stage, apply the style, render, and write the optional PNG sequence and ``.blend``, the JSON
+sidecar and the contact sheet. Options are checked before any expensive work so a bad option costs
+no render time and leaves no file behind.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.blender import session  # first: the one module that imports bpy itself
+
+import bpy
+
+from fva_blender.blender import render as rd
+from fva_blender.blender import scene as stage
+from fva_blender.blender import styles
+from fva_blender.blender.animation import apply_motion
+from fva_blender.blender.character import Character, build_character
+from fva_blender.core.motion import Motion
+from fva_blender.errors import BVHError, RenderError
+from fva_blender.io import video
+from fva_blender.io.atomic import check_writable_dir
+from fva_blender.io.bvh import read_bvh
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How to film a motion (everything but the motion, the character and the output paths).
+
+    resolution : (width, height), even.  fps : output frame rate (the motion is resampled to it).
+    camera : ``side|front|three-quarter|viewer``; ``eye_m`` for ``viewer``.  follow : camera follows.
+    max_frames : render only the first N frames (quick previews and tests); None = all.
+    """
+
+    style: str = "character"
+    engine: str = "workbench"
+    quality: str = "preview"
+    resolution: tuple[int, int] = (640, 480)
+    fps: float = 30.0
+    camera: str = "side"
+    follow: bool = True
+    eye_m: tuple[float, float, float] | None = None
+    seed: int = 0
+    denoise: bool = False
+    max_frames: int | None = None
+    verbose: bool = False
+
+    def check(self) -> None:
+        """RenderError for any option that cannot work, before Blender does anything."""
+        styles.check_style(self.style)
+        rd.check_engine(self.engine, self.quality)
+        stage.check_resolution(self.resolution)
+        if self.camera not in stage.CAMERA_PRESETS:
+            raise RenderError(f"unknown camera '{self.camera}'; expected one of {', '.join(stage.CAMERA_PRESETS)}")
+        if self.camera == "viewer" and self.eye_m is None:
+            raise RenderError("camera 'viewer' needs an eye position (x, y, z) in metres")
+        if not (1.0 <= float(self.fps) <= 240.0):
+            raise RenderError(f"fps {self.fps} is out of range; expected 1..240")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise RenderError(f"max_frames must be at least 1, got {self.max_frames}")
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where a job writes: the MP4 (required) and optional ``.blend`` and PNG folder."""
+
+    mp4: Path
+    blend: Path | None = None
+    png_dir: Path | None = None
+
+    def check(self) -> "Outputs":
+        """Absolute paths; RenderError for a wrong extension, FVAError for an unwritable folder."""
+        mp4 = Path(self.mp4).expanduser().resolve()
+        if mp4.suffix.lower() != ".mp4":
+            raise RenderError("output video must end in .mp4", path=mp4)
+        check_writable_dir(mp4)
+        blend = None if self.blend is None else Path(self.blend).expanduser().resolve()
+        if blend is not None:
+            if blend.suffix.lower() != ".blend":
+                raise RenderError("the scene file must end in .blend", path=blend)
+            check_writable_dir(blend)
+        png = None if self.png_dir is None else Path(self.png_dir).expanduser().resolve()
+        if png is not None:
+            if png.exists() and not png.is_dir():
+                raise RenderError("the PNG folder exists and is not a folder", path=png)
+            check_writable_dir(png)
+        return Outputs(mp4=mp4, blend=blend, png_dir=png)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """What a job produced, and how long each stage took (wall seconds)."""
+
+    mp4: Path
+    sidecar: Path
+    contact_sheet: Path
+    blend: Path | None
+    png_dir: Path | None
+    n_frames: int
+    fps: float
+    resolution: tuple[int, int]
+    timings_s: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    def paths(self) -> list[Path]:
+        return [p for p in (self.mp4, self.sidecar, self.contact_sheet, self.blend, self.png_dir) if p is not None]
+
+
+def load_bvh(src: str | Path) -> Motion:
+    """``read_bvh`` with the checks a render job needs first (exists, ``.bvh`` extension)."""
+    src = Path(src).expanduser()
+    if src.suffix.lower() != ".bvh":
+        raise BVHError(f"unsupported motion file type '{src.suffix}'; expected a .bvh file", path=src)
+    if not src.is_file():
+        raise BVHError("no such file", path=src)
+    return read_bvh(src)
+
+
+def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str = "character",
+                engine: str = "workbench", quality: str = "preview", resolution=(640, 480), fps: float = 30.0,
+                camera: str = "side", out_mp4: str | Path, blend: str | Path | None = None,
+                png_dir: str | Path | None = None, seed: int = 0, in_place: bool = False,
+                verbose: bool = False, follow: bool = True, max_frames: int | None = None) -> RenderResult:
+    """Render the walk in ``src_bvh`` on character ``rig`` (``default``, ``default-b`` or a file)."""
+    from fva_blender.retarget.solve import retarget
+
+    options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
+                            fps=float(fps), camera=camera, follow=follow, seed=seed, max_frames=max_frames,
+                            verbose=verbose)
+    options.check()
+    outputs = Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir).check()
+    t0 = time.perf_counter()
+    source = load_bvh(src_bvh)
+    session.reset()
+    character = build_character(rig)
+    t1 = time.perf_counter()
+    motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=options.fps,
+                      in_place=in_place)
+    if options.max_frames is not None:
+        motion = motion.slice(0, options.max_frames)
+    inputs = {"motion": Path(src_bvh)}
+    if Path(str(rig)).suffix.lower() in (".glb", ".gltf", ".fbx"):
+        inputs["rig"] = Path(rig)
+    facts = {"job": "gait", "rig": str(rig), "in_place": in_place,
+             "source": {"frames": source.n_frames, "fps": source.fps, "tpose_dropped": source.meta.get("tpose_dropped")}}
+    timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
+    return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
+
+
+def render_motion(character: Character, motion: Motion, options: RenderOptions, outputs: Outputs, *,
+                  inputs: dict[str, Path], facts: dict | None = None, timings: dict | None = None) -> RenderResult:
+    """Film ``motion`` (on ``character.skeleton``, world metres) and write every output.
+
+    The shared back half of all render jobs. ``inputs`` are hashed into the sidecar; ``facts``
+    (job kind, rig, ...) are copied into it.
+    """
+    options.check()
+    outputs = outputs.check()
+    timings = dict(timings or {})
+    t0 = time.perf_counter()
+    scene = bpy.context.scene
+    apply_motion(character, motion)
+    look = styles.check_style(options.style)
+    spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
+                           follow=options.follow, eye_m=options.eye_m, background=look.background,
+                           floor=look.floor)
+    joints = motion.fk()[0]
+    stage.setup_stage(scene, spec, joints, character.height_m)
+    styles.apply_style(character, options.style)
+    settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
+                                   denoise=options.denoise, flat=look.flat)
+    timings["scene_s"] = time.perf_counter() - t0
+    timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
+    if outputs.png_dir is not None:
+        timings["png_s"] = rd.render_png_sequence(scene, outputs.png_dir, verbose=options.verbose)
+    t1 = time.perf_counter()
+    if outputs.blend is not None:
+        rd.save_blend(outputs.blend)
+    sheet = video.contact_sheet(outputs.mp4)
+    timings["outputs_s"] = time.perf_counter() - t1
+    doc = dict(facts or {})
+    doc.update({
+        "character": {"name": character.name, "source": character.source, "height_m": character.height_m},
+        "options": {k: v for k, v in asdict(options).items() if k != "verbose"},
+        "engine": asdict(settings),
+        "frames": {"count": motion.n_frames, "start": scene.frame_start, "end": scene.frame_end, "fps": options.fps},
+        "resolution": list(options.resolution),
+        "seed": options.seed,
+        "outputs": {"mp4": outputs.mp4.name, "contact_sheet": sheet.name,
+                    "blend": outputs.blend and outputs.blend.name, "png_dir": outputs.png_dir and str(outputs.png_dir)},
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+    })
+    sidecar = rd.write_sidecar(outputs.mp4, doc, inputs)
+    return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
+                        png_dir=outputs.png_dir, n_frames=motion.n_frames, fps=options.fps,
+                        resolution=tuple(options.resolution), timings_s=timings, warnings=settings.warnings)

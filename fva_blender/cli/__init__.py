@@ -50,10 +50,12 @@ def _register() -> None:
     from fva_blender.cli.doctor import doctor
     from fva_blender.cli.mocap import mocap
     from fva_blender.cli.model import model
+    from fva_blender.cli.render import render
 
     main.add_command(doctor)
     main.add_command(mocap)
     main.add_command(model)
+    main.add_command(render)
 
 
 _register()

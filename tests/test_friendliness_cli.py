@@ -98,3 +98,21 @@ def test_synthetic_study_fit_recovers_order(tmp_path, gaits):
     data = tomllib.loads(out.read_text())
     fs = [data["gaits"][n]["f"] for n in ("walk_a", "walk_b", "walk_c")]
     assert fs == sorted(fs) and all(data["gaits"][n]["n_raters"] == 40 for n in data["gaits"])
+
+
+def test_synth_ratings_then_fit(tmp_path, gaits):
+    lib_path = tmp_path / "gaits.toml"
+    write_library(GaitLibrary(entries=tuple(GaitEntry(n, f"gaits/{n}.bvh", f, 0, "estimate", {"method": "h"})
+                                            for n, f in (("walk_a", 0.15), ("walk_b", 0.5), ("walk_c", 0.85)))),
+                  lib_path)
+    csv_path = tmp_path / "synthetic.csv"
+    res = _run("model", "synth-ratings", "--library", str(lib_path), "--participants", "30",
+               "--per-participant", "3", "--seed", "2", "-o", str(csv_path))
+    assert res.exit_code == 0 and "SYNTHETIC" in res.output
+    assert csv_path.read_text().splitlines()[1].startswith("synthetic-000,")
+    res = _run("model", "fit", str(csv_path), "--gaits", str(gaits), "-o", str(lib_path))
+    assert res.exit_code == 0, res.output
+    lib = load_library(lib_path)
+    for name, f in (("walk_a", 0.15), ("walk_b", 0.5), ("walk_c", 0.85)):
+        e = lib.get(name)
+        assert e.source == "ratings" and e.n_raters == 30 and e.f == pytest.approx(f, abs=0.08)

@@ -79,6 +79,29 @@ def estimate(gaits_dir: Path, output: Path) -> None:
     click.echo(f"wrote {output} (estimates are heuristics from gait features, not perceived friendliness)")
 
 
+@model.command("synth-ratings")
+@click.option("--library", "library_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=DEFAULT_LIBRARY, show_default="mocap/gaits.toml in the repo",
+              help="Gait library whose f values the synthetic raters' latent levels follow.")
+@click.option("--participants", type=click.IntRange(1, 100000), default=68, show_default=True)
+@click.option("--per-participant", type=click.IntRange(1, 1000), default=10, show_default=True,
+              help="Gaits each synthetic participant rates (a random subset, as in the paper).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path))
+def synth_ratings(library_path: Path, participants: int, per_participant: int, seed: int, output: Path) -> None:
+    """Write a SYNTHETIC ratings CSV (random numbers, not perception data) for demos of `fit`."""
+    from fva_blender.friendliness.library import load_library
+    from fva_blender.friendliness.synthetic import synthetic_ratings_csv
+    from fva_blender.io.atomic import write_text_atomic
+
+    library = load_library(library_path)
+    text = synthetic_ratings_csv({e.name: e.f for e in library.entries}, n_participants=participants,
+                                 per_participant=per_participant, seed=seed)
+    write_text_atomic(output, text)
+    click.echo(f"wrote {output}: SYNTHETIC ratings of {len(library.entries)} gaits by {participants} made-up "
+               f"participants (seed {seed}); use only to try `fva model fit`, never as study data")
+
+
 @model.command()
 @click.argument("f", type=str)
 @click.option("--library", "library_path", type=click.Path(dir_okay=False, path_type=Path),

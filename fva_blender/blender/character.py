@@ -1,0 +1,315 @@
+"""Characters in Blender: the built-in mannequins and imported Mixamo rigs.
+
+``build_character(rig)`` returns a :class:`Character`: the armature object, its skinned meshes,
+and the armature as a project ``Skeleton`` in **world metres, Z-up** (an imported Xbot armature
+object has scale 0.01 and bones in centimetres; the skeleton hides that). Motions retargeted onto
+``character.skeleton`` are written by ``animation.apply_motion``.
+
+Built-in characters (``"default"`` = model A, ``"default-b"`` = model B) come from
+``rigs/model_*.toml``: each edit bone is set from ``core.skeleton.bone_matrix(head, tail, z_axis)``
+so ``bone.matrix_local`` equals the numpy rest frames, and the mannequin body from
+``mannequin.py`` is skinned to it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fva_blender.blender import session  # first: the one module that imports bpy itself
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from fva_blender.blender import mannequin
+from fva_blender.core.skeleton import Skeleton, bone_matrix, skeleton_from_bones
+from fva_blender.errors import FVAError, RigError
+from fva_blender.retarget.maps import RigMap, load_map, normalize_name
+
+IMPORT_EXTENSIONS = (".glb", ".gltf", ".fbx")
+# Bones a rig may lack without harm (the motion never needs them): matched on the normalised name.
+OPTIONAL_BONE_HINTS = ("eye", "thumb", "index", "middle", "ring", "pinky", "toeend", "headtopend")
+
+
+@dataclass
+class Character:
+    """A character in the current Blender scene.
+
+    rig : the bpy armature object.
+    meshes : bpy mesh objects deformed by ``rig``.
+    skeleton : the armature as a ``Skeleton`` in world metres (Z-up), bones parents first;
+        ``skeleton.names`` are the bone names.
+    rig_map : the name map (``mixamo``) for retargeting onto this character.
+    height_m : standing height (floor to top of the head) in metres, at rest.
+    name : ``model_a``, ``model_b`` or the imported file's stem.
+    """
+
+    rig: object
+    meshes: list
+    skeleton: Skeleton
+    rig_map: RigMap
+    height_m: float
+    name: str
+    source: str = ""
+    materials: list = field(default_factory=list)
+
+
+def build_character(rig: str | Path, *, collection=None) -> Character:
+    """Create a character in the current scene.
+
+    rig : ``"default"`` (model A), ``"default-b"`` (model B), or a path to a Mixamo-rigged
+        ``.glb``/``.gltf``/``.fbx`` file.
+    collection : bpy collection to put the objects in (default: the scene's master collection);
+        it must be linked into the current scene.
+    Raises ``FVAError`` for a missing file or an unsupported extension, ``RigError`` when the
+    armature lacks bones a retargeted motion needs.
+    """
+    collection = collection or bpy.context.scene.collection
+    if mannequin.definition_path(rig) is not None:
+        return _build_builtin(mannequin.load_definition(rig), collection)
+    path = Path(rig).expanduser()
+    if path.suffix.lower() not in IMPORT_EXTENSIONS:
+        raise FVAError(f"unsupported character file type '{path.suffix}'; expected one of "
+                       f"{', '.join(IMPORT_EXTENSIONS)} or a built-in rig (default, default-b)", path=path)
+    if not path.is_file():
+        raise FVAError("character file not found", path=path)
+    return _import_character(path.resolve(), collection)
+
+
+# ----------------------------------------------------------------------------- built-in
+
+
+def _build_builtin(defn: mannequin.CharacterDef, collection) -> Character:
+    rig = _armature_from_bones(defn.name, defn.bones, collection)
+    mesh_ob, materials = _body_object(defn, rig, collection)
+    skeleton = skeleton_of(rig)
+    rig_map = load_map("mixamo")
+    rig_map.resolve(skeleton, where=defn.path)
+    return Character(rig=rig, meshes=[mesh_ob], skeleton=skeleton, rig_map=rig_map,
+                     height_m=_height(rig, [mesh_ob]), name=defn.name, source=defn.path, materials=materials)
+
+
+def _armature_from_bones(name: str, bones, collection):
+    """An armature object whose bones are exactly ``bones`` (``mannequin.BoneDef``, metres)."""
+    arm = bpy.data.armatures.new(name)
+    rig = bpy.data.objects.new(name, arm)
+    collection.objects.link(rig)
+    view_layer = bpy.context.view_layer
+    previous = view_layer.objects.active
+    view_layer.objects.active = rig  # mode_set needs an active object
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        for b in bones:
+            eb = arm.edit_bones.new(b.name)
+            m = np.eye(4)
+            m[:3, :3] = bone_matrix(b.head, b.tail, b.z_axis)
+            m[:3, 3] = b.head
+            eb.head, eb.tail = (0.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+            eb.matrix = Matrix(m.tolist())      # sets head and roll, keeps length
+            eb.length = float(np.linalg.norm(b.tail - b.head))
+            if b.parent:
+                eb.parent = arm.edit_bones[b.parent]
+            eb.use_connect = False          # Mixamo rigs are unconnected; keeps locations free
+            eb.use_deform = True
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+        view_layer.objects.active = previous
+    for pb in rig.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+    arm.display_type = "STICK"
+    return rig
+
+
+def _body_object(defn: mannequin.CharacterDef, rig, collection):
+    """The mannequin mesh object, skinned to ``rig`` (vertex groups + Armature modifier)."""
+    body = mannequin.build_body(defn)
+    me = mesh_from_arrays(f"{defn.name}_body", body.vertices, body.faces)
+    me.polygons.foreach_set("material_index", body.material_index.astype(np.int32))
+    materials = [_material(f"{defn.name}_{part}", defn.colors[part]) for part in body.materials]
+    for mat in materials:
+        me.materials.append(mat)
+    me.shade_smooth()
+    ob = bpy.data.objects.new(f"{defn.name}_body", me)
+    collection.objects.link(ob)
+    set_weights(ob, body.bones, body.weights)
+    ob.parent = rig
+    mod = ob.modifiers.new("Armature", "ARMATURE")
+    mod.object = rig
+    return ob, materials
+
+
+def mesh_from_arrays(name: str, vertices: np.ndarray, faces: np.ndarray):
+    """A bpy mesh from ``vertices (V, 3)`` and triangle ``faces (T, 3)``, built in bulk."""
+    me = bpy.data.meshes.new(name)
+    n_v, n_f = len(vertices), len(faces)
+    me.vertices.add(n_v)
+    me.vertices.foreach_set("co", np.asarray(vertices, np.float32).ravel())
+    me.loops.add(3 * n_f)
+    me.loops.foreach_set("vertex_index", np.asarray(faces, np.int32).ravel())
+    me.polygons.add(n_f)
+    me.polygons.foreach_set("loop_start", np.arange(0, 3 * n_f, 3, dtype=np.int32))
+    me.update()
+    if me.validate(verbose=False):
+        raise RuntimeError(f"mesh '{name}' needed repairs: the generator produced invalid faces")
+    return me
+
+
+def set_weights(ob, bones, weights: np.ndarray) -> None:
+    """Vertex groups named ``bones`` with ``weights (V, len(bones))``; zero weights are skipped.
+
+    ``VertexGroup.add`` takes one weight per call, so weights are quantised to 1/1024 and added
+    per distinct value (a few hundred calls instead of one per vertex).
+    """
+    q = np.round(np.asarray(weights) * 1024).astype(np.int32)
+    for k, bone in enumerate(bones):
+        vg = ob.vertex_groups.new(name=bone)
+        col = q[:, k]
+        for value in np.unique(col[col > 0]):
+            vg.add(np.flatnonzero(col == value).tolist(), float(value) / 1024.0, "REPLACE")
+
+
+def _material(name: str, rgb) -> object:
+    """A plain diffuse material: Workbench uses ``diffuse_color``, Cycles/EEVEE the BSDF."""
+    mat = bpy.data.materials.new(name)
+    mat.diffuse_color = (*rgb, 1.0)
+    mat.roughness = 0.6
+    bsdf = mat.node_tree.nodes.get("Principled BSDF") if mat.node_tree else None
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = (*rgb, 1.0)
+        bsdf.inputs["Roughness"].default_value = 0.6
+    return mat
+
+
+# ----------------------------------------------------------------------------- imported
+
+
+def _import_character(path: Path, collection) -> Character:
+    before = {o.name for o in bpy.data.objects}
+    actions_before = set(bpy.data.actions)
+    with session.quiet():
+        try:
+            if path.suffix.lower() == ".fbx":
+                bpy.ops.import_scene.fbx(filepath=str(path), use_anim=False, ignore_leaf_bones=False,
+                                         automatic_bone_orientation=False)
+            else:
+                # TEMPERANCE points bones at a child (lengths of centimetres, not metres), and
+                # the bone-shape Icosphere would otherwise land in the scene.
+                bpy.ops.import_scene.gltf(filepath=str(path), bone_heuristic="TEMPERANCE",
+                                          disable_bone_shape=True, import_shading="NORMALS")
+        except RuntimeError as exc:
+            raise FVAError(f"Blender could not import the character: {str(exc).strip()}", path=path) from None
+    new = [o for o in bpy.data.objects if o.name not in before]
+    rig = _pick_armature([o for o in new if o.type == "ARMATURE"], path)
+    meshes = [o for o in new if o.type == "MESH" and _deformed_by(o, rig)]
+    _drop_imported_animation(rig, meshes, actions_before)
+    for ob in [rig, *meshes]:
+        _move_to(ob, collection)
+    for ob in new:
+        if ob is not rig and ob not in meshes:
+            bpy.data.objects.remove(ob)   # cameras, lights, stray empties from the file
+    for pb in rig.pose.bones:
+        pb.rotation_mode = "QUATERNION"
+        pb.matrix_basis = Matrix.Identity(4)
+    skeleton = skeleton_of(rig)
+    rig_map = load_map("mixamo")
+    _check_bones(skeleton, rig_map, path)
+    return Character(rig=rig, meshes=meshes, skeleton=skeleton, rig_map=rig_map,
+                     height_m=_height(rig, meshes), name=path.stem, source=str(path))
+
+
+def _pick_armature(armatures, path: Path):
+    if not armatures:
+        raise RigError("the file contains no armature (a rigged character is needed)", path=path)
+    # A file with several armatures: the one with the most bones is the character.
+    return max(armatures, key=lambda o: len(o.data.bones))
+
+
+def _deformed_by(mesh_ob, rig) -> bool:
+    return any(m.type == "ARMATURE" and m.object == rig for m in mesh_ob.modifiers) or mesh_ob.parent == rig
+
+
+def _drop_imported_animation(rig, meshes, actions_before) -> None:
+    """Remove the file's own clips (Xbot ships seven as NLA tracks) so only ours play/export."""
+    for ob in [rig, *meshes]:
+        ad = ob.animation_data
+        if ad is not None:
+            ad.action = None
+            for track in list(ad.nla_tracks):
+                ad.nla_tracks.remove(track)
+    for act in list(bpy.data.actions):
+        if act not in actions_before:
+            bpy.data.actions.remove(act)
+
+
+def _move_to(ob, collection) -> None:
+    for c in list(ob.users_collection):
+        if c != collection:
+            c.objects.unlink(ob)
+    if collection not in ob.users_collection:
+        collection.objects.link(ob)
+
+
+def _check_bones(skeleton: Skeleton, rig_map: RigMap, path: Path) -> None:
+    """``RigError`` naming the mapped bones the armature lacks (optional ones excepted)."""
+    have = {normalize_name(n) for n in skeleton.names}
+    missing = [bone for canon, bone in rig_map.joints.items() if normalize_name(bone) not in have]
+    required = [b for b in missing if not any(h in normalize_name(b) for h in OPTIONAL_BONE_HINTS)]
+    if required:
+        raise RigError(f"the armature lacks required bones: {', '.join(required)} "
+                       f"(expected Mixamo names, e.g. 'mixamorig:Hips')", path=path)
+    rig_map.resolve(skeleton, where=str(path))
+
+
+# ----------------------------------------------------------------------------- skeleton
+
+
+def bone_order(rig) -> list:
+    """The armature's bones, parents before children (depth first from the single root)."""
+    roots = [b for b in rig.data.bones if b.parent is None]
+    if len(roots) != 1:
+        raise RigError(f"armature '{rig.name}' has {len(roots)} root bones "
+                       f"({', '.join(b.name for b in roots[:5])}); expected one (the hips)")
+    order, stack = [], [roots[0]]
+    while stack:
+        b = stack.pop()
+        order.append(b)
+        stack.extend(reversed(b.children))
+    return order
+
+
+def world_rest(rig) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """Bone names (parents first), parent indices ``(J,)``, rest heads ``(J, 3)`` in world metres
+    and rest frames ``(J, 3, 3)`` in world axes, from ``head_local``/``matrix_local`` and the
+    object's ``matrix_world`` (uniform scale required)."""
+    bones = bone_order(rig)
+    names = [b.name for b in bones]
+    index = {n: i for i, n in enumerate(names)}
+    parents = np.array([-1 if b.parent is None else index[b.parent.name] for b in bones])
+    mw = np.array(rig.matrix_world)
+    scale = np.linalg.norm(mw[:3, :3], axis=0)
+    if np.ptp(scale) > 1e-6 * scale.max():
+        raise RigError(f"armature '{rig.name}' has non-uniform object scale {np.round(scale, 6)}; "
+                       "apply the scale before using it")
+    obj_rot = mw[:3, :3] / scale
+    heads = np.array([(mw @ np.r_[b.head_local, 1.0])[:3] for b in bones])
+    rests = np.array([obj_rot @ np.array(b.matrix_local)[:3, :3] for b in bones])
+    return names, parents, heads, rests
+
+
+def skeleton_of(rig) -> Skeleton:
+    """The armature as a project ``Skeleton`` in world metres, Z-up (see module docstring)."""
+    names, parents, heads, rests = world_rest(rig)
+    return skeleton_from_bones(names, parents, heads, rests)
+
+
+def _height(rig, meshes) -> float:
+    """Floor-to-crown height at rest: the mesh bounds if any, else the bone heads."""
+    zs = []
+    for ob in meshes:
+        mw = np.array(ob.matrix_world)
+        corners = np.array([list(c) + [1.0] for c in ob.bound_box]) @ mw.T
+        zs.extend(corners[:, 2])
+    if not zs:
+        _, _, heads, _ = world_rest(rig)
+        zs = list(heads[:, 2])
+    return float(max(zs) - min(zs))

@@ -1,0 +1,315 @@
+"""Eye contact (paper Section 5.6, Eq 6-7): neck flexion and rotation towards the user's eye.
+
+The paper, for an agent facing +x with z up, user's eye (the rendering camera) ``p_c`` and the
+agent's eye/head ``p_FVA``, with ``d = ||p_c - p_FVA||``:
+
+    theta_f = asin((p_c,z - p_FVA,z) / d)        flexion (up positive)        (Eq 6)
+    theta_r = asin((p_c,y - p_FVA,y) / d)        rotation (to the left positive) (Eq 7)
+
+Eq 7 is printed with the x components; for an agent facing +x that is the *forward* component
+(asin = 90 degrees for a user straight ahead, and left cannot be told from right), so we implement
+the evident intent, the lateral component, which for an agent facing +x is y.
+
+**Coordinate transform.** Our characters face -Y at rest with left = +X. For an agent whose frame
+(the chest, i.e. the neck's parent joint) has world rotation ``Q``, the paper's axes are
+``x' = Q (0,-1,0)`` (forward), ``y' = Q (1,0,0)`` (left), ``z' = Q (0,0,1)`` (up), and
+``(x', y', z') = (-l_y, l_x, l_z)`` with ``l = Q^-1 (p_c - p_FVA)``. The paper's case is
+``Q = rotation of +90 degrees about Z``. Working in the chest frame makes the limits joint limits.
+
+The head direction with flexion ``theta_f`` and yaw ``psi`` is ``(cos f cos psi, cos f sin psi,
+sin f)`` in (x', y', z'), so the yaw that points it exactly at the user is
+``psi = atan2(y', x')`` (= asin(sin theta_r / cos theta_f) for users in front). Yaw and pitch are
+clamped to the neck limits (beyond them the head turns as far as allowed), followed by a
+critically damped tracker with a maximum angular speed and a velocity feed-forward (no lag on a
+steadily moving user), and spread over neck and head. Without eye contact (``xi = 0``, or the user
+hidden by an obstacle) the head returns to the base motion's own orientation.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from fva_blender.behavior.timing import GestureError, check_positive
+from fva_blender.behavior.visibility import line_of_sight
+from fva_blender.core import rotations as rot
+from fva_blender.core.skeleton import Skeleton
+from fva_blender.retarget.humanoid import CANONICAL_INDEX, CANONICAL_PARENT, CANONICAL_REST_DIR, CanonicalMotion
+from fva_blender.retarget.maps import RigMap, normalize_name
+from fva_blender.retarget.solve import from_canonical, load_rig_skeleton, segment_directions
+
+FORWARD = np.array([0.0, -1.0, 0.0])        # the canonical facing direction
+_X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+_CHAIN = ("hips", "spine", "spine1", "spine2", "neck", "head")
+_I_NECK, _I_HEAD, _I_CHEST = CANONICAL_INDEX["neck"], CANONICAL_INDEX["head"], CANONICAL_INDEX[CANONICAL_PARENT["neck"]]
+
+
+def heading_rotation(heading_rad) -> np.ndarray:
+    """(..., 4) rotation about +Z by ``heading_rad``: 0 faces -Y (our rest), pi/2 faces +X (the paper's)."""
+    h = np.asarray(heading_rad, float)
+    return rot.from_axis_angle(np.broadcast_to(_Z, h.shape + (3,)), h)
+
+
+def eq67_angles(p_c: np.ndarray, p_fva: np.ndarray, agent_rotation: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 6-7: ``(theta_f_rad, theta_r_rad)`` of the user's eye ``p_c`` seen from ``p_fva`` (..., 3).
+
+    agent_rotation : (..., 4) world rotation of the agent's frame (identity = facing -Y; use
+        ``heading_rotation(pi/2)`` for the paper's agent facing +x). theta_r > 0: user to the left.
+    """
+    delta = np.asarray(p_c, float) - np.asarray(p_fva, float)
+    if agent_rotation is not None:
+        delta = rot.rotate(rot.conj(np.asarray(agent_rotation, float)), delta)
+    d = np.linalg.norm(delta, axis=-1)
+    if np.any(d < 1e-9):
+        raise GestureError("the user's eye coincides with the agent's eye; gaze direction is undefined")
+    return np.arcsin(np.clip(delta[..., 2] / d, -1, 1)), np.arcsin(np.clip(delta[..., 0] / d, -1, 1))
+
+
+def yaw_pitch(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw (left +) and pitch (up +) in radians of directions ``v (..., 3)`` in a canonical frame."""
+    return np.arctan2(v[..., 0], -v[..., 1]), np.arctan2(v[..., 2], np.hypot(v[..., 0], v[..., 1]))
+
+
+def swing(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
+    """(..., 4) rotation ``Rz(yaw) Rx(-pitch)`` taking the forward axis to that yaw and pitch."""
+    yaw, pitch = np.broadcast_arrays(np.asarray(yaw_rad, float), np.asarray(pitch_rad, float))
+    return rot.mul(rot.from_axis_angle(np.broadcast_to(_Z, yaw.shape + (3,)), yaw),
+                   rot.from_axis_angle(np.broadcast_to(_X, pitch.shape + (3,)), -pitch))
+
+
+@dataclass(frozen=True)
+class HeadGeometry:
+    """Where a target rig's eyes are, as a function of the canonical rotations.
+
+    offsets_m : (K, 3) rest offset of each joint of ``chain`` from the previous one, in the previous
+        joint's canonical frame (the first row is zero); eye_m : (3,) the eye midpoint from the head
+        joint, in the head's canonical frame. ``skeleton``/``rig_map`` place the hips as the
+        retargeting does (``from_canonical``), so eyes land where the rendered character's are.
+    """
+
+    chain: tuple[str, ...]
+    offsets_m: np.ndarray
+    eye_m: np.ndarray
+    skeleton: Skeleton
+    rig_map: RigMap
+
+    @classmethod
+    def from_rig(cls, skeleton: Skeleton, rig_map: RigMap) -> "HeadGeometry":
+        """Measure a rig at rest; the eyes are the midpoint of bones below the head named ``*eye*``."""
+        found = rig_map.resolve(skeleton)
+        rest_pos, rest_q = skeleton.rest_world()
+        dirs = segment_directions(skeleton, rig_map, found, rest_pos, rest_q)
+        chain = tuple(c for c in _CHAIN if c in found)
+        align = {c: rot.between(dirs[c], CANONICAL_REST_DIR[c]) for c in chain}
+        offsets = np.zeros((len(chain), 3))
+        for k in range(1, len(chain)):
+            prev = chain[k - 1]
+            offsets[k] = rot.rotate(align[prev], rest_pos[found[chain[k]]] - rest_pos[found[prev]])
+        head = found["head"]
+        eyes = [j for j in range(skeleton.n_joints) if "eye" in normalize_name(skeleton.names[j])
+                and _descends(skeleton, j, head)]
+        if eyes:
+            eye_rest = rest_pos[eyes].mean(axis=0) - rest_pos[head]
+        else:   # no eye bones: eyes sit about halfway up the head and as far in front of it
+            length = float(np.linalg.norm(rest_pos[head] - rest_pos[found["neck"]]))
+            eye_rest = rot.rotate(rot.conj(align["head"]), 0.8 * length * (0.5 * _Z + 0.6 * FORWARD))
+        return cls(chain, offsets, rot.rotate(align["head"], eye_rest), skeleton, rig_map)
+
+    def hips_world(self, canon: CanonicalMotion) -> np.ndarray:
+        """(F, 3) the hips (root) in world metres exactly as ``from_canonical`` places them."""
+        return from_canonical(canon, self.skeleton, self.rig_map).root_positions
+
+    def eye_positions(self, world_rotations: np.ndarray, hips_m: np.ndarray) -> np.ndarray:
+        """(F, 3) eye midpoint in world metres for canonical world rotations (F, C, 4)."""
+        pos = np.array(hips_m, float, copy=True)
+        for k in range(1, len(self.chain)):
+            pos += rot.rotate(world_rotations[:, CANONICAL_INDEX[self.chain[k - 1]]], self.offsets_m[k])
+        return pos + rot.rotate(world_rotations[:, _I_HEAD], self.eye_m)
+
+
+def _descends(skeleton: Skeleton, j: int, ancestor: int) -> bool:
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = int(skeleton.parents[j])
+    return False
+
+
+@functools.lru_cache(maxsize=4)
+def rig_geometry(rig: str = "mixamo") -> HeadGeometry:
+    """HeadGeometry of a rig TOML with ``[[bones]]`` (default: the Mixamo rest skeleton)."""
+    return HeadGeometry.from_rig(*load_rig_skeleton(rig))
+
+
+@dataclass(frozen=True)
+class GazeLimits:
+    """Neck limits and head dynamics (chest-relative, radians and seconds)."""
+
+    max_pitch_rad: float = math.radians(45.0)
+    max_yaw_rad: float = math.radians(90.0)
+    max_speed_rad_s: float = math.radians(200.0)   # peak head speed of human gaze shifts: 150-300 deg/s
+    time_constant_s: float = 0.08                  # critically damped tracker, 1 / omega
+
+    def __post_init__(self):
+        for name in ("max_pitch_rad", "max_yaw_rad", "max_speed_rad_s", "time_constant_s"):
+            check_positive(f"limits.{name}", getattr(self, name))
+
+
+def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeLimits,
+          start: np.ndarray) -> np.ndarray:
+    """(F, 2) yaw/pitch following ``goal (F, 2)`` with a critically damped, speed-limited tracker.
+
+    goal_velocity : (F, 2) rad/s feed-forward; start : (2,) state at frame 0.
+    The speed limit bounds ``|(yaw', pitch')|``, which is exactly the head's angular speed.
+    """
+    omega = 1.0 / limits.time_constant_s
+    dt = 1.0 / float(fps)
+    n_sub = max(1, math.ceil(dt * omega / 0.2))     # keeps the explicit update stable at low fps
+    h = dt / n_sub
+    vmax = limits.max_speed_rad_s
+    lo = np.array([-limits.max_yaw_rad, -limits.max_pitch_rad])
+    out = np.empty_like(goal)
+    a = np.clip(np.asarray(start, float), lo, -lo).tolist()
+    v = [0.0, 0.0]
+    for i in range(goal.shape[0]):
+        g0, g1 = float(goal[i, 0]), float(goal[i, 1])
+        gv0, gv1 = float(goal_velocity[i, 0]), float(goal_velocity[i, 1])
+        for _ in range(n_sub):
+            v[0] += h * (omega * omega * (g0 - a[0]) + 2.0 * omega * (gv0 - v[0]))
+            v[1] += h * (omega * omega * (g1 - a[1]) + 2.0 * omega * (gv1 - v[1]))
+            speed = math.hypot(v[0], v[1])
+            if speed > vmax:
+                v[0] *= vmax / speed
+                v[1] *= vmax / speed
+            a[0] = min(max(a[0] + h * v[0], lo[0]), -lo[0])
+            a[1] = min(max(a[1] + h * v[1], lo[1]), -lo[1])
+        out[i] = a
+    return out
+
+
+@dataclass(frozen=True)
+class GazeTrace:
+    """Per-frame record of the gaze layer (all (F,) arrays; angles in radians, chest-relative).
+
+    theta_f_rad / theta_r_rad : Eq 6-7 towards the user in the chest frame (the paper's angles).
+    goal_yaw_rad / goal_pitch_rad : what the tracker aimed for (clamped user direction while eye
+        contact is sought, else the base motion's own head direction).
+    yaw_rad / pitch_rad : achieved head direction; visible : line of sight; active : xi and visible;
+    within_limits : the user's direction lies inside the neck limits; error_rad : angle between the
+    head's forward axis and the direction from the eyes to the user's eye.
+    """
+
+    theta_f_rad: np.ndarray
+    theta_r_rad: np.ndarray
+    goal_yaw_rad: np.ndarray
+    goal_pitch_rad: np.ndarray
+    yaw_rad: np.ndarray
+    pitch_rad: np.ndarray
+    visible: np.ndarray
+    active: np.ndarray
+    within_limits: np.ndarray
+    error_rad: np.ndarray
+
+    def summary(self, settle_s: float, fps: float) -> dict:
+        """Max/mean error over frames that have been active and within limits for ``settle_s``."""
+        ok = self.active & self.within_limits
+        run = np.zeros(ok.shape[0], int)
+        for i in range(ok.shape[0]):
+            run[i] = (run[i - 1] + 1 if i else 1) if ok[i] else 0
+        settled = run > int(round(settle_s * fps))
+        err = np.degrees(self.error_rad[settled])
+        return {"settled_frames": int(settled.sum()), "max_error_deg": float(err.max()) if err.size else None,
+                "mean_error_deg": float(err.mean()) if err.size else None,
+                "visible_frames": int(self.visible.sum()), "active_frames": int(self.active.sum())}
+
+
+def _flags(xi, n: int) -> np.ndarray:
+    arr = np.asarray(xi)
+    if arr.dtype != bool and not (np.issubdtype(arr.dtype, np.integer) and np.isin(arr, (0, 1)).all()):
+        raise GestureError(f"xi must be a bool, 0/1, or one such value per frame, got {xi!r}")
+    if arr.ndim == 0:
+        return np.full(n, bool(arr))
+    if arr.shape != (n,):
+        raise GestureError(f"xi must have one value per frame ({n}), got shape {arr.shape}")
+    return arr.astype(bool)
+
+
+def _goal_velocity(goal: np.ndarray, steady: np.ndarray, fps: float, vmax: float) -> np.ndarray:
+    """Finite-difference goal velocity (F, 2), zero around switches where ``steady`` is False."""
+    vel = np.gradient(goal, axis=0) * fps if goal.shape[0] > 1 else np.zeros_like(goal)
+    still = ~steady | ~np.roll(steady, 1) | ~np.roll(steady, -1)
+    vel[still] = 0.0
+    speed = np.linalg.norm(vel, axis=1, keepdims=True)
+    return vel * np.minimum(1.0, vmax / np.maximum(speed, 1e-12))
+
+
+def _with_head_offset(world: np.ndarray, local: np.ndarray, offset: np.ndarray, neck_share: float) -> np.ndarray:
+    """World rotations with the chest-frame ``offset (F, 4)`` spread over neck and head.
+
+    neck' = O^k neck and head' = neck^-1 O^(1-k) neck head, so neck' head' = O neck head exactly
+    and an identity offset leaves the base untouched.
+    """
+    out = world.copy()
+    neck, head = local[:, _I_NECK], local[:, _I_HEAD]
+    ident = rot.identity(offset.shape[:-1])
+    neck_new = rot.mul(rot.slerp(ident, offset, neck_share), neck)
+    head_new = rot.mul(rot.conj(neck), rot.mul(rot.slerp(ident, offset, 1.0 - neck_share), rot.mul(neck, head)))
+    out[:, _I_NECK] = rot.mul(world[:, _I_CHEST], neck_new)
+    out[:, _I_HEAD] = rot.mul(out[:, _I_NECK], head_new)
+    return out
+
+
+def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geometry: HeadGeometry | None = None,
+               obstacles=(), limits: GazeLimits = GazeLimits(), neck_share: float = 0.4, start: str = "target",
+               hips_world_m: np.ndarray | None = None, iterations: int = 3) -> tuple[CanonicalMotion, GazeTrace]:
+    """Turn neck and head towards the user's eye where ``xi`` (= xi_f and xi_BFSM) and sight allow.
+
+    user_eye_m : (3,) or (F, 3) world metres (the rendering camera). xi : bool or (F,) bools.
+    geometry : the rendered rig's head geometry (default: Mixamo); hips_world_m : (F, 3) the hips as
+    rendered when already known (else computed via ``from_canonical``). start : "target" starts in
+    eye contact, "base" starts from the base head pose and turns. ``iterations`` re-solves with the
+    eyes where the turned head puts them. Returns the edited motion and a :class:`GazeTrace`.
+    """
+    if start not in ("target", "base"):
+        raise GestureError(f"start must be 'target' or 'base', got {start!r}")
+    if not 0.0 <= float(neck_share) <= 1.0:
+        raise GestureError(f"neck_share must be in [0, 1], got {neck_share!r}")
+    n = canon.n_frames
+    target = np.broadcast_to(np.asarray(user_eye_m, float), (n, 3))
+    if not np.all(np.isfinite(target)):
+        raise GestureError("user_eye_m must be finite world coordinates in metres")
+    xi = _flags(xi, n)
+    geometry = geometry or rig_geometry("mixamo")
+    hips = geometry.hips_world(canon) if hips_world_m is None else np.asarray(hips_world_m, float)
+    world, local = canon.world_rotations, canon.local_rotations()
+    chest_inv = rot.conj(world[:, _I_CHEST])
+    base_rel = rot.mul(chest_inv, world[:, _I_HEAD])
+    base_yaw, base_pitch = yaw_pitch(rot.rotate(base_rel, FORWARD))
+    base_swing_inv = rot.conj(swing(base_yaw, base_pitch))
+    lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
+    new_world, eye = world, geometry.eye_positions(world, hips)
+    for _ in range(max(1, int(iterations))):
+        want = yaw_pitch(rot.rotate(chest_inv, target - eye))
+        want = np.stack(want, axis=1)
+        visible = line_of_sight(eye, target, obstacles)
+        active = xi & visible
+        within = np.all(np.abs(want) <= lim, axis=1)
+        goal = np.where(active[:, None], np.clip(want, -lim, lim), np.stack([base_yaw, base_pitch], axis=1))
+        vel = _goal_velocity(goal, active == np.roll(active, 1), canon.fps, limits.max_speed_rad_s)
+        first = goal[0] if start == "target" else np.array([base_yaw[0], base_pitch[0]])
+        state = track(goal, vel, canon.fps, limits, first)
+        offset = rot.mul(swing(state[:, 0], state[:, 1]), base_swing_inv)
+        new_world = _with_head_offset(world, local, offset, float(neck_share))
+        eye = geometry.eye_positions(new_world, hips)
+    to_user = target - eye
+    head_fwd = rot.rotate(new_world[:, _I_HEAD], FORWARD)
+    cos = np.sum(head_fwd * to_user, axis=1) / np.linalg.norm(to_user, axis=1)
+    theta_f, theta_r = eq67_angles(target, eye, world[:, _I_CHEST])
+    trace = GazeTrace(theta_f, theta_r, goal[:, 0], goal[:, 1], state[:, 0], state[:, 1], visible, active,
+                      within, np.arccos(np.clip(cos, -1.0, 1.0)))
+    meta = dict(canon.meta, gaze={"neck_share": neck_share, "start": start, "obstacles": len(obstacles),
+                                  "max_speed_deg_s": math.degrees(limits.max_speed_rad_s)})
+    return replace(canon, world_rotations=rot.make_continuous(new_world), meta=meta), trace

@@ -54,6 +54,8 @@ def _register() -> None:
 
     main.add_command(doctor)
     main.add_command(mocap)
+    from fva_blender.cli.synth import synth
+    mocap.add_command(synth)
     main.add_command(model)
     main.add_command(render)
 

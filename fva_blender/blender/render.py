@@ -208,6 +208,7 @@ def save_blend(path: str | Path) -> Path:
     if path.suffix.lower() != ".blend":
         raise RenderError("the scene file must end in .blend", path=path)
     with atomic_path(path) as tmp, session.quiet():
+        tmp.unlink()        # an existing file would be kept as a ".blend1" backup beside it
         bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, check_existing=False, compress=True)
     return path
 

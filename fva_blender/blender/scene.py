@@ -21,10 +21,9 @@ from fva_blender.errors import RenderError
 
 CAMERA_PRESETS = ("side", "front", "three-quarter", "viewer")
 SENSOR_WIDTH_MM = 36.0
-# Half of the vertical view must cover this many character heights (head room plus a strip of floor).
-HALF_HEIGHT_COVER = 0.68
-EYE_HEIGHT = 0.52                       # camera height as a fraction of character height
-LIMB_REACH = 0.45                       # horizontal reach of limbs around the hips, in heights
+MARGIN = 0.07                           # room around the joints (head top, capsule radius), in heights
+FLOOR_STRIP = -0.10                     # floor shown below the feet, in heights (negative z)
+EYE_HEIGHT = 0.52                       # where a "viewer" camera aims, as a fraction of character height
 FOLLOW_SMOOTH_S = 0.6                   # Gaussian sigma of the follow camera's path (seconds)
 
 
@@ -103,42 +102,60 @@ def tan_half_fov(spec: StageSpec) -> tuple[float, float]:
     return t_h, t_h * h / w
 
 
+def _vertical_window(joints: np.ndarray, height_m: float) -> tuple[float, float]:
+    """Lowest and highest z (metres) the shot must show: the figure, a margin, a strip of floor."""
+    margin = MARGIN * height_m
+    lo = min(FLOOR_STRIP * height_m, float(joints[..., 2].min()) - margin)
+    hi = max(1.08 * height_m, float(joints[..., 2].max()) + margin)
+    return lo, hi
+
+
+def fit_distance(joints: np.ndarray, centre_xy: np.ndarray, view: np.ndarray, z_eye: float, half_z: float,
+                 height_m: float, t_h: float, t_v: float) -> float:
+    """Smallest camera distance from ``centre_xy (F, 2)`` along ``-view`` that keeps every joint in shot.
+
+    A joint ``a`` metres beyond the centre (along the view) is at depth ``d + a``; it fits when its
+    lateral and vertical offsets (plus a margin) are within ``(d + a) * tan(half fov)``.
+    """
+    right = np.array([view[1], -view[0]])
+    rel = joints[..., :2] - centre_xy[:, None, :]              # (F, J, 2)
+    along, lateral = rel @ view, rel @ right
+    margin = MARGIN * height_m
+    need_v = (np.maximum(np.abs(joints[..., 2] - z_eye), half_z) + margin) / t_v - along
+    need_h = (np.abs(lateral) + margin) / t_h - along
+    return float(max(need_v.max(), need_h.max()))
+
+
 def camera_path(spec: StageSpec, joints: np.ndarray, height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Camera positions ``(F, 3)`` and look-at points ``(F, 3)`` in world metres.
 
-    joints : ``(F, J, 3)`` world joint positions of the character (joint 0 = hips).
+    joints : ``(F, J, 3)`` world joint positions of the character (joint 0 = hips). The camera
+    looks horizontally from the middle of the vertical window the clip needs (floor strip to the
+    highest raised hand), at the distance where every joint of every frame is in shot.
     """
     root_xy = joints[:, 0, :2]
-    t_h, t_v = tan_half_fov(spec)
-    z_eye = EYE_HEIGHT * height_m
     n = len(joints)
+    t_h, t_v = tan_half_fov(spec)
+    lo, hi = _vertical_window(joints, height_m)
+    z_eye = 0.5 * (lo + hi)
     if spec.camera == "viewer":
         if spec.eye_m is None:
             raise RenderError("camera 'viewer' needs an eye position (x, y, z) in metres")
         eye = np.broadcast_to(np.asarray(spec.eye_m, float), (n, 3)).copy()
         track = smooth_path(root_xy, spec.fps) if spec.follow else np.broadcast_to(root_xy.mean(0), (n, 2))
-        target = np.c_[track, np.full(n, z_eye)]
-        return eye, target
+        return eye, np.c_[track, np.full(n, EYE_HEIGHT * height_m)]
     view = view_direction(spec.camera, walk_heading(root_xy))
-    right = np.array([view[1], -view[0]])
-    d_fit = HALF_HEIGHT_COVER * height_m / t_v
     if spec.follow:
         track = smooth_path(root_xy, spec.fps)
-        eye_xy = track - d_fit * view
     else:
-        centre = root_xy.mean(axis=0)
-        along = (root_xy - centre) @ view                  # (F,) depth of the hips past the centre
-        lateral = (root_xy - centre) @ right
-        mid = 0.5 * (lateral.max() + lateral.min())
-        centre = centre + mid * right
-        lateral = lateral - mid
-        reach = LIMB_REACH * height_m
-        back = max(d_fit - along.min(), float(np.max((np.abs(lateral) + reach) / t_h - along)))
-        eye_xy = np.broadcast_to(centre - back * view, (n, 2))
-        track = np.broadcast_to(centre, (n, 2))
-    eye = np.c_[eye_xy, np.full(n, z_eye)]
-    target = np.c_[track, np.full(n, z_eye)]
-    return eye, target
+        # Centre the path's lateral extent; the distance fit below handles its depth.
+        right = np.array([view[1], -view[0]])
+        lateral = root_xy @ right
+        track = np.broadcast_to(root_xy.mean(0) + (0.5 * (lateral.max() + lateral.min()) - lateral.mean()) * right,
+                                (n, 2)).copy()
+    d = fit_distance(joints, track, view, z_eye, 0.5 * (hi - lo) - MARGIN * height_m, height_m, t_h, t_v)
+    eye = np.c_[track - d * view, np.full(n, z_eye)]
+    return eye, np.c_[track, np.full(n, z_eye)]
 
 
 def look_at_quaternions(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -168,7 +185,6 @@ def material(name: str, colour, *, emission: float = 0.0, roughness: float = 0.6
     mat = bpy.data.materials.new(name)
     mat.diffuse_color = (*lin, 1.0)
     mat.roughness = roughness
-    mat.use_nodes = True
     bsdf = mat.node_tree.nodes.get("Principled BSDF")
     bsdf.inputs["Base Color"].default_value = (*lin, 1.0)
     bsdf.inputs["Roughness"].default_value = roughness
@@ -264,7 +280,6 @@ def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, hei
     r.film_transparent = False
     world = bpy.data.worlds.new("Studio")
     world.color = tuple(srgb_to_linear(spec.background))
-    world.use_nodes = True
     bg = world.node_tree.nodes.get("Background")
     bg.inputs["Color"].default_value = (*srgb_to_linear(spec.background), 1.0)
     bg.inputs["Strength"].default_value = 1.0

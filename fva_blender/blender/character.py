@@ -264,12 +264,16 @@ def _check_bones(skeleton: Skeleton, rig_map: RigMap, path: Path) -> None:
 
 
 def bone_order(rig) -> list:
-    """The armature's bones, parents before children (depth first from the single root)."""
+    """The armature's bones under its main root, parents before children (depth first).
+
+    The main root is the one with the most descendants: extra roots such as the glTF exporter's
+    ``neutral_bone`` (added for unskinned vertices) carry no motion and are left out.
+    """
     roots = [b for b in rig.data.bones if b.parent is None]
-    if len(roots) != 1:
-        raise RigError(f"armature '{rig.name}' has {len(roots)} root bones "
-                       f"({', '.join(b.name for b in roots[:5])}); expected one (the hips)")
-    order, stack = [], [roots[0]]
+    if not roots:
+        raise RigError(f"armature '{rig.name}' has no bones")
+    root = max(roots, key=lambda b: len(b.children_recursive))
+    order, stack = [], [root]
     while stack:
         b = stack.pop()
         order.append(b)

@@ -80,8 +80,8 @@ _WAVES: dict[str, ArmShape] = {
 }
 
 # Folded arms: elbows forward of the belly, forearms across (left over right), hands at the elbows.
-_FOLD_RIGHT = ArmShape((-0.05, -0.50, -0.86), (0.97, -0.15, 0.12), (0.70, 0.45, 0.55), (0.0, 0.3, -1.0))
-_FOLD_LEFT = ArmShape((0.05, -0.58, -0.81), (-0.93, -0.22, 0.30), (-0.65, 0.55, 0.52), (0.0, 0.3, -1.0))
+_FOLD_RIGHT = ArmShape((-0.05, -0.45, -0.89), (0.97, -0.15, -0.05), (0.70, 0.45, 0.55), (0.0, 0.3, -1.0))
+_FOLD_LEFT = ArmShape((0.05, -0.62, -0.74), (-0.93, -0.22, 0.30), (-0.62, 0.75, -0.15), (0.0, 0.3, -1.0))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -143,7 +143,7 @@ def _check_side(side: str) -> str:
 
 
 def wave(openness: str = "open", *, side: str = "right", repeats: int = 3, period_s: float | None = None,
-         preparation_s: float = 0.6, retraction_s: float = 0.6, start_s: float = 0.0,
+         preparation_s: float = 0.8, retraction_s: float = 0.8, start_s: float = 0.0,
          fps: float = 30.0) -> GestureClip:
     """A hand wave at one of the paper's three openness levels.
 

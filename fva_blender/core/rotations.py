@@ -88,17 +88,30 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
 def from_euler(angles_rad: np.ndarray, order: str) -> np.ndarray:
     """Euler angles ``(..., 3)`` in the BVH sense of ``order`` (e.g. ``"ZYX"``) -> wxyz.
 
-    ``R = R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``; composed from three axis quaternions
-    in numpy (several times faster than scipy's general Euler code on mocap-sized batches).
+    ``R = R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2)``. Three distinct axes use the
+    closed-form product of the three axis quaternions (this is the hot loop of BVH decoding);
+    other orders compose axis quaternions one by one.
     """
     angles_rad = np.asarray(angles_rad, float)
-    half = 0.5 * angles_rad
-    c, s = np.cos(half), np.sin(half)
+    order = order.upper()
+    c, s = np.cos(0.5 * angles_rad), np.sin(0.5 * angles_rad)
+    if len(order) == 3 and len(set(order)) == 3:
+        i, j, k = ("XYZ".index(a) for a in order)
+        eps = 1.0 if (j - i) % 3 == 1 else -1.0          # +1 for cyclic orders (XYZ, YZX, ZXY)
+        ci, cj, ck = c[..., 0], c[..., 1], c[..., 2]
+        si, sj, sk = s[..., 0], s[..., 1], s[..., 2]
+        pw, pi, pj, pk = ci * cj, si * cj, ci * sj, eps * si * sj      # e_i * e_j
+        q = np.empty(angles_rad.shape[:-1] + (4,))
+        q[..., 0] = ck * pw - sk * pk                                  # (e_i * e_j) * e_k
+        q[..., 1 + i] = ck * pi + eps * sk * pj
+        q[..., 1 + j] = ck * pj - eps * sk * pi
+        q[..., 1 + k] = ck * pk + sk * pw
+        return q
     q = None
-    for k, axis in enumerate(order.upper()):
+    for n, axis in enumerate(order):
         e = np.zeros(angles_rad.shape[:-1] + (4,))
-        e[..., 0] = c[..., k]
-        e[..., "XYZ".index(axis) + 1] = s[..., k]
+        e[..., 0] = c[..., n]
+        e[..., "XYZ".index(axis) + 1] = s[..., n]
         q = e if q is None else mul(q, e)
     return q
 

@@ -54,6 +54,15 @@ class Skeleton:
             raise ValueError("the first joint must be the root (parent -1)")
         if np.any(parents[1:] >= np.arange(1, n)) or np.any(parents[1:] < 0):
             raise ValueError("parents must come before their children, with a single root")
+        depth = np.zeros(n, dtype=np.int64)
+        for j in range(1, n):
+            depth[j] = depth[parents[j]] + 1
+        # Joints grouped by depth: FK handles a whole level at once (a CMU skeleton has 31
+        # joints but about 9 levels, so about 3x fewer numpy calls than joint by joint).
+        levels = tuple(np.flatnonzero(depth == d) for d in range(1, int(depth.max(initial=0)) + 1))
+        object.__setattr__(self, "_levels", levels)
+        object.__setattr__(self, "_rest_world", None)
+        object.__setattr__(self, "_identity_rest", bool(np.all(rest[..., 0] == 1.0)))
 
     @property
     def n_joints(self) -> int:
@@ -65,10 +74,19 @@ class Skeleton:
     def children(self, j: int) -> list[int]:
         return [int(c) for c in np.flatnonzero(self.parents == j)]
 
+    @property
+    def levels(self) -> tuple[np.ndarray, ...]:
+        """Non-root joint indices grouped by depth in the tree (depth 1 first)."""
+        return self._levels
+
     def rest_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """Rest-pose world positions ``(J, 3)`` and world rotations ``(J, 4)``."""
-        pos, quat = forward_kinematics(self, rot.identity((1, self.n_joints)), self.offsets[None, 0])
-        return pos[0], quat[0]
+        """Rest-pose world positions ``(J, 3)`` and world rotations ``(J, 4)`` (computed once)."""
+        if self._rest_world is None:
+            pos, quat = forward_kinematics(self, rot.identity((1, self.n_joints)), self.offsets[None, 0])
+            pos.flags.writeable = False
+            quat.flags.writeable = False
+            object.__setattr__(self, "_rest_world", (pos[0], quat[0]))
+        return self._rest_world
 
 
 def forward_kinematics(
@@ -87,19 +105,49 @@ def forward_kinematics(
     """
     rotations = np.asarray(rotations, float)
     n_frames, n_joints = rotations.shape[:2]
-    local = rot.mul(skeleton.rest_rotations[None], rotations)
-    world_q = np.empty_like(local)
-    world_p = np.empty((n_frames, n_joints, 3))
-    world_q[:, 0] = local[:, 0]
-    world_p[:, 0] = root_positions
-    for j in range(1, n_joints):
-        p = skeleton.parents[j]
-        world_q[:, j] = rot.mul(world_q[:, p], local[:, j])
-        t = skeleton.offsets[j]
-        if translations is not None and not np.isnan(translations[0, j, 0]):
-            t = translations[:, j]
-        world_p[:, j] = world_p[:, p] + rot.rotate(world_q[:, p], np.broadcast_to(t, (n_frames, 3)))
+    # BVH skeletons have identity rest frames: skip a full (F, J) product.
+    local = rotations if skeleton._identity_rest else rot.mul(skeleton.rest_rotations[None], rotations)
+    # Work component-first, (4, J, F): every quaternion component of a tree level is then one
+    # contiguous block, which makes the per-level products about 3x faster than on (F, J, 4).
+    lq = np.ascontiguousarray(local.transpose(2, 1, 0))
+    wq = np.empty_like(lq)
+    wp = np.empty((3, n_joints, n_frames))
+    wq[:, 0] = lq[:, 0]
+    wp[:, 0] = np.asarray(root_positions, float).T
+    animated = None if translations is None else ~np.isnan(translations[0, :, 0])
+    for js in skeleton.levels:
+        ps = skeleton.parents[js]
+        pq = wq[:, ps]
+        wq[:, js] = _mul_cf(pq, lq[:, js])
+        offsets = skeleton.offsets[js].T[:, :, None]               # (3, Jl, 1), broadcast over frames
+        if animated is not None and animated[js].any():
+            offsets = np.where(animated[js][None, :, None], translations[:, js].transpose(2, 1, 0), offsets)
+        wp[:, js] = wp[:, ps] + _rotate_cf(pq, offsets)
+    world_p = wp.transpose(2, 1, 0)
+    world_q = wq.transpose(2, 1, 0)
     return world_p, world_q
+
+
+def _mul_cf(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternion product on component-first arrays ``(4, ...)``."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _rotate_cf(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate component-first vectors ``(3, ...)`` by component-first quaternions ``(4, ...)``."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return np.stack([vx + w * tx + (y * tz - z * ty),
+                     vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)])
 
 
 def end_site_positions(skeleton: Skeleton, positions: np.ndarray, orientations: np.ndarray) -> dict[int, np.ndarray]:

@@ -7,8 +7,8 @@ tokenizer (words with line numbers), a hierarchy parser and a channel decoder. E
 """
 from __future__ import annotations
 
+import io
 import re
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -153,19 +153,22 @@ def _header_value(line: str, key: str, path: str, lineno: int) -> str:
     return m.group(1)
 
 
-def _read_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
+def _motion_block_start(text: str) -> int:
+    """Offset just past the 'Frame Time:' line (the first frame row), or len(text) if absent."""
+    m = re.search(r"^[ \t]*MOTION[ \t]*\n[^\n]*\n[^\n]*(\n|$)", text, re.M)
+    return m.end() if m else len(text)
+
+
+def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
     """Frame rows as ``(F, C)``; a fast whole-block parse, with a per-line diagnosis on failure."""
-    body = "\n".join(lines)
-    with warnings.catch_warnings():
-        # fromstring is numpy's C-speed text parser; on bad data it warns and stops early, and
-        # the per-line diagnosis below then names the offending line.
-        warnings.simplefilter("ignore", DeprecationWarning)
-        flat = np.fromstring(body, sep=" ") if body.strip() else np.empty(0)
-    if flat.size == n_frames * n_channels and np.all(np.isfinite(flat)):
-        data_lines = [ln for ln in lines if ln.strip()]
-        if len(data_lines) == n_frames:
-            return flat.reshape(n_frames, n_channels)
-    _diagnose_values(lines, first_lineno, n_frames, n_channels, path)
+    try:
+        # numpy's C text reader (>= 1.23) is the fastest way to read a numeric table here.
+        values = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        values = None
+    if values is not None and values.shape == (n_frames, n_channels) and np.all(np.isfinite(values)):
+        return values
+    _diagnose_values(body.split("\n"), first_lineno, n_frames, n_channels, path)
     raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
 
 
@@ -239,7 +242,7 @@ def _decode_channels(hier: _Hierarchy, values: np.ndarray) -> tuple[np.ndarray, 
     for order, (joints, cols) in by_order.items():
         angles = np.radians(values[:, np.asarray(cols)])          # (F, Jg, 3)
         rotations[:, joints] = rot.from_euler(angles, order)
-    return rot.make_continuous(rotations), root, translations
+    return rotations, root, translations
 
 
 def detect_tpose_frame(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
@@ -279,7 +282,11 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
+    # Split only the header into lines; the frame block (most of the file) goes to the table
+    # reader in one piece.
+    head_end = _motion_block_start(text)
+    lines = text[:head_end].split("\n")
     m = _find_motion_line(lines, path)
     hier = _parse_hierarchy(lines[:m], path)
     if len(lines) < m + 3:
@@ -300,7 +307,7 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         raise BVHError(f"Frame Time {ft_txt} s is absurd; expected between {MIN_FRAME_TIME_S} and "
                        f"{MAX_FRAME_TIME_S} s per frame", path=path, line=m + 3)
     n_channels = sum(len(j.channels) for j in hier.joints)
-    values = _read_values(lines[m + 3:], m + 4, n_frames, n_channels, path)
+    values = _read_values(text[head_end:], m + 4, n_frames, n_channels, path)
     skeleton = Skeleton(
         names=[j.name for j in hier.joints],
         parents=[j.parent for j in hier.joints],

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fva_blender.core import rotations as rot
-from fva_blender.core.motion import BVH_TO_WORLD, Motion, change_basis, resample
+from fva_blender.core.motion import BVH_TO_WORLD, Motion, resample
 from fva_blender.core.skeleton import Skeleton, bone_matrix, forward_kinematics, skeleton_from_bones
 from fva_blender.errors import RigError
 from fva_blender.retarget.humanoid import (
@@ -95,48 +95,59 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
     where = motion.meta.get("path", "")
     rig_map = rig_map or detect_map(motion.skeleton, where=where)
-    # The file format decides the axes (BVH is Y-up whatever its joint names); the map is the fallback.
-    if motion.meta.get("up_axis", rig_map.up_axis) == "y":
-        motion = change_basis(motion, BVH_TO_WORLD)
     sk = motion.skeleton
     found = rig_map.resolve(sk, where=where)
     pos, quat = motion.fk()
     rest_pos, rest_q = sk.rest_world()
     dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q)
-    n = motion.n_frames
-    world = np.empty((n, len(CANONICAL_JOINTS), 4))
+    # The file format decides the axes (BVH is Y-up whatever its joint names); the map is the
+    # fallback. Only the results are converted, not the whole motion.
+    axes = BVH_TO_WORLD if motion.meta.get("up_axis", rig_map.up_axis) == "y" else np.eye(3)
+    q_axes = rot.from_matrix(axes)
+    names = [c for c in CANONICAL_JOINTS if c in found]
+    js = np.array([found[c] for c in names])
+    delta = rot.mul(quat[:, js], rot.conj(rest_q[js])[None])                 # file axes
+    delta = rot.mul(rot.mul(q_axes, delta), rot.conj(q_axes))                # world axes
+    canon_dirs = np.stack([CANONICAL_REST_DIR[c] for c in names])
+    align = rot.between(canon_dirs, np.stack([axes @ dirs[c] for c in names]))
+    world = np.empty((motion.n_frames, len(CANONICAL_JOINTS), 4))
+    world[:, [CANONICAL_INDEX[c] for c in names]] = rot.mul(delta, align[None])
     for ci, c in enumerate(CANONICAL_JOINTS):
-        if c in found:
-            j = found[c]
-            delta = rot.mul(quat[:, j], rot.conj(rest_q[j]))
-            world[:, ci] = rot.mul(delta, rot.between(CANONICAL_REST_DIR[c], dirs[c]))
-        else:
+        if c not in found:
             world[:, ci] = world[:, CANONICAL_PARENT_INDEX[ci]]
     legs = leg_length(sk, found, rest_pos)
     scale = plausible_unit_scale(legs, rig_map.unit_scale_m)
     leg_m = legs * scale if scale else DEFAULT_LEG_LENGTH_M
     present = np.array([c in found for c in CANONICAL_JOINTS])
     meta = dict(motion.meta, source_map=rig_map.name)
-    return CanonicalMotion(rot.make_continuous(world), pos[:, found["hips"]] / legs, motion.fps, leg_m,
-                           present, meta)
+    hips = pos[:, found["hips"]] @ axes.T / legs
+    return CanonicalMotion(rot.make_continuous(world), hips, motion.fps, leg_m, present, meta)
 
 
 def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dict[str, int],
                             dirs: dict[str, np.ndarray], rest_q: np.ndarray) -> np.ndarray:
-    """(F, J, 4) world rotations ``M_b`` of every target bone."""
+    """(F, J, 4) world rotations ``M_b`` of every target bone, a tree level at a time."""
     by_joint = {j: c for c, j in found.items()}
-    n = canon.n_frames
-    world = np.empty((n, target.n_joints, 4))
+    mapped = np.array([j in by_joint for j in range(target.n_joints)])
+    canon_of = np.array([CANONICAL_INDEX[by_joint[j]] if mapped[j] else 0 for j in range(target.n_joints)])
+    # Mapped: M_b = Q_c * (A_b * Rest_b); unmapped: M_b = M_p * (Rest_p^-1 * Rest_b).
+    right = np.empty((target.n_joints, 4))
     for j in range(target.n_joints):
-        c = by_joint.get(j)
-        if c is not None:
-            align = rot.between(dirs[c], CANONICAL_REST_DIR[c])
-            world[:, j] = rot.mul(canon.world_rotations[:, CANONICAL_INDEX[c]], rot.mul(align, rest_q[j]))
-        elif target.parents[j] < 0:
-            world[:, j] = rest_q[j]
+        if mapped[j]:
+            c = by_joint[j]
+            right[j] = rot.mul(rot.between(dirs[c], CANONICAL_REST_DIR[c]), rest_q[j])
+        elif target.parents[j] >= 0:
+            right[j] = rot.mul(rot.conj(rest_q[target.parents[j]]), rest_q[j])
         else:
-            p = target.parents[j]
-            world[:, j] = rot.mul(world[:, p], rot.mul(rot.conj(rest_q[p]), rest_q[j]))
+            right[j] = rest_q[j]
+    world = np.empty((canon.n_frames, target.n_joints, 4))
+    world[:, 0] = rot.mul(canon.world_rotations[:, canon_of[0]], right[0]) if mapped[0] else right[0]
+    for js in target.levels:
+        m, u = js[mapped[js]], js[~mapped[js]]
+        if len(m):
+            world[:, m] = rot.mul(canon.world_rotations[:, canon_of[m]], right[m][None])
+        if len(u):
+            world[:, u] = rot.mul(world[:, target.parents[u]], right[u][None])
     return world
 
 
@@ -154,9 +165,9 @@ def _positions_from_world(target: Skeleton, world: np.ndarray, root: np.ndarray)
     """FK joint positions when the world rotations are already known (saves a full FK pass)."""
     pos = np.empty(world.shape[:2] + (3,))
     pos[:, 0] = root
-    for j in range(1, target.n_joints):
-        p = target.parents[j]
-        pos[:, j] = pos[:, p] + rot.rotate(world[:, p], target.offsets[j])
+    for js in target.levels:
+        ps = target.parents[js]
+        pos[:, js] = pos[:, ps] + rot.rotate(world[:, ps], target.offsets[js][None])
     return pos
 
 

@@ -72,8 +72,7 @@ def layer_all(base: CanonicalMotion, clips: list[tuple[GestureClip, int]]) -> Ca
                 local[start:stop, c] = rot.slerp(cur, g, w_j)
             else:
                 local[start:stop, c] = rot.mul(cur, rot.slerp(rot.identity(g.shape[:-1]), g, w_j))
-        applied.append({"gesture": clip.name, "start_frame": start, "frames": k, "mode": clip.mode,
-                        **clip.meta})
+        applied.append({**clip.meta, "clip": clip.name, "start_frame": start, "frames": k, "mode": clip.mode})
     out = base.with_local_rotations(local)
     return replace(out, meta=dict(base.meta, layers=list(base.meta.get("layers", [])) + applied))
 

@@ -36,3 +36,30 @@ def cmu_params():
     if not files:
         return [pytest.param(None, marks=pytest.mark.skip(reason=f"no fixtures at {CMU_DIR}"))]
     return [pytest.param(f, id=f.stem) for f in files]
+
+
+# ---------------------------------------------------------------- test tiers
+# `pytest` runs the fast pure-Python tier (seconds). `pytest --tier all` adds the bpy tier
+# (real Blender renders/imports; what CI runs); `--tier blender` runs only that. Naming a file
+# under tests/blender/ on the command line runs it whatever the tier.
+
+def pytest_addoption(parser):
+    parser.addoption("--tier", choices=("fast", "blender", "all"), default="fast",
+                     help="fast: pure-Python tests (default); blender: the bpy tier; all: both (CI)")
+
+
+def pytest_collection_modifyitems(config, items):
+    tier = config.getoption("--tier")
+    explicit = any("blender" in Path(str(a)).parts for a in config.args)
+    keep, drop = [], []
+    for item in items:
+        is_bpy = item.get_closest_marker("blender") is not None
+        wanted = tier == "all" or (tier == "blender") == is_bpy or (explicit and is_bpy)
+        (keep if wanted else drop).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
+
+
+def pytest_report_header(config):
+    return f"fva_blender test tier: {config.getoption('--tier')} (--tier all runs the bpy tier too)"

@@ -9,6 +9,7 @@ no render time and leaves no file behind.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import bpy
 
 from fva_blender.blender import render as rd
 from fva_blender.blender import scene as stage
-from fva_blender.blender import styles
+from fva_blender.blender import fastpath, styles
 from fva_blender.blender.animation import apply_motion
 from fva_blender.blender.character import Character, build_character
 from fva_blender.core.motion import Motion
@@ -28,6 +29,12 @@ from fva_blender.errors import BVHError, RenderError
 from fva_blender.io import video
 from fva_blender.io.atomic import check_writable_dir
 from fva_blender.io.bvh import read_bvh
+
+
+FAST_ENGINE = "fast"
+# The fast path draws unlit colours; these match what Workbench's studio light makes of the stage
+# (floor sRGB 0.85 renders as ~100/255 seen from eye height, measured).
+FAST_FLOOR = (0.39, 0.39, 0.40)
 
 
 @dataclass(frozen=True)
@@ -55,7 +62,11 @@ class RenderOptions:
     def check(self) -> None:
         """RenderError for any option that cannot work, before Blender does anything."""
         styles.check_style(self.style)
-        rd.check_engine(self.engine, self.quality)
+        if self.engine == FAST_ENGINE:
+            if self.style == "character":
+                raise RenderError("engine 'fast' (OpenCV drawing) renders the skeleton and points styles only")
+        else:
+            rd.check_engine(self.engine, self.quality)
         stage.check_resolution(self.resolution)
         if self.camera not in stage.CAMERA_PRESETS:
             raise RenderError(f"unknown camera '{self.camera}'; expected one of {', '.join(stage.CAMERA_PRESETS)}")
@@ -155,11 +166,14 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
 
 
 def render_motion(character: Character, motion: Motion, options: RenderOptions, outputs: Outputs, *,
-                  inputs: dict[str, Path], facts: dict | None = None, timings: dict | None = None) -> RenderResult:
+                  inputs: dict[str, Path], facts: dict | None = None, timings: dict | None = None,
+                  animate: Callable[[Character], None] | None = None) -> RenderResult:
     """Film ``motion`` (on ``character.skeleton``, world metres) and write every output.
 
-    The shared back half of all render jobs. ``inputs`` are hashed into the sidecar; ``facts``
-    (job kind, rig, ...) are copied into it.
+    The shared back half of all render jobs. ``motion`` is written as the base animation (and
+    frames the camera); ``animate(character)``, when given, runs next, e.g. to add gesture or gaze
+    layers on top (``animation.add_override`` / ``add_rotation_offsets``). ``inputs`` are hashed
+    into the sidecar; ``facts`` (job kind, rig, ...) are copied into it.
     """
     options.check()
     outputs = outputs.check()
@@ -167,17 +181,29 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     t0 = time.perf_counter()
     scene = bpy.context.scene
     apply_motion(character, motion)
+    if animate is not None:
+        animate(character)
     look = styles.check_style(options.style)
     spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
                            follow=options.follow, eye_m=options.eye_m, background=look.background,
                            floor=look.floor)
     joints = motion.fk()[0]
     stage.setup_stage(scene, spec, joints, character.height_m)
-    styles.apply_style(character, options.style)
-    settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
-                                   denoise=options.denoise, flat=look.flat)
-    timings["scene_s"] = time.perf_counter() - t0
-    timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
+    figure = styles.apply_style(character, options.style)
+    if options.engine == FAST_ENGINE:
+        if outputs.png_dir is not None:
+            raise RenderError("--png-dir needs a Blender engine (workbench, cycles, eevee), not 'fast'")
+        settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="", antialiasing="LINE_AA",
+                                     samples=None, seed=options.seed, denoise=False, warnings=())
+        timings["scene_s"] = time.perf_counter() - t0
+        colour = styles.POINT_COLOUR if options.style == "points" else styles.SKELETON_COLOUR
+        timings["render_s"] = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
+                                                   floor_colour=FAST_FLOOR if look.floor else None)
+    else:
+        settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
+                                       denoise=options.denoise, flat=look.flat)
+        timings["scene_s"] = time.perf_counter() - t0
+        timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
     if outputs.png_dir is not None:
         timings["png_s"] = rd.render_png_sequence(scene, outputs.png_dir, verbose=options.verbose)
     t1 = time.perf_counter()

@@ -166,21 +166,49 @@ def point_parts(character) -> list[tuple[str, np.ndarray, list]]:
 
 # ---------------------------------------------------------------- Blender objects
 
+@dataclass(frozen=True)
+class Part:
+    """Where one part's vertices sit in the style mesh, so the fast path can find it again.
+
+    kind : "sphere" (centre = mean of its vertices) or "cylinder" (ends = means of its two rings).
+    start, stop : vertex index range.  radius_m : world radius at rest.
+    """
+
+    kind: str
+    start: int
+    stop: int
+    radius_m: float
+
+
+@dataclass
+class Figure:
+    """The geometry a style added: the mesh object and its parts (empty for ``character``)."""
+
+    objects: list
+    parts: list[Part]
+
+
 def rigid_mesh(name: str, parts: list[tuple[str, np.ndarray, list]], rig: bpy.types.Object,
-               mat: bpy.types.Material) -> bpy.types.Object:
+               mat: bpy.types.Material) -> tuple[bpy.types.Object, list[Part]]:
     """One mesh object from ``parts``, each part weighted 1.0 to its bone, deformed by ``rig``.
 
     Vertices are given in world metres and stored in the armature's object space (the Xbot
     armature has scale 0.01), with the mesh parented to the rig at identity.
     """
     world_to_rig = np.linalg.inv(np.array(rig.matrix_world))
-    verts, faces, groups = [], [], {}
+    verts, faces, groups, table = [], [], {}, []
     offset = 0
     for bone, v, f in parts:
         vh = np.c_[v, np.ones(len(v))] @ world_to_rig.T
         verts.append(vh[:, :3])
         faces.extend(tuple(i + offset for i in face) for face in f)
         groups.setdefault(bone, []).extend(range(offset, offset + len(v)))
+        is_cylinder = len(f) > 0 and len(f[0]) == 4 and len(v) == 2 * len(f)
+        if is_cylinder:
+            radius = float(np.linalg.norm(v[0] - v[: len(v) // 2].mean(axis=0)))
+        else:
+            radius = float(np.linalg.norm(v - v.mean(axis=0), axis=1).max())
+        table.append(Part("cylinder" if is_cylinder else "sphere", offset, offset + len(v), radius))
         offset += len(v)
     mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(np.concatenate(verts).tolist(), [], faces)
@@ -199,18 +227,20 @@ def rigid_mesh(name: str, parts: list[tuple[str, np.ndarray, list]], rig: bpy.ty
     mod = ob.modifiers.new("Armature", "ARMATURE")
     mod.object = rig
     mod.use_vertex_groups, mod.use_bone_envelopes = True, False
-    return ob
+    return ob, table
 
 
-def apply_style(character, style: str) -> list[bpy.types.Object]:
-    """Make ``character`` render in ``style``; returns the objects added (none for ``character``)."""
+def apply_style(character, style: str) -> Figure:
+    """Make ``character`` render in ``style``; returns the geometry added (none for ``character``)."""
     check_style(style)
     if style == "character":
-        return []
+        return Figure([], [])
     for mesh in character.meshes:
         mesh.hide_render = True
     if style == "skeleton":
         mat = material("Skeleton", SKELETON_COLOUR, roughness=0.5)
-        return [rigid_mesh(f"{character.name}_skeleton", skeleton_parts(character), character.rig, mat)]
-    mat = material("PointLight", POINT_COLOUR, emission=1.0)
-    return [rigid_mesh(f"{character.name}_points", point_parts(character), character.rig, mat)]
+        ob, parts = rigid_mesh(f"{character.name}_skeleton", skeleton_parts(character), character.rig, mat)
+    else:
+        mat = material("PointLight", POINT_COLOUR, emission=1.0)
+        ob, parts = rigid_mesh(f"{character.name}_points", point_parts(character), character.rig, mat)
+    return Figure([ob], parts)

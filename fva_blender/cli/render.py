@@ -12,7 +12,7 @@ import click
 from fva_blender.errors import RenderError
 
 STYLES = ("character", "skeleton", "points")
-ENGINES = ("workbench", "cycles", "eevee")
+ENGINES = ("workbench", "cycles", "eevee", "fast")
 QUALITIES = ("preview", "final")
 CAMERAS = ("side", "front", "three-quarter")
 
@@ -51,7 +51,8 @@ def render_options(f):
                      help="character = skinned mesh; skeleton = capsule bones (the paper's study look); "
                           "points = 15 white dots on black (point-light display)."),
         click.option("--engine", type=click.Choice(ENGINES), default="workbench", show_default=True,
-                     help="workbench = fast OpenGL preview; cycles = CPU path tracer; eevee = slow without a GPU."),
+                     help="workbench = OpenGL preview; cycles = CPU path tracer; eevee = slow without a GPU; "
+                          "fast = OpenCV drawing of the skeleton/points styles (~10x Workbench, unlit)."),
         click.option("--quality", type=click.Choice(QUALITIES), default="preview", show_default=True,
                      help="preview: FXAA / 16 samples; final: 8x AA / 48 samples."),
         click.option("--resolution", default="640x480", show_default=True, metavar="WxH",

@@ -1,0 +1,149 @@
+"""Fast skeleton / point-light videos: Blender poses the figure, OpenCV draws it, PyAV encodes.
+
+The geometry is the same rigid style mesh Blender would render (``styles.apply_style``): each
+frame, the evaluated (armature-deformed) mesh gives every part's centre or ends in world metres,
+which are projected with the scene camera's own matrices (``scene.projection_matrices``), so the
+drawing lands where Blender's render would put it (a test compares the two). Drawing is flat
+(no lighting), with parts sorted far to near. H.264 yuv420p through PyAV's libx264, written to a
+temporary name and renamed; about ten times faster than a Workbench render here.
+"""
+from __future__ import annotations
+
+import time
+from fractions import Fraction
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from fva_blender.blender.scene import projection_matrices
+from fva_blender.blender.styles import Figure
+from fva_blender.errors import RenderError
+from fva_blender.io.atomic import atomic_path
+
+SUBPIXEL_BITS = 4                     # cv2 drawing with 1/16-pixel coordinates
+
+
+def part_positions(scene: bpy.types.Scene, figure: Figure, frames: list[int]) -> np.ndarray:
+    """``(F, P, 2, 3)`` world ends of every part per Blender frame (a sphere's two ends coincide)."""
+    ob = figure.objects[0]
+    n_verts = len(ob.data.vertices)
+    buf = np.empty(n_verts * 3, np.float32)
+    out = np.empty((len(frames), len(figure.parts), 2, 3))
+    keep = scene.frame_current
+    for k, f in enumerate(frames):
+        scene.frame_set(int(f))
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        ev = ob.evaluated_get(depsgraph)
+        ev.data.vertices.foreach_get("co", buf)
+        local = buf.reshape(-1, 3).astype(float)
+        world = local @ np.array(ev.matrix_world)[:3, :3].T + np.array(ev.matrix_world)[:3, 3]
+        for p, part in enumerate(figure.parts):
+            v = world[part.start:part.stop]
+            if part.kind == "cylinder":
+                half = len(v) // 2
+                out[k, p] = v[:half].mean(axis=0), v[half:].mean(axis=0)
+            else:
+                out[k, p] = v.mean(axis=0)
+    scene.frame_set(keep)
+    return out
+
+
+def project(matrix: np.ndarray, points: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels ``(..., 2)`` (x right, y down, pixel centres at +0.5) and depths ``(...)`` in metres.
+
+    matrix : ``(4, 4)`` world -> clip (``projection_matrices``); size : (W, H).
+    """
+    w, h = size
+    xh = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) @ matrix.T
+    ndc = xh[..., :2] / xh[..., 3:4]
+    px = np.stack([(ndc[..., 0] + 1) / 2 * w, (1 - ndc[..., 1]) / 2 * h], axis=-1)
+    return px, xh[..., 3]
+
+
+def _bgr(colour) -> tuple[int, int, int]:
+    r, g, b = (int(round(255 * float(c))) for c in colour)
+    return b, g, r
+
+
+def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px: float, size: tuple[int, int],
+               colour, background, floor_colour=None, horizon_y: float | None = None) -> np.ndarray:
+    """One ``(H, W, 3) uint8`` RGB frame: parts ``px (P, 2, 2)`` drawn far to near.
+
+    radii_m : (P,) world radii; a part's pixel radius is ``focal_px * r / depth``.
+    """
+    import cv2
+
+    w, h = size
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = _bgr(background)
+    if floor_colour is not None and horizon_y is not None:
+        img[int(np.clip(np.ceil(horizon_y), 0, h)):] = _bgr(floor_colour)
+    scale = 1 << SUBPIXEL_BITS
+    bgr = _bgr(colour)
+    for p in np.argsort(-depth.mean(axis=1)):
+        if np.any(depth[p] <= 0):
+            continue
+        # LINE_AA grows a shape by about half a pixel; take it off so sizes match the render.
+        r_px = max(scale // 2, int(round(scale * (focal_px * radii_m[p] / depth[p].mean() - 0.5))))
+        # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
+        a, b = (np.round((px[p] - 0.5) * scale).astype(int))
+        if np.array_equal(a, b):
+            cv2.circle(img, tuple(a), r_px, bgr, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+        else:
+            thickness = max(1, int(round(2 * r_px / scale)))
+            cv2.line(img, tuple(a), tuple(b), bgr, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
+    return img[:, :, ::-1]
+
+
+def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int]) -> None:
+    """H.264 yuv420p at constant ``fps`` through PyAV; written atomically."""
+    import av
+
+    w, h = size
+    with atomic_path(out_mp4) as tmp:
+        with av.open(str(tmp), "w", format="mp4") as container:
+            stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+            stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+            stream.options = {"crf": "18", "preset": "veryfast"}
+            container.metadata["encoder"] = "fva_blender"
+            for img in frames:
+                for packet in stream.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")):
+                    container.mux(packet)
+            for packet in stream.encode():
+                container.mux(packet)
+
+
+def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, colour, background,
+                floor_colour=None) -> float:
+    """Draw and encode the scene's frame range; returns wall seconds."""
+    if not figure.objects:
+        raise RenderError("the fast path draws the skeleton and points styles only, not the character mesh")
+    t0 = time.perf_counter()
+    size = (scene.render.resolution_x, scene.render.resolution_y)
+    frames = list(range(scene.frame_start, scene.frame_end + 1))
+    ends = part_positions(scene, figure, frames)
+    mats = projection_matrices(scene, frames)
+    radii = np.array([p.radius_m for p in figure.parts])
+    fps = scene.render.fps / scene.render.fps_base
+
+    def drawn():
+        for k in range(len(frames)):
+            px, depth = project(mats[k], ends[k], size)
+            # Row 1 of P @ V is P[1,1] times a unit camera axis (no lens shift): its length is the focal scale.
+            focal_px = float(np.linalg.norm(mats[k][1, :3])) * size[1] / 2
+            horizon = _horizon_row(mats[k], scene.camera, size) if floor_colour is not None else None
+            yield draw_frame(px, depth, radii, focal_px, size, colour, background, floor_colour, horizon)
+
+    encode_mp4(drawn(), out_mp4, fps, size)
+    return time.perf_counter() - t0
+
+
+def _horizon_row(matrix: np.ndarray, camera: bpy.types.Object, size: tuple[int, int]) -> float:
+    """Image row of the floor's horizon, from a floor point far ahead of the (level) camera."""
+    m = np.array(camera.matrix_world)
+    fwd = -m[:3, 2]
+    fwd_h = fwd[:2] / max(np.linalg.norm(fwd[:2]), 1e-9)
+    far = np.array([m[0, 3] + 1e4 * fwd_h[0], m[1, 3] + 1e4 * fwd_h[1], 0.0])
+    px, _ = project(matrix, far[None], size)
+    return float(px[0, 1])

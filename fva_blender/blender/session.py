@@ -10,6 +10,7 @@ frame rate and frame range. Blender frames are 1-based; core frames are 0-based 
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import sys
 from fractions import Fraction
@@ -38,7 +39,7 @@ def quiet(verbose: bool = False) -> Iterator[None]:
     Blender's render log (stdout) and the EGL warnings (stderr) come from C code, so replacing
     ``sys.stdout`` does not catch them; duplicating ``/dev/null`` onto fds 1 and 2 does. Python's
     own buffered streams are flushed first so nothing written before the block is lost or
-    reordered. With ``verbose=True`` this does nothing (the ``--verbose`` CLI flag).
+    reordered, and ``sys.stdout``/``sys.stderr`` are redirected too (add-ons ``print()``). With ``verbose=True`` this does nothing (the ``--verbose`` CLI flag).
     """
     if verbose:
         yield
@@ -48,10 +49,13 @@ def quiet(verbose: bool = False) -> Iterator[None]:
             stream.flush()
     saved = [os.dup(1), os.dup(2)]
     devnull = os.open(os.devnull, os.O_WRONLY)
+    sink = io.StringIO()
     try:
         os.dup2(devnull, 1)
         os.dup2(devnull, 2)
-        yield
+        # Add-ons also print() through Python's streams, which may not be fds 1/2 (pytest, click).
+        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+            yield
     finally:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):

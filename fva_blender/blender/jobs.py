@@ -33,8 +33,9 @@ from fva_blender.io.bvh import read_bvh
 
 FAST_ENGINE = "fast"
 # The fast path draws unlit colours; these match what Workbench's studio light makes of the stage
-# (floor sRGB 0.85 renders as ~100/255 seen from eye height, measured).
+# and the skeleton (measured medians: floor ~100/255 seen from eye height, bones (30, 45, 84)).
 FAST_FLOOR = (0.39, 0.39, 0.40)
+FAST_SKELETON = (0.12, 0.18, 0.33)
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
         settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="", antialiasing="LINE_AA",
                                      samples=None, seed=options.seed, denoise=False, warnings=())
         timings["scene_s"] = time.perf_counter() - t0
-        colour = styles.POINT_COLOUR if options.style == "points" else styles.SKELETON_COLOUR
+        colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
         timings["render_s"] = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
                                                    floor_colour=FAST_FLOOR if look.floor else None)
     else:

@@ -35,8 +35,26 @@ SMOOTH_S = 0.1
 FLOOR_WINDOW_S = 1.5
 
 
-def world_positions_m(motion: Motion, rig_map: RigMap | None = None) -> tuple[np.ndarray, dict[str, int], RigMap]:
-    """FK joint positions ``(F, J, 3)`` in metres, Z up, plus {canonical joint: index} and the map."""
+@dataclass(frozen=True)
+class WorldFK:
+    """A motion's FK in world metres, Z up, with its rig map resolved.
+
+    positions_m : (F, J, 3) joint positions. orientations : (F, J, 4) wxyz world rotations.
+    rest_orientations : (J, 4) world rotations at rest (so ``q * rest^-1`` is the change from rest).
+    found : {canonical joint: joint index}. leg_length_m : mean thigh + shin length at rest.
+    """
+
+    positions_m: np.ndarray
+    orientations: np.ndarray
+    rest_orientations: np.ndarray
+    found: dict[str, int]
+    rig_map: RigMap
+    leg_length_m: float
+    fps: float
+
+
+def world_fk(motion: Motion, rig_map: RigMap | None = None) -> WorldFK:
+    """FK of ``motion`` in metres, Z up (BVH files converted by their map's up axis and unit scale)."""
     where = motion.meta.get("path", "")
     rig_map = rig_map or detect_map(motion.skeleton, where=where)
     if rig_map.unit_scale_m is None:
@@ -45,8 +63,12 @@ def world_positions_m(motion: Motion, rig_map: RigMap | None = None) -> tuple[np
     if rig_map.up_axis == "y":
         motion = change_basis(motion, BVH_TO_WORLD)
     found = rig_map.resolve(motion.skeleton, where=where)
-    pos, _ = motion.fk()
-    return pos * rig_map.unit_scale_m, found, rig_map
+    pos, quat = motion.fk()
+    rest_pos, rest_q = motion.skeleton.rest_world()
+    legs = [np.linalg.norm(rest_pos[found[f"{s}_leg"]] - rest_pos[found[f"{s}_upleg"]])
+            + np.linalg.norm(rest_pos[found[f"{s}_foot"]] - rest_pos[found[f"{s}_leg"]]) for s in SIDES]
+    scale = rig_map.unit_scale_m
+    return WorldFK(pos * scale, quat, rest_q, found, rig_map, float(np.mean(legs)) * scale, motion.fps)
 
 
 def foot_points_m(pos_m: np.ndarray, found: dict[str, int], fps: float) -> dict[str, np.ndarray]:
@@ -141,8 +163,8 @@ def foot_slide(motion: Motion, rig_map: RigMap | None = None, *, height_tol_m: f
 
     Stances cut off by the clip's first or last frame are excluded (their length is unknown).
     """
-    pos, found, _ = world_positions_m(motion, rig_map)
-    contacts = detect_contacts(foot_points_m(pos, found, motion.fps), motion.fps, height_tol_m=height_tol_m,
+    fk = world_fk(motion, rig_map)
+    contacts = detect_contacts(foot_points_m(fk.positions_m, fk.found, motion.fps), motion.fps, height_tol_m=height_tol_m,
                                speed_tol_m_s=speed_tol_m_s)
     slides, frames = [], 0
     for side in SIDES:

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from fva_blender.core import rotations as rot
-from fva_blender.synth.skeleton import BALL_OFFSET_M, HEEL_OFFSET_M
+from fva_blender.synth.skeleton import BALL_OFFSET_M, HEEL_OFFSET_M, TOE_TIP_M
 
 X_AXIS = np.array([1.0, 0.0, 0.0])
 Y_AXIS = np.array([0.0, 1.0, 0.0])
@@ -25,6 +25,9 @@ REACH_FREE_AFTER = 0.30  # from here on the heel may rise when the leg cannot re
 HEEL_OFF_SCHEDULED = 0.55  # the heel rises from here on even when the leg could still reach
 SWING_PITCH_DONE = 0.75  # fraction of swing by which the foot has its landing pitch
 SWING_TOE_RELAX = 0.40   # fraction of swing by which the toes are back in line with the foot
+TOE_CLEARANCE_M = 0.012  # the swing toes pass at least this far above their stance height
+
+ANKLE_REST_BALL_HEIGHT_M = -HEEL_OFFSET_M[1] + BALL_OFFSET_M[1]   # ball joint height on a flat foot
 
 HipFn = Callable[[np.ndarray], np.ndarray]  # times (N,) s -> hip joint positions (N, 3) m
 
@@ -165,4 +168,21 @@ def _swing(sched: FootSchedule, k: np.ndarray, t: np.ndarray, hip_at: HipFn, cle
     sw = s[:, 0]
     pitch = p0 + (p1 - p0) * _smoothstep(sw / SWING_PITCH_DONE)
     toe_rel = tr0 * (1.0 - _smoothstep(sw / SWING_TOE_RELAX))
+    ankle[:, 1] += _toe_lift(sched, ankle, pitch, toe_rel, sw)
     return ankle, pitch, toe_rel
+
+
+def _toe_lift(sched: FootSchedule, ankle: np.ndarray, pitch: np.ndarray, toe_rel: np.ndarray,
+              s: np.ndarray) -> np.ndarray:
+    """(N,) extra ankle height that keeps the ball and toe tip clear of the floor in swing.
+
+    Just after toe-off the foot turns from heel-up towards its landing pitch, which swings the
+    toes down about the ankle; without this lift they would dip through the floor. The required
+    clearance is zero at both ends of the swing (sin shape), so the foot still lifts off and lands
+    where the stance puts it.
+    """
+    yaw = sched.yaw_matrix()
+    ball = ankle + np.einsum("ij,njk,k->ni", yaw, _pitch_matrices(pitch), BALL_OFFSET_M)
+    tip = ball + np.einsum("ij,njk,k->ni", yaw, _pitch_matrices(pitch + toe_rel), TOE_TIP_M)
+    floor = ANKLE_REST_BALL_HEIGHT_M + TOE_CLEARANCE_M * np.sin(np.pi * s)
+    return np.maximum(0.0, np.maximum(floor - ball[:, 1], floor - tip[:, 1]))

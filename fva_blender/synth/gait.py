@@ -22,8 +22,8 @@ from fva_blender.synth.body import (
 )
 from fva_blender.synth.feet import REACH_FREE_AFTER, FootSchedule, flat_ankles, foot_track
 from fva_blender.synth.skeleton import (
-    HEEL_OFFSET_M, HIP_HALF_WIDTH_M, PELVIS_HEIGHT_M, PELVIS_TO_HIP_M, SHIN_M, THIGH_M, UNIT_M,
-    walker_skeleton,
+    HEEL_OFFSET_M, HIP_HALF_WIDTH_M, PELVIS_HEIGHT_M, PELVIS_TO_HIP_M, SHIN_M, SPINE_SEGMENTS_M, THIGH_M,
+    UNIT_M, walker_skeleton,
 )
 from fva_blender.synth.style import LEG_LENGTH_M, GaitStyle
 
@@ -112,17 +112,23 @@ def _legs(pelvis: PelvisPath, schedules: dict, times_s: np.ndarray, style: GaitS
     return out
 
 
+# The lumbar and mid-spine segments take 35% and 70% of the chest's rotation; the hips -> neck line
+# (what ``torso_lean_deg`` means) therefore leans by this length-weighted share of the chest's lean.
+SPINE_SHARES = (0.35, 0.7, 1.0)
+LEAN_SHARE = float(np.dot(SPINE_SHARES, SPINE_SEGMENTS_M) / np.sum(SPINE_SEGMENTS_M))
+
+
 def _trunk_and_head(style: GaitStyle, pelvis_q: np.ndarray, phase: np.ndarray, times_s: np.ndarray,
                     rng: np.random.Generator) -> tuple[dict, np.ndarray]:
     """Local rotations of the spine, neck and head, and the chest's world orientation ``(F, 4)``."""
     ph = 2 * np.pi * phase
     turn = 0.4 * np.radians(style.pelvis_rotation_deg) * np.cos(ph) + smooth_noise(rng, times_s, np.radians(1.0))
-    lean = np.radians(style.torso_lean_deg) + np.radians(0.7) * np.cos(2 * ph) \
+    lean = np.radians(style.torso_lean_deg) / LEAN_SHARE + np.radians(0.7) * np.cos(2 * ph) \
         + smooth_noise(rng, times_s, np.radians(0.6))
     side_bend = -np.radians(1.5) * np.cos(ph - 2 * np.pi * 0.2)
     chest = rot.mul(rot.mul(axis_rot(Y_AXIS, turn), axis_rot(Z_AXIS, side_bend)), axis_rot(X_AXIS, lean))
-    lower = slerp_from(pelvis_q, chest, 0.35)
-    mid = slerp_from(pelvis_q, chest, 0.7)
+    lower = slerp_from(pelvis_q, chest, SPINE_SHARES[0])
+    mid = slerp_from(pelvis_q, chest, SPINE_SHARES[1])
     head_turn = 0.15 * turn + smooth_noise(rng, times_s, np.radians(2.0), max_hz=0.4)
     head_pitch = np.radians(style.head_pitch_deg) + smooth_noise(rng, times_s, np.radians(1.5), max_hz=0.4)
     head = rot.mul(axis_rot(Y_AXIS, head_turn), axis_rot(X_AXIS, -head_pitch))

@@ -29,6 +29,7 @@ SHIN_M = 0.41
 HIP_HALF_WIDTH_M = 0.09
 PELVIS_TO_HIP_M = 0.065   # hip joints sit this far below the pelvis root
 PELVIS_HEIGHT_M = ANKLE_HEIGHT_M + SHIN_M + THIGH_M + PELVIS_TO_HIP_M  # root height at rest
+SPINE_SEGMENTS_M = (0.10, 0.12, 0.26)   # LowerBack -> Spine -> Spine1 -> Neck, straight up at rest
 
 # (name, parent, offset in metres for the LEFT side / centre line, end site or None).
 # Right-side joints mirror the left ones in X.
@@ -40,9 +41,9 @@ _LEFT_AND_CENTRE: tuple[tuple[str, str | None, tuple[float, float, float], tuple
     ("LeftFoot", "LeftLeg", (0.0, -SHIN_M, 0.0), None),
     ("LeftToeBase", "LeftFoot", tuple(BALL_OFFSET_M), tuple(TOE_TIP_M)),
     ("LowerBack", "Hips", (0.0, 0.0, 0.0), None),
-    ("Spine", "LowerBack", (0.0, 0.10, 0.0), None),
-    ("Spine1", "Spine", (0.0, 0.12, 0.0), None),
-    ("Neck", "Spine1", (0.0, 0.26, 0.0), None),
+    ("Spine", "LowerBack", (0.0, SPINE_SEGMENTS_M[0], 0.0), None),
+    ("Spine1", "Spine", (0.0, SPINE_SEGMENTS_M[1], 0.0), None),
+    ("Neck", "Spine1", (0.0, SPINE_SEGMENTS_M[2], 0.0), None),
     ("Neck1", "Neck", (0.0, 0.06, 0.0), None),
     ("Head", "Neck1", (0.0, 0.06, 0.0), (0.0, 0.14, 0.0)),
     ("LeftShoulder", "Spine1", (0.02, 0.21, -0.01), None),

@@ -100,3 +100,16 @@ def test_real_captures_have_plausible_features_and_slide_more_than_ours(path):
     ours = foot_slide(_walk(STYLES["neutral"]))
     assert ours.mean_slide_m < slide.mean_slide_m
     assert slide.mean_slide_m < 0.10   # and real ones are planted too: under 10 cm per stance
+
+
+def test_features_survive_retargeting_onto_mixamo():
+    """The lead's retargeting keeps limb directions, so timing and angles must carry over."""
+    from fva_blender.retarget.solve import load_rig_skeleton, retarget
+
+    motion = _walk(STYLES["confident"])
+    target, target_map = load_rig_skeleton("mixamo")
+    src, dst = gait_features(motion), gait_features(retarget(motion, target), target_map)
+    assert dst["cadence_steps_s"] == pytest.approx(src["cadence_steps_s"], rel=0.01)
+    assert dst["stride_norm"] == pytest.approx(src["stride_norm"], rel=0.02)
+    assert dst["arm_swing_deg"] == pytest.approx(src["arm_swing_deg"], abs=1.0)
+    assert dst["head_pitch_deg"] == pytest.approx(src["head_pitch_deg"], abs=1.0)

@@ -129,7 +129,7 @@ BODY_KEYS = ("head_radii", "neck_radius", "torso", "arm_radii", "hand", "leg_rad
 # ----------------------------------------------------------------------------- body mesh
 
 N_AROUND = 32          # vertices per ring: smooth silhouettes at 640x480
-WAIST_U = 0.42         # torso height fraction where trousers end and the top begins
+WAIST_U = 0.36         # torso height fraction where trousers end and the top begins
 
 
 @dataclass(frozen=True)
@@ -298,7 +298,7 @@ def _torso(defn: CharacterDef, body: dict) -> _Part:
     centers = np.c_[np.zeros_like(u), -fwd + h["mixamorig:Hips"][1], z0 + u * (z1 - z0)]
     ax = np.tile([1.0, 0, 0], (len(u), 1))
     ay = np.tile([0, 1.0, 0], (len(u), 1))
-    verts, faces, ring = loft(centers, ax, ay, hw, hd, exponent=2.3, cap_start=0.045, cap_end=0.02)
+    verts, faces, ring = loft(centers, ax, ay, hw, hd, exponent=2.3, cap_start=0.045, cap_end=0.03)
     spine = ["mixamorig:Hips", "mixamorig:Spine", "mixamorig:Spine1", "mixamorig:Spine2", "mixamorig:Neck"]
     w = chain_weights(verts[:, 2], [h[b][2] for b in spine[1:]], 0.04)
     weights = {b: w[:, k] for k, b in enumerate(spine)}
@@ -367,24 +367,23 @@ def _ellipsoid(center, radii, subdivisions=3) -> tuple[np.ndarray, np.ndarray]:
 def _head(defn: CharacterDef, body: dict) -> list[_Part]:
     head, top = defn.bone("mixamorig:Head"), defn.bone("mixamorig:HeadTop_End")
     rx, ry, rz = body["head_radii"]
-    center = np.array([head.head[0], head.head[1], top.head[2] - rz])
+    # The skull sits a little forward of the neck, which joins it at the back (as in people).
+    center = np.array([head.head[0], head.head[1] - 0.12 * ry, top.head[2] - rz])
     verts, faces = _ellipsoid(center, (rx, ry, rz), subdivisions=4)
     local = verts - center
     below = np.clip(-local[:, 2] / rz, 0, 1)
-    # Narrower jaw and chin, a flatter face: a head shape rather than an egg.
-    local[:, 0] *= 1 - 0.2 * below ** 1.5
-    local[:, 1] *= np.where(local[:, 1] < 0, 1 - 0.12 * below, 1 - 0.05 * below)
+    local[:, 0] *= 1 - 0.15 * below ** 1.5          # narrower toward the jaw
     verts = center + local
-    one = {head.name: None}
-    parts = [_part("head", verts, faces, {head.name: np.ones(len(verts))}, "skin")]
-    nose_c = center + np.array([0, -0.93 * ry, -0.22 * rz])
-    nv, nf = _ellipsoid(nose_c, (0.12 * rx, 0.2 * ry, 0.2 * rz), subdivisions=2)
-    parts.append(_part("nose", nv, nf, {head.name: np.ones(len(nv))}, "skin"))
-    for sign in (1.0, -1.0):
-        ev, ef = _ellipsoid(center + np.array([sign * 0.97 * rx, 0.05 * ry, -0.1 * rz]),
-                            (0.14 * rx, 0.25 * ry, 0.3 * rz), subdivisions=2)
-        parts.append(_part("ear", ev, ef, {head.name: np.ones(len(ev))}, "skin"))
-    del one
+    solid = lambda name, v, f: _part(name, v, f, {head.name: np.ones(len(v))}, "skin")  # noqa: E731
+    parts = [solid("head", verts, faces)]
+    jv, jf = _ellipsoid(center + np.array([0, -0.42 * ry, -0.5 * rz]), (0.62 * rx, 0.55 * ry, 0.45 * rz))
+    parts.append(solid("jaw", jv, jf))
+    nv, nf = _ellipsoid(center + np.array([0, -0.95 * ry, -0.16 * rz]), (0.12 * rx, 0.2 * ry, 0.28 * rz), 2)
+    parts.append(solid("nose", nv, nf))
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        ev, ef = _ellipsoid(center + np.array([sign * 0.96 * rx, 0.08 * ry, -0.12 * rz]),
+                            (0.13 * rx, 0.22 * ry, 0.28 * rz), subdivisions=2)
+        parts.append(solid(f"{side}_ear", ev, ef))
     neck, hb = defn.bone("mixamorig:Neck"), head
     a, b = neck.head - np.array([0, 0, 0.03]), hb.head + np.array([0, 0, 0.04])
     s = np.linspace(0, 1, 12)

@@ -67,12 +67,12 @@ def estimate(gaits_dir: Path, output: Path) -> None:
 
     library, rated = estimate_gaits(gaits_dir, output)
     write_library(library, output)
-    click.echo(f"{'gait':<28} {'f':>6}  source     speed  stride  arm_swing  head  lean")
+    click.echo(f"{'gait':<28} {'f':>6}  {'source':<8} speed stride arm_swing   head   lean")
     for e in sorted(library.entries, key=lambda e: e.name):
         ft = e.provenance.get("features", {}) if e.source == "estimate" else {}
-        cols = "".join(f"{ft.get(k, float('nan')):>{w}.2f}" for k, w in
-                       (("speed_m_s", 7), ("stride_norm", 8), ("arm_swing_deg", 11),
-                        ("head_pitch_deg", 6), ("torso_lean_deg", 6)))
+        cols = " ".join(f"{ft.get(k, float('nan')):>{w}.2f}" for k, w in
+                        (("speed_m_s", 5), ("stride_norm", 6), ("arm_swing_deg", 9),
+                         ("head_pitch_deg", 6), ("torso_lean_deg", 6)))
         click.echo(f"{e.name:<28} {e.f:6.3f}  {e.source:<8} {cols if ft else ''}")
     if rated:
         click.echo(f"kept ratings (not replaced by estimates): {', '.join(rated)}")
@@ -122,5 +122,5 @@ def pick(f: str, library_path: Path, as_json: bool) -> None:
                f"|f_j - f_des| = {d.delta_f:.3f}\n"
                f"m_hand   {d.m_hand}\n"
                f"m_head   {d.m_head}\n"
-               f"xi_f     {int(d.xi_f)} (eye contact {'maintained' if d.xi_f else 'absent'}; "
-               f"a BFSM state may still veto it)")
+               f"xi_f     {int(d.xi_f)} ("
+               + ("eye contact maintained unless the BFSM state vetoes it)" if d.xi_f else "no eye contact)"))

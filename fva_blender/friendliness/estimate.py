@@ -39,16 +39,17 @@ ESTIMATOR = "fva_blender gait-feature heuristic v1"
 
 # feature: (reference value of a typical adult walk, change that saturates the score, direction)
 # speed: preferred adult walking speed ~1.3 m/s; 0.8 m/s reads as dejected, 1.8 m/s as brisk.
-# stride_norm: a full stride (two steps) ~1.5 leg lengths at preferred speed.
+# stride_norm: a full stride (two steps) over hip-to-ankle leg length; ~1.45 m / 0.85 m at
+#   preferred speed (the real CMU walks in ../shared/fixtures measure 1.37-2.25, median ~1.6).
 # arm_swing_deg: peak-to-peak sagittal swing of the upper arm; ~30 deg typical, ~10 deg in sad walks.
 # head_pitch_deg: 0 = level gaze, positive = looking up; sad walks hold the head ~15 deg down.
-# torso_lean_deg: positive = leaning forward; ~5 deg is normal while walking, ~15 deg is a slump.
+# torso_lean_deg: positive = leaning forward (hips -> neck); ~0-4 deg in the CMU walks, a slump ~15.
 FEATURE_RAMPS: dict[str, tuple[float, float, float]] = {
     "speed_m_s": (1.3, 0.5, +1.0),
-    "stride_norm": (1.5, 0.4, +1.0),
+    "stride_norm": (1.65, 0.4, +1.0),
     "arm_swing_deg": (30.0, 20.0, +1.0),
     "head_pitch_deg": (0.0, 15.0, +1.0),
-    "torso_lean_deg": (5.0, 10.0, -1.0),
+    "torso_lean_deg": (3.0, 10.0, -1.0),
 }
 # Pace and arm swing are the cues every study above reports; posture (head, torso) next; stride
 # least, since longer strides also read as angry or proud (Montepare et al. 1987).
@@ -90,7 +91,7 @@ def estimate_friendliness(features: Mapping[str, float]) -> tuple[float, dict]:
     scores = {k: feature_score(k, v) for k, v in values.items()}
     total = sum(FEATURE_WEIGHTS.values())
     combined = sum(FEATURE_WEIGHTS[k] * s for k, s in scores.items()) / total
-    f = F_CENTRE + F_HALF_RANGE * combined
+    f = round(F_CENTRE + F_HALF_RANGE * combined, 3)   # a heuristic: more digits would be false precision
     recorded = {k: round(float(v), 4) for k, v in features.items()
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
     explanation = {

@@ -92,7 +92,11 @@ def estimate_entry(path: Path, out_path: Path) -> GaitEntry:
     from fva_blender.retarget.features import gait_features
 
     features = gait_features(read_bvh(path))
-    f, explanation = estimate_friendliness(features)
+    try:
+        f, explanation = estimate_friendliness(features)
+    except FVAError as exc:
+        # e.g. no stride rhythm (a clip that is not a walk, or under ~1.5 strides): say which file
+        raise FVAError(f"{exc.message} (is this clip a walk of at least ~1.5 strides?)", path=path) from None
     explanation["gait_sha256"] = _sha256(path)
     return GaitEntry(name=path.stem, file=_relative(path, out_path), f=f, n_raters=0, source="estimate",
                      provenance=explanation)

@@ -88,3 +88,24 @@ def test_nothing_written_on_unstorable_value(tmp_path):
     with pytest.raises(ValueError):
         write_library(GaitLibrary(entries=(bad,)), p)
     assert p.read_text() == "keep me"
+
+
+def test_default_library_is_current_with_the_mocap_folder():
+    """mocap/gaits.toml covers every mocap/*.bvh, and each estimate was made from today's file."""
+    import hashlib
+
+    from fva_blender.cli.model import DEFAULT_LIBRARY
+
+    if not DEFAULT_LIBRARY.is_file():
+        pytest.skip(f"no default library at {DEFAULT_LIBRARY}")
+    lib = load_library(DEFAULT_LIBRARY)
+    fix = "; regenerate with `fva model estimate --gaits mocap -o mocap/gaits.toml`"
+    bvhs = {p.stem for p in DEFAULT_LIBRARY.parent.glob("*.bvh")}
+    assert bvhs == set(lib.names), f"library and mocap/*.bvh differ{fix}"
+    for e in lib.entries:
+        path = lib.resolve(e)
+        assert path.is_file(), f"{e.name}: {path} missing{fix}"
+        if e.source == "estimate":
+            assert e.provenance["gait_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest(), \
+                f"{e.name}: BVH changed since its f was estimated{fix}"
+            assert 0.1 <= e.f <= 0.9 and e.n_raters == 0

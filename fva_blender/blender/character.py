@@ -57,20 +57,24 @@ class Character:
 def build_character(rig: str | Path, *, collection=None) -> Character:
     """Create a character in the current scene.
 
-    rig : ``"default"`` (model A), ``"default-b"`` (model B), or a path to a Mixamo-rigged
-        ``.glb``/``.gltf``/``.fbx`` file.
+    rig : ``"default"`` (model A), ``"default-b"`` (model B), a character TOML like
+        ``rigs/model_a.toml``, or a path to a Mixamo-rigged ``.glb``/``.gltf``/``.fbx`` file.
     collection : bpy collection to put the objects in (default: the scene's master collection);
         it must be linked into the current scene.
     Raises ``FVAError`` for a missing file or an unsupported extension, ``RigError`` when the
     armature lacks bones a retargeted motion needs.
     """
     collection = collection or bpy.context.scene.collection
-    if mannequin.definition_path(rig) is not None:
-        return _build_builtin(mannequin.load_definition(rig), collection)
     path = Path(rig).expanduser()
+    if mannequin.definition_path(rig) is not None or path.suffix.lower() == ".toml":
+        return _build_builtin(mannequin.load_definition(rig), collection)
+    if not path.suffix:
+        raise FVAError(f"unknown built-in character '{rig}'; expected default, default-b, or a path to a "
+                       f"{', '.join(IMPORT_EXTENSIONS)} or character .toml file")
     if path.suffix.lower() not in IMPORT_EXTENSIONS:
         raise FVAError(f"unsupported character file type '{path.suffix}'; expected one of "
-                       f"{', '.join(IMPORT_EXTENSIONS)} or a built-in rig (default, default-b)", path=path)
+                       f"{', '.join(IMPORT_EXTENSIONS)}, a character .toml or a built-in rig (default, default-b)",
+                       path=path)
     if not path.is_file():
         raise FVAError("character file not found", path=path)
     return _import_character(path.resolve(), collection)

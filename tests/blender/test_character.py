@@ -239,7 +239,35 @@ def test_xbot_imports_and_plays_retargeted_walk(xbot_path, cmu_dir):
     assert len(bpy.data.actions) == 1
 
 
+def test_fbx_character_from_xbot(xbot_path, cmu_dir, tmp_path):
+    """A Mixamo character in FBX form (made here from the Xbot fixture) imports and plays."""
+    from fva_blender.blender import export
+
+    export.export_character(character.build_character(xbot_path), tmp_path / "xbot.fbx", 30.0)
+    session.reset()
+    ch = character.build_character(tmp_path / "xbot.fbx")
+    assert len(ch.skeleton.names) == 67 and len(ch.meshes) == 2
+    assert ch.height_m == pytest.approx(1.8, abs=0.05)
+    motion = retarget(read_bvh(cmu_dir / "02_01_mb.bvh"), ch.skeleton, target_map=ch.rig_map, fps=30)
+    animation.apply_motion(ch, motion)
+    heads, _ = animation.sample_world_pose(ch, frames_of(motion)[::7])
+    assert np.abs(heads - motion.fk()[0][::7]).max() < 1e-3
+
+
+def test_character_from_toml_path_and_collection(tmp_path):
+    text = mannequin.definition_path("default").read_text().replace('name = "model_a"', 'name = "model_c"', 1)
+    text = text.replace("top = [0.06, 0.17, 0.42]", "top = [0.1, 0.5, 0.1]")
+    (tmp_path / "model_c.toml").write_text(text)
+    coll = bpy.data.collections.new("agents")
+    bpy.context.scene.collection.children.link(coll)
+    ch = character.build_character(tmp_path / "model_c.toml", collection=coll)
+    assert ch.name == "model_c" and ch.rig.name in coll.objects and ch.meshes[0].name in coll.objects
+    assert tuple(ch.materials[1].diffuse_color)[:3] == pytest.approx((0.1, 0.5, 0.1))
+
+
 def test_bad_character_inputs(tmp_path):
+    with pytest.raises(FVAError, match="unknown built-in character 'model_z'"):
+        character.build_character("model_z")
     with pytest.raises(FVAError, match="not found"):
         character.build_character(tmp_path / "nobody.glb")
     (tmp_path / "x.obj").write_text("v 0 0 0\n")

@@ -116,3 +116,13 @@ def test_synth_ratings_then_fit(tmp_path, gaits):
     for name, f in (("walk_a", 0.15), ("walk_b", 0.5), ("walk_c", 0.85)):
         e = lib.get(name)
         assert e.source == "ratings" and e.n_raters == 30 and e.f == pytest.approx(f, abs=0.08)
+
+
+def test_library_paths_relative_when_near_absolute_when_far(tmp_path, gaits):
+    near = tmp_path / "gaits.toml"                   # gait folder beside the library
+    far = tmp_path / "a" / "b" / "c" / "gaits.toml"  # three levels away
+    for out in (near, far):
+        assert _run("model", "fit", str(TINY_CSV), "--gaits", str(gaits), "-o", str(out)).exit_code == 0
+    assert load_library(near).get("walk_a").file == "gaits/walk_a.bvh"
+    assert load_library(far).get("walk_a").file == (gaits / "walk_a.bvh").resolve().as_posix()
+    assert load_library(far).resolve(load_library(far).get("walk_a")) == (gaits / "walk_a.bvh").resolve()

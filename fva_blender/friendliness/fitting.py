@@ -44,7 +44,10 @@ def _existing(out_path: Path) -> GaitLibrary | None:
 
 
 def _relative(path: Path, out_path: Path) -> str:
-    return Path(os.path.relpath(path.resolve(), out_path.resolve().parent)).as_posix()
+    """The gait's path as the library stores it: relative to the library's folder when the two sit
+    together (so a repo or a study folder can move as a whole), absolute when they are far apart."""
+    rel = Path(os.path.relpath(path.resolve(), out_path.resolve().parent))
+    return rel.as_posix() if rel.parts.count("..") <= 1 else path.resolve().as_posix()
 
 
 def _sha256(path: Path) -> str:

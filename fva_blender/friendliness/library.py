@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.errors import FVAError
@@ -164,10 +164,6 @@ def merge_estimates(existing: GaitLibrary | None, estimated: list[GaitEntry]) ->
     fresh_names = {e.name for e in fresh}
     kept = [e for e in old.values() if e.name not in fresh_names]
     return GaitLibrary(entries=tuple(kept) + tuple(fresh), path=existing.path if existing else None), rated
-
-
-def with_path(library: GaitLibrary, path: str | Path) -> GaitLibrary:
-    return replace(library, path=Path(path).resolve())
 
 
 def _key(name: str) -> str:

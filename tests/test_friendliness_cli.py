@@ -34,7 +34,8 @@ def test_fit_then_pick_round_trip(tmp_path, gaits):
     res = _run("model", "fit", str(TINY_CSV), "--gaits", str(gaits), "-o", str(out))
     assert res.exit_code == 0, res.output
     assert "Cronbach's alpha (7 items) = 0.993" in res.output
-    assert "gender t-test: not run" in res.output          # one male response only
+    assert "gender t-test per response: not run" in res.output       # one male response only
+    assert "gender t-test per participant: not run" in res.output
     assert "mean unnaturalness (1-7) = 3.67 over 3 responses" in res.output
     assert "not rated and not in the library: walk_c" in res.output
     lib = load_library(out)
@@ -95,6 +96,7 @@ def test_synthetic_study_fit_recovers_order(tmp_path, gaits):
     out = tmp_path / "gaits.toml"
     res = _run("model", "fit", str(csv_path), "--gaits", str(gaits), "-o", str(out))
     assert "gender (Welch's t-test, female - male, per response): t = " in res.output
+    assert "gender (Welch's t-test, female - male, per participant): t = " in res.output
     data = tomllib.loads(out.read_text())
     fs = [data["gaits"][n]["f"] for n in ("walk_a", "walk_b", "walk_c")]
     assert fs == sorted(fs) and all(data["gaits"][n]["n_raters"] == 40 for n in data["gaits"])

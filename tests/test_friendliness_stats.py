@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import TEST_DATA
-from fva_blender.friendliness.ratings import read_ratings, parse_ratings
+from fva_blender.friendliness.ratings import ITEMS, parse_ratings, read_ratings
 from fva_blender.friendliness.stats import analyse, cronbach_alpha, gender_test, normalise
 from fva_blender.friendliness.synthetic import synthetic_ratings_csv
 
@@ -30,7 +30,7 @@ def test_study_level_numbers_on_tiny_fixture():
     # alpha by hand: item variances sum to 63.25/3, total-score variance is 424.75/3
     assert summary.alpha == pytest.approx(7 / 6 * (1 - 63.25 / 424.75))
     g = summary.gender_test
-    assert g.t is None and (g.n_female, g.n_male) == (3, 1) and "2 female and 2 male" in g.note
+    assert g.t is None and (g.n_female, g.n_male) == (3, 1) and "2 female and 2 male responses" in g.note
 
 
 def test_normalise_maps_scale_ends():
@@ -71,6 +71,24 @@ def test_welch_t_test_hand_computed_and_sign():
     assert g.t == pytest.approx(-3 / np.sqrt(1 / 3 + 2 / 2))
     assert g.dof == pytest.approx((4 / 3) ** 2 / ((1 / 3) ** 2 / 2 + 1 ** 2 / 1))   # Welch-Satterthwaite
     assert 0.05 < g.p < 0.5
+
+
+def test_welch_t_test_per_participant_hand_computed():
+    def response(p, g, s, v):
+        return "".join(f"{p},{g},{s},{it},{v}\n" for it in ITEMS)
+
+    text = "participant,gender,stimulus,item,rating\n" + response("f1", "female", "s1", 1) + \
+        response("f1", "female", "s2", 2) + response("f2", "female", "s1", 3) + \
+        response("m1", "male", "s1", 4) + response("m1", "male", "s2", 6) + response("m2", "male", "s1", 7)
+    g = gender_test(parse_ratings(text), per="participant")
+    # participant means: female 1.5 and 3 (var 1.125), male 5 and 7 (var 2) -> -3.75 / sqrt(1.5625)
+    assert (g.n_female, g.n_male, g.mean_female, g.mean_male) == (2, 2, 2.25, 6.0)
+    assert g.t == pytest.approx(-3.0)
+    assert g.dof == pytest.approx(1.5625 ** 2 / (0.5625 ** 2 + 1.0 ** 2))
+    r = gender_test(parse_ratings(text))                  # per response: 3 and 3 scores
+    assert (r.n_female, r.n_male) == (3, 3) and r.t != pytest.approx(g.t)
+    with pytest.raises(ValueError):
+        gender_test(parse_ratings(text), per="gait")
 
 
 def test_synthetic_study_recovers_true_f_and_is_reproducible():

@@ -40,11 +40,13 @@ def fit(ratings: Path, gaits_dir: Path, output: Path) -> None:
     s, g = res.summary, res.summary.gender_test
     click.echo(f"{s.n_responses} responses from {s.n_participants} participants on {len(s.stimuli)} gaits")
     click.echo(f"Cronbach's alpha (7 items) = {_fmt(s.alpha)}")
-    if g.t is None:
-        click.echo(f"gender t-test: not run ({g.note}; {g.n_female} female, {g.n_male} male responses)")
-    else:
-        click.echo(f"gender (Welch's t-test, female - male, per response): t = {g.t:.3f}, p = {g.p:.3f}, "
-                   f"df = {g.dof:.1f} ({g.n_female} female, {g.n_male} male responses)")
+    for test, per in ((g, "response"), (s.gender_test_participants, "participant")):
+        if test.t is None:
+            click.echo(f"gender t-test per {per}: not run ({test.note}; {test.n_female} female, "
+                       f"{test.n_male} male)")
+        else:
+            click.echo(f"gender (Welch's t-test, female - male, per {per}): t = {test.t:.3f}, "
+                       f"p = {test.p:.3f}, df = {test.dof:.1f} ({test.n_female} female, {test.n_male} male)")
     click.echo(f"mean unnaturalness (1-7) = {_fmt(s.unnatural_mean, '.2f')} over {s.n_unnatural} responses")
     click.echo(f"{'gait':<28} {'f':>6} {'raters':>6}  source")
     for e in sorted(res.library.entries, key=lambda e: e.name):

@@ -10,7 +10,8 @@ on per-response friendliness scores (one score per participant x stimulus: the m
 items), female responses first, so t > 0 means female raters gave higher scores. The paper does not
 say which test it ran; Welch's does not assume equal variances. Caveat: each participant contributes
 several responses, so the responses are not independent and p is optimistic; the test is a check
-for a gross gender effect, as in the paper, not a mixed model.
+for a gross gender effect, as in the paper, not a mixed model. As a robustness check the same test
+is also run on per-participant means (one score per rater, independent samples, fewer of them).
 """
 from __future__ import annotations
 
@@ -68,6 +69,7 @@ class StudySummary:
     n_responses: int
     alpha: float | None
     gender_test: GenderTest
+    gender_test_participants: GenderTest
     unnatural_mean: float | None
     n_unnatural: int
 
@@ -113,14 +115,30 @@ def stimulus_result(ratings: Ratings, stimulus: str) -> StimulusResult:
                           n_unnatural=len(unnatural))
 
 
-def gender_test(ratings: Ratings) -> GenderTest:
-    """Welch's t-test, female minus male, on per-response friendliness scores (see module docstring)."""
-    female = np.array([r.score for r in ratings.responses if r.gender == "female"])
-    male = np.array([r.score for r in ratings.responses if r.gender == "male"])
+def _scores(ratings: Ratings, gender: str, per: str) -> np.ndarray:
+    """Friendliness scores (1..7) of one gender: one per response, or one per participant (mean)."""
+    rows = [r for r in ratings.responses if r.gender == gender]
+    if per == "response":
+        return np.array([r.score for r in rows])
+    by_participant: dict[str, list[float]] = {}
+    for r in rows:
+        by_participant.setdefault(r.participant, []).append(r.score)
+    return np.array([np.mean(v) for v in by_participant.values()])
+
+
+def gender_test(ratings: Ratings, per: str = "response") -> GenderTest:
+    """Welch's t-test, female minus male, on friendliness scores (see the module docstring).
+
+    per : "response" (one score per participant x stimulus, the paper-style test) or
+        "participant" (each participant's mean score; independent samples).
+    """
+    if per not in ("response", "participant"):
+        raise ValueError(f"per must be 'response' or 'participant', got {per!r}")
+    female, male = _scores(ratings, "female", per), _scores(ratings, "male", per)
     means = (float(female.mean()) if female.size else None, float(male.mean()) if male.size else None)
     if female.size < 2 or male.size < 2:
         return GenderTest(None, None, None, female.size, male.size, *means,
-                          note="needs at least 2 female and 2 male responses")
+                          note=f"needs at least 2 female and 2 male {per}s")
     if female.var(ddof=1) == 0 and male.var(ddof=1) == 0:
         return GenderTest(None, None, None, female.size, male.size, *means,
                           note="both groups have zero variance")
@@ -143,5 +161,6 @@ def analyse(ratings: Ratings) -> StudySummary:
         n_responses=len(ratings.responses),
         alpha=cronbach_alpha(ratings.item_matrix()),
         gender_test=gender_test(ratings),
+        gender_test_participants=gender_test(ratings, per="participant"),
         unnatural_mean=float(np.mean(unnatural)) if unnatural else None,
         n_unnatural=len(unnatural))

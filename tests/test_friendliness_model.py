@@ -86,6 +86,8 @@ def test_decision_is_frozen_and_serialisable():
     assert data["gait"] == "happy" and data["delta_f"] == pytest.approx(0.15) and data["f_des"] == 0.7
     assert "Eq 3" in data["rules"]["m_hand"]
     assert isinstance(d, CueDecision)
+    assert d.xi(True) is True and d.xi(False) is False
+    assert decide(0.4, _lib(neutral=0.52)).xi(True) is False
 
 
 def test_decide_is_fast():

@@ -117,6 +117,10 @@ class CueDecision:
     m_head: HeadGesture
     xi_f: bool
 
+    def xi(self, xi_bfsm: bool) -> bool:
+        """Eye contact for a BFSM state whose own flag is ``xi_bfsm``: xi_f AND xi_BFSM."""
+        return combine_gaze(self.xi_f, xi_bfsm)
+
     def to_dict(self) -> dict:
         """Plain JSON-able data (str enums become strings), for manifests and ``--json``."""
         d = asdict(self)

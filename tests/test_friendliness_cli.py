@@ -38,6 +38,8 @@ def test_fit_then_pick_round_trip(tmp_path, gaits):
     assert "gender t-test per participant: not run" in res.output
     assert "mean unnaturalness (1-7) = 3.67 over 3 responses" in res.output
     assert "not rated and not in the library: walk_c" in res.output
+    assert "fewer than 10 raters (the paper's minimum) for walk_a, walk_b" in res.output
+    assert "walk_a                        0.524      2  3.00  ratings" in res.output
     lib = load_library(out)
     a, b = lib.get("walk_a"), lib.get("walk_b")
     assert (a.f, a.n_raters, a.source) == (pytest.approx(11 / 21), 2, "ratings")

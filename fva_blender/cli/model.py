@@ -37,10 +37,19 @@ def fit(ratings: Path, gaits_dir: Path, output: Path) -> None:
 
     res = fit_gaits(ratings, gaits_dir, output)
     write_library(res.library, output)
-    s, g = res.summary, res.summary.gender_test
+    _report_fit(res)
+    click.echo(f"wrote {output}")
+
+
+MIN_RATERS = 10   # the paper collected at least 10 responses per gait
+
+
+def _report_fit(res) -> None:
+    """Print a fit's study statistics and the resulting library (``res``: a ``FitResult``)."""
+    s = res.summary
     click.echo(f"{s.n_responses} responses from {s.n_participants} participants on {len(s.stimuli)} gaits")
     click.echo(f"Cronbach's alpha (7 items) = {_fmt(s.alpha)}")
-    for test, per in ((g, "response"), (s.gender_test_participants, "participant")):
+    for test, per in ((s.gender_test, "response"), (s.gender_test_participants, "participant")):
         if test.t is None:
             click.echo(f"gender t-test per {per}: not run ({test.note}; {test.n_female} female, "
                        f"{test.n_male} male)")
@@ -48,13 +57,17 @@ def fit(ratings: Path, gaits_dir: Path, output: Path) -> None:
             click.echo(f"gender (Welch's t-test, female - male, per {per}): t = {test.t:.3f}, "
                        f"p = {test.p:.3f}, df = {test.dof:.1f} ({test.n_female} female, {test.n_male} male)")
     click.echo(f"mean unnaturalness (1-7) = {_fmt(s.unnatural_mean, '.2f')} over {s.n_unnatural} responses")
-    click.echo(f"{'gait':<28} {'f':>6} {'raters':>6}  source")
+    fitted = s.by_stimulus()
+    click.echo(f"{'gait':<28} {'f':>6} {'raters':>6} {'unnat':>5}  source")
     for e in sorted(res.library.entries, key=lambda e: e.name):
-        click.echo(f"{e.name:<28} {e.f:6.3f} {e.n_raters:6d}  {e.source}")
+        unnat = fitted[e.name].unnatural_mean if e.name in fitted else None
+        click.echo(f"{e.name:<28} {e.f:6.3f} {e.n_raters:6d} {_fmt(unnat, '5.2f'):>5}  {e.source}")
+    few = [st.stimulus for st in s.stimuli if st.n_raters < MIN_RATERS]
+    if few:
+        click.echo(f"note: fewer than {MIN_RATERS} raters (the paper's minimum) for {', '.join(few)}")
     if res.unrated_absent:
         click.echo(f"not rated and not in the library: {', '.join(res.unrated_absent)} "
                    f"(run `fva model estimate` to give them an estimate)")
-    click.echo(f"wrote {output}")
 
 
 @model.command()

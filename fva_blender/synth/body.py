@@ -73,6 +73,20 @@ class PelvisPath:
         return pos, q
 
 
+def soft_reach(hip: np.ndarray, target: np.ndarray, start_m: float, limit_m: float) -> np.ndarray:
+    """``target (N, 3)`` pulled towards ``hip`` so its distance eases into ``limit_m``.
+
+    Distances up to ``start_m`` are kept; beyond, ``start + (limit - start) * tanh(excess / (limit -
+    start))``, which is smooth, so a swing leg reaching forward decelerates into full extension
+    instead of snapping straight against the IK's hard limit.
+    """
+    v = target - hip
+    d = np.linalg.norm(v, axis=1)
+    span = limit_m - start_m
+    eased = np.where(d > start_m, start_m + span * np.tanh((d - start_m) / span), d)
+    return hip + v * (eased / np.maximum(d, 1e-12))[:, None]
+
+
 def two_bone_ik(hip: np.ndarray, ankle: np.ndarray, pole: np.ndarray, thigh_m: float, shin_m: float):
     """Analytic leg IK: world thigh orientation ``(N, 4)`` and knee flexion ``(N,)`` rad.
 

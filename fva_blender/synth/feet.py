@@ -23,8 +23,11 @@ Y_AXIS = np.array([0.0, 1.0, 0.0])
 HEEL_ROCKER_END = 0.12   # fraction of stance when the forefoot comes down
 REACH_FREE_AFTER = 0.30  # from here on the heel may rise when the leg cannot reach a flat foot
 HEEL_OFF_SCHEDULED = 0.55  # the heel rises from here on even when the leg could still reach
+PRE_SWING_FROM = 0.75    # from here on the stance knee starts to bend towards toe-off
 SWING_PITCH_DONE = 0.75  # fraction of swing by which the foot has its landing pitch
 SWING_TOE_RELAX = 0.40   # fraction of swing by which the toes are back in line with the foot
+RUN_OUT_S = 0.02         # time constant over which the foot's toe-off rotation dies out in swing
+RUN_OUT_MAX_RAD = np.radians(8.0)   # ...and the most it may add to the pitch
 TOE_CLEARANCE_M = 0.012  # the swing toes pass at least this far above their stance height
 
 ANKLE_REST_BALL_HEIGHT_M = -HEEL_OFFSET_M[1] + BALL_OFFSET_M[1]   # ball joint height on a flat foot
@@ -42,7 +45,8 @@ class FootSchedule:
     yaw_rad : toe-out angle about +Y (+ turns the toes towards +X).
     heel_strike_pitch_rad : foot pitch at heel strike (+ = toes up).
     toe_off_pitch_rad : scheduled foot pitch at toe-off (negative = heel up).
-    reach_m : the longest hip-to-ankle distance the stance leg may take.
+    reach_m : the longest hip-to-ankle distance the stance leg may take (mid-stance).
+    toe_off_reach_m : the same at toe-off: shorter, so the knee is already bending (pre-swing).
     """
 
     strike_times_s: np.ndarray
@@ -52,6 +56,12 @@ class FootSchedule:
     heel_strike_pitch_rad: float
     toe_off_pitch_rad: float
     reach_m: float
+    toe_off_reach_m: float
+
+    def reach_at(self, s: np.ndarray) -> np.ndarray:
+        """(N,) allowed hip-to-ankle distance at stance fraction ``s``: shortening in pre-swing."""
+        w = _smoothstep((np.asarray(s, float) - PRE_SWING_FROM) / (1.0 - PRE_SWING_FROM))
+        return self.reach_m + (self.toe_off_reach_m - self.reach_m) * w
 
     def yaw_matrix(self) -> np.ndarray:
         c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
@@ -77,7 +87,7 @@ def flat_ankles(sched: FootSchedule, k: np.ndarray, s: np.ndarray) -> np.ndarray
     """(N, 3) ankle positions for stance fraction ``s`` while the heel is down (no heel rise)."""
     yaw = sched.yaw_matrix()
     u = np.clip(s / HEEL_ROCKER_END, 0.0, 1.0)
-    pitch = sched.heel_strike_pitch_rad * (1.0 - u) ** 2
+    pitch = sched.heel_strike_pitch_rad * (1.0 - _smoothstep(u))
     from_heel = np.einsum("ij,njk,k->ni", yaw, _pitch_matrices(pitch), -HEEL_OFFSET_M)
     return sched.heel_points_m[k] + from_heel
 
@@ -86,7 +96,7 @@ def _ankle_about_ball(sched: FootSchedule, ball: np.ndarray, pitch: np.ndarray) 
     return ball + np.einsum("ij,njk,k->ni", sched.yaw_matrix(), _pitch_matrices(pitch), -BALL_OFFSET_M)
 
 
-def _reach_pitch(sched: FootSchedule, ball: np.ndarray, hips: np.ndarray) -> np.ndarray:
+def _reach_pitch(sched: FootSchedule, ball: np.ndarray, hips: np.ndarray, reach: np.ndarray) -> np.ndarray:
     """(N,) the least heel rise (pitch <= 0) that brings the ankle within reach of the hip.
 
     Lifting the heel moves the ankle up and forward towards a hip that is ahead of the foot, so the
@@ -94,10 +104,10 @@ def _reach_pitch(sched: FootSchedule, ball: np.ndarray, hips: np.ndarray) -> np.
     """
     lo = np.zeros(len(ball))                 # heel-rise angle known to be too small (or enough)
     hi = np.full(len(ball), np.radians(85.0))
-    need = np.linalg.norm(_ankle_about_ball(sched, ball, -lo) - hips, axis=1) > sched.reach_m
+    need = np.linalg.norm(_ankle_about_ball(sched, ball, -lo) - hips, axis=1) > reach
     for _ in range(30):
         mid = 0.5 * (lo + hi)
-        far = np.linalg.norm(_ankle_about_ball(sched, ball, -mid) - hips, axis=1) > sched.reach_m
+        far = np.linalg.norm(_ankle_about_ball(sched, ball, -mid) - hips, axis=1) > reach
         lo = np.where(far, mid, lo)
         hi = np.where(far, hi, mid)
     return np.where(need, -hi, 0.0)
@@ -110,11 +120,11 @@ def stance_state(sched: FootSchedule, k: np.ndarray, s: np.ndarray, hips: np.nda
     """
     heel_down = flat_ankles(sched, k, s)
     u = np.clip(s / HEEL_ROCKER_END, 0.0, 1.0)
-    heel_pitch = sched.heel_strike_pitch_rad * (1.0 - u) ** 2
+    heel_pitch = sched.heel_strike_pitch_rad * (1.0 - _smoothstep(u))
     w = np.clip((s - HEEL_OFF_SCHEDULED) / (1.0 - HEEL_OFF_SCHEDULED), 0.0, 1.0)
     scheduled = sched.toe_off_pitch_rad * w ** 1.5
     ball = _ball_points(sched, k)
-    by_reach = np.where(s >= REACH_FREE_AFTER, _reach_pitch(sched, ball, hips), 0.0)
+    by_reach = np.where(s >= REACH_FREE_AFTER, _reach_pitch(sched, ball, hips, sched.reach_at(s)), 0.0)
     rise = np.minimum(scheduled, by_reach)   # both <= 0; the larger heel rise wins
     rolling = (s >= HEEL_ROCKER_END) & (rise < 0.0)
     pitch = np.where(rolling, rise, heel_pitch)
@@ -155,21 +165,33 @@ def _swing(sched: FootSchedule, k: np.ndarray, t: np.ndarray, hip_at: HipFn, cle
     t0 = sched.strike_times_s[k] + sched.stance_s
     t1 = sched.strike_times_s[k + 1]
     a0, p0, tr0 = _stance_at_times(sched, k, t0, hip_at)
-    v0 = (a0 - _stance_at_times(sched, k, t0 - dt, hip_at)[0]) / dt
+    a_before, p_before, _ = _stance_at_times(sched, k, t0 - dt, hip_at)
+    v0, pitch_rate0 = (a0 - a_before) / dt, (p0 - p_before) / dt
     a1, p1, _ = _stance_at_times(sched, k + 1, t1, hip_at)
     v1 = (_stance_at_times(sched, k + 1, t1 + dt, hip_at)[0] - a1) / dt
     d = (t1 - t0)[:, None]
     s = ((t - t0) / (t1 - t0))[:, None]
-    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-    ankle = h00 * a0 + h10 * d * v0 + h01 * a1 + h11 * d * v1
+    ankle = _hermite(s, a0, d * v0, a1, d * v1)
     # Lift peaking at 40% of the swing (s^2 (1-s)^3 is flat at both ends, so velocities still match).
     ankle[:, 1] += clearance_m * (s[:, 0] ** 2 * (1 - s[:, 0]) ** 3) / (0.4**2 * 0.6**3)
     sw = s[:, 0]
-    pitch = p0 + (p1 - p0) * _smoothstep(sw / SWING_PITCH_DONE)
-    toe_rel = tr0 * (1.0 - _smoothstep(sw / SWING_TOE_RELAX))
+    # The foot keeps rotating as it leaves the floor, its rate dying out over RUN_OUT_S, while it
+    # blends to the landing pitch; the toes, flat on the floor at toe-off, straighten relative to
+    # the foot the same way. Both start at the stance's end rates, so nothing snaps at toe-off.
+    run_out = np.clip(pitch_rate0 * RUN_OUT_S, -RUN_OUT_MAX_RAD, RUN_OUT_MAX_RAD) * (1.0 - np.exp(-(t - t0) / RUN_OUT_S))
+    blend = _smoothstep(sw / SWING_PITCH_DONE)
+    pitch = p0 + (p1 - p0) * blend + run_out * (1.0 - blend)
+    relax = _smoothstep(sw / SWING_TOE_RELAX)
+    toe_rel = np.maximum((tr0 - run_out) * (1.0 - relax), 0.0)
     ankle[:, 1] += _toe_lift(sched, ankle, pitch, toe_rel, sw)
     return ankle, pitch, toe_rel
+
+
+def _hermite(s, p0, m0, p1, m1):
+    """Cubic Hermite curve at ``s`` in [0, 1] from ``p0`` (tangent ``m0``) to ``p1`` (tangent ``m1``)."""
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    return h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
 
 
 def _toe_lift(sched: FootSchedule, ankle: np.ndarray, pitch: np.ndarray, toe_rel: np.ndarray,

@@ -18,7 +18,7 @@ from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
 from fva_blender.errors import FVAError
 from fva_blender.synth.body import (
-    X_AXIS, Y_AXIS, Z_AXIS, PelvisPath, axis_rot, slerp_from, smooth_noise, two_bone_ik,
+    X_AXIS, Y_AXIS, Z_AXIS, PelvisPath, axis_rot, slerp_from, smooth_noise, soft_reach, two_bone_ik,
 )
 from fva_blender.synth.feet import REACH_FREE_AFTER, FootSchedule, flat_ankles, foot_track
 from fva_blender.synth.skeleton import (
@@ -28,7 +28,9 @@ from fva_blender.synth.skeleton import (
 from fva_blender.synth.style import LEG_LENGTH_M, GaitStyle
 
 REACH_FRACTION = 0.995      # stance knee never straighter than ~11 degrees of flexion
-HEEL_AHEAD_OF_HIP = 0.42    # at heel strike the ankle is this fraction of a step ahead of the hip
+TOE_OFF_REACH_FRACTION = 0.985  # knee already bending (~20 degrees) at toe-off, as in pre-swing
+HEEL_AHEAD_OF_HIP = 0.45   # at heel strike the ankle is this fraction of a step ahead of the hip
+SWING_EASE_FROM = 0.985     # a swing leg reaching further than this (x leg length) eases into extension
 TOE_OUT_DEG = 6.0
 SIDES = {"left": 1.0, "right": -1.0}
 
@@ -65,7 +67,7 @@ def _schedule(style: GaitStyle, side: float, phase0: float, duration_s: float,
         yaw_rad=side * np.radians(TOE_OUT_DEG),
         heel_strike_pitch_rad=np.radians(np.clip(17.0 * rel_step, 4.0, 24.0)),
         toe_off_pitch_rad=-np.radians(np.clip(28.0 * rel_step, 10.0, 40.0)),
-        reach_m=REACH_FRACTION * LEG_LENGTH_M)
+        reach_m=REACH_FRACTION * LEG_LENGTH_M, toe_off_reach_m=TOE_OFF_REACH_FRACTION * LEG_LENGTH_M)
 
 
 def _pelvis_height(pelvis: PelvisPath, schedules: dict, times_s: np.ndarray) -> float:
@@ -95,11 +97,15 @@ def _legs(pelvis: PelvisPath, schedules: dict, times_s: np.ndarray, style: GaitS
     out = {}
     for side, sched in schedules.items():
         hip_at = _hip_fn(pelvis, SIDES[side])
-        ankle, pitch, toe_rel, _ = foot_track(sched, times_s, hip_at, clearance)
+        ankle, pitch, toe_rel, stance = foot_track(sched, times_s, hip_at, clearance)
+        hips = hip_at(times_s)
+        # Only the swing foot is eased: a stance foot must stay exactly on its footprint.
+        ankle[~stance] = soft_reach(hips[~stance], ankle[~stance], SWING_EASE_FROM * LEG_LENGTH_M,
+                                    0.9995 * LEG_LENGTH_M)
         yaw = axis_rot(Y_AXIS, np.full(len(times_s), sched.yaw_rad))
         foot_world = rot.mul(yaw, axis_rot(X_AXIS, -pitch))
         pole = rot.rotate(yaw, np.broadcast_to(Z_AXIS, ankle.shape))
-        thigh, flexion = two_bone_ik(hip_at(times_s), ankle, pole, THIGH_M, SHIN_M)
+        thigh, flexion = two_bone_ik(hips, ankle, pole, THIGH_M, SHIN_M)
         knee = axis_rot(X_AXIS, flexion)
         shin = rot.mul(thigh, knee)
         names = ("LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase") if side == "left" else \

@@ -169,3 +169,23 @@ def test_committed_library_is_what_the_readme_command_makes(tmp_path):
     assert (tmp_path / "default_walk.bvh").read_bytes() == (MOCAP / "default_walk.bvh").read_bytes()
     readme = (MOCAP / "README.md").read_text()
     assert f"--seed {LIBRARY_SEED}" in readme
+
+
+@pytest.mark.parametrize("name", ["brisk", "slumped", "bouncy"])
+def test_no_joint_snaps_from_frame_to_frame(name):
+    """At 120 fps no joint turns more than 8 degrees in a frame (960 deg/s; CMU 02_01 peaks at 8.4)."""
+    motion = synthesize_gait(STYLES[name], duration_s=4.0, seed=9)
+    step_deg = np.degrees(rot.angle_between(motion.rotations[1:], motion.rotations[:-1]))
+    worst = np.unravel_index(np.argmax(step_deg), step_deg.shape)
+    assert step_deg.max() < 8.0, (motion.skeleton.names[worst[1]], worst[0], step_deg.max())
+
+
+def test_arms_swing_against_the_legs(neutral):
+    """The left arm is forward while the right leg is forward, and vice versa."""
+    fk = world_fk(neutral)
+    p, found = fk.positions_m, fk.found
+    forward = np.array([0.0, -1.0, 0.0])   # walking direction in world axes (BVH +Z)
+    legs = (p[:, found["right_foot"]] - p[:, found["left_foot"]]) @ forward
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        arm = (p[:, found[f"{side}_forearm"]] - p[:, found[f"{side}_arm"]]) @ forward
+        assert sign * np.corrcoef(arm, legs)[0, 1] > 0.8

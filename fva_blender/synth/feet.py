@@ -18,11 +18,11 @@ from fva_blender.core import rotations as rot
 from fva_blender.synth.skeleton import BALL_OFFSET_M, HEEL_OFFSET_M, TOE_TIP_M
 
 X_AXIS = np.array([1.0, 0.0, 0.0])
-Y_AXIS = np.array([0.0, 1.0, 0.0])
 
 HEEL_ROCKER_END = 0.12   # fraction of stance when the forefoot comes down
 REACH_FREE_AFTER = 0.30  # from here on the heel may rise when the leg cannot reach a flat foot
 HEEL_OFF_SCHEDULED = 0.55  # the heel rises from here on even when the leg could still reach
+MAX_HEEL_RISE_RAD = np.radians(85.0)
 PRE_SWING_FROM = 0.75    # from here on the stance knee starts to bend towards toe-off
 SWING_PITCH_DONE = 0.75  # fraction of swing by which the foot has its landing pitch
 SWING_TOE_RELAX = 0.40   # fraction of swing by which the toes are back in line with the foot
@@ -30,7 +30,7 @@ RUN_OUT_S = 0.02         # time constant over which the foot's toe-off rotation 
 RUN_OUT_MAX_RAD = np.radians(8.0)   # ...and the most it may add to the pitch
 TOE_CLEARANCE_M = 0.012  # the swing toes pass at least this far above their stance height
 
-ANKLE_REST_BALL_HEIGHT_M = -HEEL_OFFSET_M[1] + BALL_OFFSET_M[1]   # ball joint height on a flat foot
+FLAT_BALL_HEIGHT_M = -HEEL_OFFSET_M[1] + BALL_OFFSET_M[1]   # ball joint height on a flat foot
 
 HipFn = Callable[[np.ndarray], np.ndarray]  # times (N,) s -> hip joint positions (N, 3) m
 
@@ -103,7 +103,7 @@ def _reach_pitch(sched: FootSchedule, ball: np.ndarray, hips: np.ndarray, reach:
     hip-ankle distance falls monotonically with the heel rise and bisection finds it.
     """
     lo = np.zeros(len(ball))                 # heel-rise angle known to be too small (or enough)
-    hi = np.full(len(ball), np.radians(85.0))
+    hi = np.full(len(ball), MAX_HEEL_RISE_RAD)
     need = np.linalg.norm(_ankle_about_ball(sched, ball, -lo) - hips, axis=1) > reach
     for _ in range(30):
         mid = 0.5 * (lo + hi)
@@ -178,7 +178,8 @@ def _swing(sched: FootSchedule, k: np.ndarray, t: np.ndarray, hip_at: HipFn, cle
     # The foot keeps rotating as it leaves the floor, its rate dying out over RUN_OUT_S, while it
     # blends to the landing pitch; the toes, flat on the floor at toe-off, straighten relative to
     # the foot the same way. Both start at the stance's end rates, so nothing snaps at toe-off.
-    run_out = np.clip(pitch_rate0 * RUN_OUT_S, -RUN_OUT_MAX_RAD, RUN_OUT_MAX_RAD) * (1.0 - np.exp(-(t - t0) / RUN_OUT_S))
+    run_out = np.clip(pitch_rate0 * RUN_OUT_S, -RUN_OUT_MAX_RAD, RUN_OUT_MAX_RAD) \
+        * (1.0 - np.exp(-(t - t0) / RUN_OUT_S))
     blend = _smoothstep(sw / SWING_PITCH_DONE)
     pitch = p0 + (p1 - p0) * blend + run_out * (1.0 - blend)
     relax = _smoothstep(sw / SWING_TOE_RELAX)
@@ -206,5 +207,5 @@ def _toe_lift(sched: FootSchedule, ankle: np.ndarray, pitch: np.ndarray, toe_rel
     yaw = sched.yaw_matrix()
     ball = ankle + np.einsum("ij,njk,k->ni", yaw, _pitch_matrices(pitch), BALL_OFFSET_M)
     tip = ball + np.einsum("ij,njk,k->ni", yaw, _pitch_matrices(pitch + toe_rel), TOE_TIP_M)
-    floor = ANKLE_REST_BALL_HEIGHT_M + TOE_CLEARANCE_M * np.sin(np.pi * s)
+    floor = FLAT_BALL_HEIGHT_M + TOE_CLEARANCE_M * np.sin(np.pi * s)
     return np.maximum(0.0, np.maximum(floor - ball[:, 1], floor - tip[:, 1]))

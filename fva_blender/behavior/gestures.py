@@ -208,7 +208,7 @@ def _head_gesture(name: str, axis: np.ndarray, *, repeats: int, amplitude_deg: f
     return GestureClip(name, ("neck", "head"), local, timing.envelope(t), fps, timing, "additive", meta)
 
 
-def nod(*, repeats: int = 2, amplitude_deg: float = 12.0, period_s: float = 0.5, smoothing_s: float = 0.15,
+def nod(*, repeats: int = 2, amplitude_deg: float = 15.0, period_s: float = 0.5, smoothing_s: float = 0.15,
         start_s: float = 0.0, neck_share: float = 0.4, fps: float = 30.0) -> GestureClip:
     """Head nod: pitch about the body's left-right axis, first stroke forward (chin down).
 

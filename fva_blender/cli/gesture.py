@@ -1,0 +1,99 @@
+"""``fva render gesture``: the paper's gesture and gaze validation videos (Section 4.5) with Blender.
+
+Thin: each command builds the standing motion with ``fva_blender.behavior.stimulus`` (pure numpy)
+on the character's own skeleton and hands it to the render job shared with ``fva render gait``
+(``blender.jobs.render_motion``), so options, outputs and the sidecar are the same.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from fva_blender.cli.render import parse_resolution, render_options, report
+from fva_blender.errors import RenderError
+
+FRONT = {"default_map": {"camera": "front"}}     # gestures read best from the front
+
+
+def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out, blend, png_dir,
+         frames, seed, verbose, eye_m=None):
+    """Build the character, then the motion on it (``build(skeleton, rig_map, fps)``), then render."""
+    from fva_blender.blender.jobs import Outputs, RenderOptions, render_motion
+    from fva_blender.blender import session
+    from fva_blender.blender.character import build_character
+
+    options = RenderOptions(style=style, engine=engine, quality=quality, resolution=parse_resolution(resolution),
+                            fps=float(fps), camera=camera, follow=not fixed_camera, eye_m=eye_m, seed=seed,
+                            max_frames=frames, verbose=verbose)
+    options.check()
+    outputs = Outputs(mp4=Path(out), blend=blend, png_dir=png_dir).check()
+    session.reset()
+    character = build_character(rig)
+    motion, facts = build(character.skeleton, character.rig_map, options.fps)
+    if frames is not None:
+        motion = motion.slice(0, frames)
+    facts["rig"] = str(rig)
+    inputs = {"rig": Path(rig)} if Path(str(rig)).suffix.lower() in (".glb", ".gltf", ".fbx") else {}
+    report(render_motion(character, motion, options, outputs, inputs=inputs, facts=facts))
+
+
+@click.group()
+def gesture() -> None:
+    """Render a standing agent performing a gesture, or seeking eye contact (gaze)."""
+
+
+def _gesture_command(kind: str, doc: str, with_openness: bool = False):
+    def command(openness="open", repeats=None, **kw):
+        from fva_blender.behavior.stimulus import gesture_motion
+
+        _run(lambda sk, rig_map, fps: gesture_motion(kind, sk, rig_map, openness=openness, repeats=repeats,
+                                                      fps=fps), **kw)
+
+    command.__doc__ = doc
+    command = render_options(command)
+    if kind != "folded-arms":
+        command = click.option("--repeats", type=int, default=None,
+                               help="Number of strokes (default: 3 waves, 2 nods/shakes).")(command)
+    if with_openness:
+        command = click.option("--openness", type=click.Choice(("closed", "slight", "open")), default="open",
+                               show_default=True, help="The paper's three wave levels.")(command)
+    return gesture.command(kind, context_settings=FRONT)(command)
+
+
+_gesture_command("wave", """Wave with the right hand at an openness level.
+
+    \b
+    closed: elbow tucked, hand low in front of the chest, small wrist wave
+    slight: hand raised beside the head; open: arm high and out, large wave
+    Example: fva render gesture wave --openness closed -o renders/wave_closed.mp4
+    """, with_openness=True)
+_gesture_command("nod", "Head nod (agreeing): pitch strokes of 15 degrees, 0.5 s each.")
+_gesture_command("shake", "Head shake (disagreeing): yaw strokes of 18 degrees, 0.5 s each.")
+_gesture_command("folded-arms", "Arms folded across the chest (a closed posture), held 3 s.")
+
+
+@gesture.command()
+@render_options
+@click.option("--eye", "eye", type=float, nargs=3, default=(0.0, -4.5, 1.6), show_default=True,
+              metavar="X Y Z", help="The viewer's eye = the camera, world metres (the agent stands at the origin).")
+@click.option("--heading", type=float, default=-35.0, show_default=True,
+              help="Where the agent's body faces, degrees about +Z from -Y (negative: turned to its right).")
+@click.option("--contact-from", type=float, default=1.0, show_default=True,
+              help="Seconds into the clip when eye contact starts (the head turns to the camera).")
+@click.option("--no-contact", is_flag=True, help="The paper's low-friendliness agent: no eye contact (xi = 0).")
+@click.option("--duration", type=float, default=4.0, show_default=True, help="Clip length in seconds.")
+def gaze(eye, heading, contact_from, no_contact, duration, camera, **kw):
+    """Eye contact (Eq 6-7): the head turns to the viewer's eye and holds it.
+
+    \b
+    Filmed from the viewer's eye (--eye); --camera does not apply.
+    Example: fva render gesture gaze --heading -40 -o renders/gaze.mp4
+    """
+    from fva_blender.behavior.stimulus import gaze_motion
+
+    if click.get_current_context().get_parameter_source("camera") == click.core.ParameterSource.COMMANDLINE:
+        raise RenderError("gaze is filmed from the viewer's eye (--eye X Y Z); --camera does not apply")
+    _run(lambda sk, rig_map, fps: gaze_motion(sk, rig_map, eye, contact=not no_contact, heading_deg=heading,
+                                               contact_from_s=contact_from, duration_s=duration, fps=fps),
+         camera="viewer", eye_m=tuple(eye), **kw)

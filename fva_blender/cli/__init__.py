@@ -58,6 +58,8 @@ def _register() -> None:
     mocap.add_command(synth)
     main.add_command(model)
     main.add_command(render)
+    from fva_blender.cli.gesture import gesture
+    render.add_command(gesture)
     from fva_blender.cli.export import export
     main.add_command(export)
 

@@ -29,9 +29,10 @@ from fva_blender.synth.style import LEG_LENGTH_M, GaitStyle
 
 REACH_FRACTION = 0.995      # stance knee never straighter than ~11 degrees of flexion
 TOE_OFF_REACH_FRACTION = 0.985  # knee already bending (~20 degrees) at toe-off, as in pre-swing
-HEEL_AHEAD_OF_HIP = 0.45   # at heel strike the ankle is this fraction of a step ahead of the hip
+HEEL_AHEAD_OF_HIP = 0.45   # at heel strike the flat-foot ankle is this many steps ahead of the pelvis
 SWING_EASE_FROM = 0.985     # a swing leg reaching further than this (x leg length) eases into extension
 TOE_OUT_DEG = 6.0
+NOMINAL_STEP_M = 0.69       # the neutral style's step; foot angles and swing lift scale with step / this
 SIDES = {"left": 1.0, "right": -1.0}
 
 
@@ -61,7 +62,7 @@ def _schedule(style: GaitStyle, side: float, phase0: float, duration_s: float,
     heels = np.zeros((n, 3))
     heels[:, 0] = side * 0.5 * style.step_width_m + rng.normal(0.0, 0.008, n)
     heels[:, 2] = style.speed_m_s * times + HEEL_AHEAD_OF_HIP * step + HEEL_OFFSET_M[2] + rng.normal(0.0, 0.01, n)
-    rel_step = step / 0.69
+    rel_step = step / NOMINAL_STEP_M
     return FootSchedule(
         strike_times_s=times, heel_points_m=heels, stance_s=duty_factor(style.speed_m_s) * period,
         yaw_rad=side * np.radians(TOE_OUT_DEG),
@@ -93,7 +94,7 @@ def _pelvis_height(pelvis: PelvisPath, schedules: dict, times_s: np.ndarray) -> 
 def _legs(pelvis: PelvisPath, schedules: dict, times_s: np.ndarray, style: GaitStyle) -> dict:
     """Local rotations ``(F, 4)`` of the leg joints, keyed by joint name."""
     _, pelvis_q = pelvis.at(times_s)
-    clearance = 0.025 + 0.02 * style.stride_m / 1.38
+    clearance = 0.025 + 0.02 * 0.5 * style.stride_m / NOMINAL_STEP_M   # longer steps lift the foot more
     out = {}
     for side, sched in schedules.items():
         hip_at = _hip_fn(pelvis, SIDES[side])

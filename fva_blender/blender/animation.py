@@ -264,15 +264,22 @@ def sample_world_pose(character, frames, names=None) -> tuple[np.ndarray, np.nda
     buf = np.empty(n_pb * 16, np.float32)
     heads = np.empty((len(frames), len(names), 3))
     quats = np.empty((len(frames), len(names), 4))
-    for k, f in enumerate(frames):
-        scene.frame_set(int(np.floor(f)), subframe=float(f - np.floor(f)))
-        mw = np.array(rig.matrix_world)
-        rig.pose.bones.foreach_get("matrix", buf)
-        # foreach_get flattens each 4x4 column by column
-        mats = buf.reshape(n_pb, 4, 4).transpose(0, 2, 1)[sel].astype(float)
-        world = mw @ mats
-        heads[k] = world[:, :3, 3]
-        r = world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True)
-        quats[k] = rot.from_matrix(r)
-    scene.frame_set(keep)
+    hidden = [ob.hide_viewport for ob in character.meshes]
+    try:
+        for ob in character.meshes:
+            ob.hide_viewport = True  # only the armature is read: skip skinning the meshes per frame
+        for k, f in enumerate(frames):
+            scene.frame_set(int(np.floor(f)), subframe=float(f - np.floor(f)))
+            mw = np.array(rig.matrix_world)
+            rig.pose.bones.foreach_get("matrix", buf)
+            # foreach_get flattens each 4x4 column by column
+            mats = buf.reshape(n_pb, 4, 4).transpose(0, 2, 1)[sel].astype(float)
+            world = mw @ mats
+            heads[k] = world[:, :3, 3]
+            r = world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True)
+            quats[k] = rot.from_matrix(r)
+    finally:
+        for ob, h in zip(character.meshes, hidden):
+            ob.hide_viewport = h
+        scene.frame_set(keep)
     return heads, quats

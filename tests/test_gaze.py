@@ -242,3 +242,30 @@ def test_gaze_does_not_modify_its_input():
     before = base.world_rotations.copy()
     gaze.apply_gaze(base, np.array([1.0, -2.0, 1.7]), True)
     np.testing.assert_array_equal(base.world_rotations, before)
+
+
+def test_head_geometry_without_eye_bones_estimates_the_eyes():
+    from dataclasses import replace as dc_replace
+
+    with_eyes = gaze.HeadGeometry.from_rig(SK, MAP)
+    renamed = dc_replace(SK, names=tuple(n.replace("Eye", "Socket") for n in SK.names))
+    without = gaze.HeadGeometry.from_rig(renamed, MAP)
+    assert np.linalg.norm(without.eye_m - with_eyes.eye_m) < 0.02
+    np.testing.assert_allclose(without.offsets_m, with_eyes.offsets_m)
+
+
+def test_gaze_stimulus_on_the_mixamo_rig():
+    from fva_blender.behavior.stimulus import gaze_motion
+
+    cam = (0.0, -4.5, 1.6)
+    motion, facts = gaze_motion(SK, MAP, cam, heading_deg=-40.0, contact_from_s=1.0, duration_s=3.0)
+    assert motion.n_frames == 91 and motion.skeleton is SK
+    assert facts["gaze_error_deg"]["max_error_deg"] < 2.0 and facts["final_error_deg"] < 2.0
+    assert facts["gaze_error_deg"]["active_frames"] == 91 - 30
+    pos, quat = motion.fk()
+    h = SK.index("mixamorig:Head")
+    fwd = rot.rotate(rot.mul(quat[:, h], rot.conj(SK.rest_world()[1][h])), np.array([0.0, -1.0, 0.0]))
+    yaw = np.degrees(np.arctan2(fwd[:, 0], -fwd[:, 1]))
+    assert yaw[0] == pytest.approx(-40.0, abs=1.0) and abs(yaw[-1]) < 3.0        # turned from the body to the camera
+    _, facts0 = gaze_motion(SK, MAP, cam, contact=False, heading_deg=-40.0, duration_s=3.0)
+    assert facts0["gaze_error_deg"]["active_frames"] == 0 and facts0["final_error_deg"] > 35.0

@@ -240,3 +240,18 @@ def test_gesture_clip_does_not_modify_its_base():
     before = BASE.world_rotations.copy()
     layering.layer(BASE, gestures.wave("open"))
     np.testing.assert_array_equal(BASE.world_rotations, before)
+
+
+def test_gesture_stimulus_puts_the_gesture_after_a_lead_in():
+    from fva_blender.behavior.stimulus import gesture_motion
+
+    motion, facts = gesture_motion("wave", SK, MAP, openness="slight", fps=30.0, lead_s=0.5, tail_s=0.5)
+    clip = gestures.wave("slight")
+    assert motion.n_frames == int(round((1.0 + clip.timing.duration_s) * 30)) + 1
+    assert facts["start_frame"] == 15 and facts["timing_s"]["ready_s"] == pytest.approx(0.5 + clip.timing.ready_s)
+    pos, _ = motion.fk()
+    assert np.ptp(pos[:15, ix("RightHand"), 2]) < 0.01                              # still during the lead-in
+    mid = int(round(facts["timing_s"]["stroke_s"] * 30))
+    assert pos[mid, ix("RightHand"), 2] > pos[mid, ix("RightArm"), 2]
+    with pytest.raises(GestureError, match="gesture must be one of"):
+        gesture_motion("bow", SK, MAP)

@@ -112,11 +112,11 @@ class HeadGeometry:
         eyes = [j for j in range(skeleton.n_joints) if "eye" in normalize_name(skeleton.names[j])
                 and _descends(skeleton, j, head)]
         if eyes:
-            eye_rest = rest_pos[eyes].mean(axis=0) - rest_pos[head]
-        else:   # no eye bones: eyes sit about halfway up the head and as far in front of it
+            eye_m = rot.rotate(align["head"], rest_pos[eyes].mean(axis=0) - rest_pos[head])
+        else:   # no eye bones: on Mixamo-style heads the eyes sit ~0.8 neck lengths up and in front
             length = float(np.linalg.norm(rest_pos[head] - rest_pos[found["neck"]]))
-            eye_rest = rot.rotate(rot.conj(align["head"]), 0.8 * length * (0.5 * _Z + 0.6 * FORWARD))
-        return cls(chain, offsets, rot.rotate(align["head"], eye_rest), skeleton, rig_map)
+            eye_m = 0.8 * length * (_Z + FORWARD)
+        return cls(chain, offsets, eye_m, skeleton, rig_map)
 
     def hips_world(self, canon: CanonicalMotion) -> np.ndarray:
         """(F, 3) the hips (root) in world metres exactly as ``from_canonical`` places them."""

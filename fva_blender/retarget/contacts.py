@@ -18,7 +18,7 @@ up axis and ``unit_scale_m``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.ndimage import percentile_filter, uniform_filter1d
@@ -108,8 +108,9 @@ class FootContacts:
         return _runs(self.stance[side])
 
 
-def detect_contacts(points_m: dict[str, np.ndarray], fps: float, *, height_tol_m: float = DEFAULT_HEIGHT_TOL_M,
-                    speed_tol_m_s: float = DEFAULT_SPEED_TOL_M_S, min_stance_s: float = MIN_STANCE_S) -> FootContacts:
+def detect_contacts(points_m: dict[str, np.ndarray], fps: float, *,
+                    height_tol_m: float = DEFAULT_HEIGHT_TOL_M, speed_tol_m_s: float = DEFAULT_SPEED_TOL_M_S,
+                    min_stance_s: float = MIN_STANCE_S) -> FootContacts:
     """Stance of each foot from its joints' heights and horizontal speeds (see the module doc)."""
     touching, stance = {}, {}
     for side, pts in points_m.items():
@@ -153,8 +154,7 @@ class SlideReport:
     stance_time_s: float
 
     def as_dict(self) -> dict:
-        return {"n_stances": self.n_stances, "mean_slide_m": self.mean_slide_m, "max_slide_m": self.max_slide_m,
-                "mean_slide_speed_m_s": self.mean_slide_speed_m_s, "stance_time_s": self.stance_time_s}
+        return asdict(self)
 
 
 def foot_slide(motion: Motion, rig_map: RigMap | None = None, *, height_tol_m: float = DEFAULT_HEIGHT_TOL_M,
@@ -164,8 +164,8 @@ def foot_slide(motion: Motion, rig_map: RigMap | None = None, *, height_tol_m: f
     Stances cut off by the clip's first or last frame are excluded (their length is unknown).
     """
     fk = world_fk(motion, rig_map)
-    contacts = detect_contacts(foot_points_m(fk.positions_m, fk.found, motion.fps), motion.fps, height_tol_m=height_tol_m,
-                               speed_tol_m_s=speed_tol_m_s)
+    points = foot_points_m(fk.positions_m, fk.found, motion.fps)
+    contacts = detect_contacts(points, motion.fps, height_tol_m=height_tol_m, speed_tol_m_s=speed_tol_m_s)
     slides, frames = [], 0
     for side in SIDES:
         runs = contacts.stances(side)
@@ -178,4 +178,5 @@ def foot_slide(motion: Motion, rig_map: RigMap | None = None, *, height_tol_m: f
         return SlideReport(0, float("nan"), float("nan"), float("nan"), 0.0)
     slides = np.asarray(slides)
     time_s = frames / motion.fps
-    return SlideReport(len(slides), float(slides.mean()), float(slides.max()), float(slides.sum() / time_s), time_s)
+    return SlideReport(len(slides), float(slides.mean()), float(slides.max()), float(slides.sum() / time_s),
+                       time_s)

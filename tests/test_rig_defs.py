@@ -67,7 +67,7 @@ def test_mannequin_body_is_closed_skinned_and_standing(model):
     assert body.weights.min() >= 0
     for name, (f0, f1) in body.parts.items():
         part = trimesh.Trimesh(body.vertices, body.faces[f0:f1], process=False)
-        assert part.is_watertight, name
+        assert part.is_watertight and part.is_winding_consistent, name
         assert part.volume > 0, f"{name} is inside out"
     assert body.vertices[:, 2].min() == pytest.approx(0.0, abs=1e-9)  # soles on the floor
     assert body.vertices[:, 2].max() == pytest.approx(defn.bone("mixamorig:HeadTop_End").head[2], abs=0.002)

@@ -161,6 +161,7 @@ class _Part:
 
 
 def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
+    """0 below ``e0``, 1 above ``e1``, a C1 cubic in between."""
     t = np.clip((np.asarray(x, float) - e0) / (e1 - e0), 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
 
@@ -190,53 +191,53 @@ def _section(n: int, exponent: float) -> tuple[np.ndarray, np.ndarray]:
     return np.sign(c) * np.abs(c) ** p, np.sign(s) * np.abs(s) ** p
 
 
-def loft(centers, u_axes, v_axes, half_u, half_v, *, exponent=2.0, cap_start=0.0, cap_end=0.0,
-         n_around=N_AROUND, cap_rings=6):
-    """A closed tube through ring ``centers (R, 3)``; ring ``i`` spans ``half_u[i] * u_axes[i]``
-    and ``half_v[i] * v_axes[i]``. Each end gets a rounded cap of length ``cap_*`` (0 = flat,
-    closed by a fan) ending in a pole vertex. Returns vertices ``(V, 3)``, faces ``(T, 3)`` and
-    ``ring_of (V,)``: the index of the station each vertex follows (for weights/colours)."""
-    centers, u_axes, v_axes = (np.asarray(a, float) for a in (centers, u_axes, v_axes))
-    half_u, half_v = np.asarray(half_u, float), np.asarray(half_v, float)
-    tangent_s = centers[1] - centers[0]
-    tangent_e = centers[-1] - centers[-2]
-    rings_c, rings_u, rings_v, station = [], [], [], []
+def _cap(length: float, n_rings: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rings of a quarter-circle cap beyond an end ring: distances past it and radius factors,
+    end ring and pole excluded, nearest first."""
+    phis = np.linspace(0.0, np.pi / 2, n_rings + 1)[1:-1]
+    return length * np.sin(phis), np.cos(phis)
 
-    def cap(i, t, length, reverse):
-        phis = np.linspace(0, np.pi / 2, cap_rings + 1)[1:-1]
-        seq = [(centers[i] + t * length * np.sin(phi), np.cos(phi)) for phi in phis]
-        for c, f in (seq[::-1] if reverse else seq):
-            rings_c.append(c), rings_u.append(u_axes[i] * half_u[i] * f)
-            rings_v.append(v_axes[i] * half_v[i] * f), station.append(i)
 
-    t_s = -tangent_s / np.linalg.norm(tangent_s)
-    t_e = tangent_e / np.linalg.norm(tangent_e)
-    if cap_start > 0:
-        cap(0, t_s, cap_start, reverse=True)
-    for i in range(len(centers)):
-        rings_c.append(centers[i]), rings_u.append(u_axes[i] * half_u[i])
-        rings_v.append(v_axes[i] * half_v[i]), station.append(i)
-    if cap_end > 0:
-        cap(len(centers) - 1, t_e, cap_end, reverse=False)
-    cu, cv = _section(n_around, exponent)
-    rc, ru, rv = np.array(rings_c), np.array(rings_u), np.array(rings_v)
-    verts = rc[:, None] + cu[None, :, None] * ru[:, None] + cv[None, :, None] * rv[:, None]
-    n_r = len(rc)
-    verts = verts.reshape(-1, 3)
-    poles = np.array([centers[0] + t_s * cap_start, centers[-1] + t_e * cap_end])
-    verts = np.vstack([verts, poles])
-    ring_of = np.r_[np.repeat(station, n_around), 0, len(centers) - 1]
-    i = np.arange(n_r - 1)[:, None] * n_around
+def _tube_faces(n_rings: int, n_around: int) -> np.ndarray:
+    """Triangles joining consecutive rings, plus fans to the two poles stored after the rings."""
+    i = np.arange(n_rings - 1)[:, None] * n_around
     k = np.arange(n_around)[None]
     a, b = i + k, i + (k + 1) % n_around
     c, d = a + n_around, b + n_around
     quads = np.stack([np.stack([a, b, d], -1), np.stack([a, d, c], -1)], 2).reshape(-1, 3)
-    p0, p1 = n_r * n_around, n_r * n_around + 1
     kk = np.arange(n_around)
+    p0, p1 = n_rings * n_around, n_rings * n_around + 1
+    last = (n_rings - 1) * n_around
     fan0 = np.stack([np.full(n_around, p0), (kk + 1) % n_around, kk], -1)
-    last = (n_r - 1) * n_around
     fan1 = np.stack([np.full(n_around, p1), last + kk, last + (kk + 1) % n_around], -1)
-    return verts, np.vstack([fan0, quads, fan1]), ring_of
+    return np.vstack([fan0, quads, fan1])
+
+
+def loft(centers, u_axes, v_axes, half_u, half_v, *, exponent=2.0, cap_start=0.0, cap_end=0.0,
+         n_around=N_AROUND, cap_rings=6):
+    """A closed tube through ring ``centers (R, 3)``; ring ``i`` spans ``half_u[i] * u_axes[i]``
+    and ``half_v[i] * v_axes[i]`` (a superellipse of ``exponent``; 2 = ellipse). Each end gets
+    a rounded cap of length ``cap_*`` ending in a pole vertex (0 = flat fan). Returns vertices
+    ``(V, 3)``, faces ``(T, 3)`` and ``ring_of (V,)``, the station each vertex belongs to."""
+    centers, u_axes, v_axes = (np.asarray(a, float) for a in (centers, u_axes, v_axes))
+    half_u, half_v = np.asarray(half_u, float), np.asarray(half_v, float)
+    last = len(centers) - 1
+    out_s = -(centers[1] - centers[0]) / np.linalg.norm(centers[1] - centers[0])
+    out_e = (centers[-1] - centers[-2]) / np.linalg.norm(centers[-1] - centers[-2])
+    d_s, f_s = _cap(cap_start, cap_rings) if cap_start > 0 else (np.zeros(0), np.zeros(0))
+    d_e, f_e = _cap(cap_end, cap_rings) if cap_end > 0 else (np.zeros(0), np.zeros(0))
+    station = np.r_[np.zeros(len(d_s), int), np.arange(last + 1), np.full(len(d_e), last)]
+    factor = np.r_[f_s[::-1], np.ones(last + 1), f_e]
+    shift = np.r_[d_s[::-1][:, None] * out_s, np.zeros((last + 1, 3)), d_e[:, None] * out_e]
+    ring_c = centers[station] + shift
+    ring_u = u_axes[station] * (half_u[station] * factor)[:, None]
+    ring_v = v_axes[station] * (half_v[station] * factor)[:, None]
+    cu, cv = _section(n_around, exponent)
+    verts = ring_c[:, None] + cu[None, :, None] * ring_u[:, None] + cv[None, :, None] * ring_v[:, None]
+    poles = np.array([centers[0] + out_s * cap_start, centers[-1] + out_e * cap_end])
+    verts = np.vstack([verts.reshape(-1, 3), poles])
+    ring_of = np.r_[np.repeat(station, n_around), 0, last]
+    return verts, _tube_faces(len(station), n_around), ring_of
 
 
 def _pchip(knots, values, x) -> np.ndarray:

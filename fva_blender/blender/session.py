@@ -94,7 +94,3 @@ def set_frame_range(frame_start: int, n_frames: int, scene: bpy.types.Scene | No
     scene.frame_set(scene.frame_start)
     return scene.frame_start, scene.frame_end
 
-
-def blender_frame(core_frame: int | float, frame_start: int = 1) -> float:
-    """Blender frame number of a 0-based core frame index."""
-    return core_frame + frame_start

@@ -113,3 +113,19 @@ def test_features_survive_retargeting_onto_mixamo():
     assert dst["stride_norm"] == pytest.approx(src["stride_norm"], rel=0.02)
     assert dst["arm_swing_deg"] == pytest.approx(src["arm_swing_deg"], abs=1.0)
     assert dst["head_pitch_deg"] == pytest.approx(src["head_pitch_deg"], abs=1.0)
+
+
+def test_detect_contacts_on_a_hand_made_step():
+    """A foot rests 0.5 s, swings 0.4 s (10 cm up, 0.8 m forward), rests again 0.5 s."""
+    from fva_blender.retarget.contacts import detect_contacts, stance_slides_m
+
+    fps = 100.0
+    rest, swing = 50, 40
+    s = np.linspace(0.0, 1.0, swing)
+    x = np.concatenate([np.zeros(rest), 0.8 * (3 * s**2 - 2 * s**3), np.full(rest, 0.8)])
+    z = np.concatenate([np.zeros(rest), 0.1 * np.sin(np.pi * s), np.zeros(rest)]) + 0.08
+    ankle = np.stack([x, np.zeros_like(x), z], axis=1)[:, None]          # (F, 1, 3), one watched joint
+    contacts = detect_contacts({"left": ankle}, fps)
+    (a0, b0), (a1, b1) = contacts.stances("left")
+    assert a0 == 0 and 45 <= b0 <= 52 and 88 <= a1 <= 95 and b1 == 2 * rest + swing
+    assert np.allclose(stance_slides_m(contacts, "left"), 0.0, atol=0.01)

@@ -269,3 +269,16 @@ def test_gaze_stimulus_on_the_mixamo_rig():
     assert yaw[0] == pytest.approx(-40.0, abs=1.0) and abs(yaw[-1]) < 3.0        # turned from the body to the camera
     _, facts0 = gaze_motion(SK, MAP, cam, contact=False, heading_deg=-40.0, duration_s=3.0)
     assert facts0["gaze_error_deg"]["active_frames"] == 0 and facts0["final_error_deg"] > 35.0
+
+
+def test_user_passing_behind_keeps_the_head_on_its_side():
+    base = idle.idle(4.0)
+    n = base.n_frames
+    # the user walks a circle around the agent from its front-left (+X) through behind (+Y) to its right (-X)
+    ang = np.radians(np.minimum(np.linspace(60.0, 380.0, n), 300.0))  # yaw of the user (left +), then stops
+    cam = np.stack([2.0 * np.sin(ang), -2.0 * np.cos(ang), np.full(n, 1.68)], axis=1)
+    _, trace = gaze.apply_gaze(base, cam, True)
+    yaw = np.degrees(trace.yaw_rad)
+    behind = (np.degrees(ang) > 100) & (np.degrees(ang) < 255)
+    assert np.all(yaw[behind] > 80.0)                               # stays turned left while out of reach
+    assert yaw[-1] == pytest.approx(-60.0, abs=2.0)                 # then turns right once reachable

@@ -226,6 +226,20 @@ class GazeTrace:
                 "visible_frames": int(self.visible.sum()), "active_frames": int(self.active.sum())}
 
 
+def clamp_to_limits(want: np.ndarray, lim: np.ndarray) -> np.ndarray:
+    """(F, 2) yaw/pitch clipped to ``+-lim``, keeping the side while the user is out of reach.
+
+    A user passing behind the agent flips atan2's yaw from +180 to -180 degrees; the head should
+    stay turned to the side it reached until the user is within the limits again, not swing across.
+    """
+    out = np.clip(want, -lim, lim)
+    beyond = np.abs(want[:, 0]) > lim[0]
+    for i in range(1, out.shape[0]):
+        if beyond[i] and beyond[i - 1]:
+            out[i, 0] = out[i - 1, 0]
+    return out
+
+
 def _flags(xi, n: int) -> np.ndarray:
     arr = np.asarray(xi)
     if arr.dtype != bool and not (np.issubdtype(arr.dtype, np.integer) and np.isin(arr, (0, 1)).all()):
@@ -297,7 +311,7 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
         visible = line_of_sight(eye, target, obstacles)
         active = xi & visible
         within = np.all(np.abs(want) <= lim, axis=1)
-        goal = np.where(active[:, None], np.clip(want, -lim, lim), np.stack([base_yaw, base_pitch], axis=1))
+        goal = np.where(active[:, None], clamp_to_limits(want, lim), np.stack([base_yaw, base_pitch], axis=1))
         vel = _goal_velocity(goal, active == np.roll(active, 1), canon.fps, limits.max_speed_rad_s)
         first = goal[0] if start == "target" else np.array([base_yaw[0], base_pitch[0]])
         state = track(goal, vel, canon.fps, limits, first)

@@ -1,8 +1,8 @@
 """Writing synthetic gaits to BVH files: batches of random styles, and the default library.
 
 Every gait gets its own generator, derived from the batch seed and the gait's index
-(``SeedSequence([seed, index])``), so a file can be regenerated alone and adding gaits to a batch
-does not change the earlier ones. A ``synth_manifest.json`` beside the files records, for each,
+(``SeedSequence([seed, index])``; a random style is drawn from ``SeedSequence([seed, index, 1])``),
+so a file can be regenerated alone and adding gaits to a batch does not change the earlier ones. A ``synth_manifest.json`` beside the files records, for each,
 the style, the derived seed entropy and the foot slide measured on the written file.
 """
 from __future__ import annotations

@@ -16,6 +16,8 @@ every track, so once a layer exists the gait moves into the bottom track):
 3. ``add_rotation_offsets(character, {bone: (F, 4)})``: per-frame local offsets COMBINEd on top:
    ``basis = below * offset`` (Hamilton product, offset applied in the bone's posed frame), e.g.
    a gaze correction on neck and head, with the gait and gestures still underneath.
+   ``local_offsets_from_world`` converts world-axis turns (e.g. a yaw toward the viewer) into
+   such local offsets for the pose the layers below produce.
 
 ``clear_animation`` removes all of it. ``sample_world_pose`` evaluates the armature for given
 frames and returns world joint positions/orientations for checks and fast skeleton drawing.
@@ -245,6 +247,32 @@ def add_rotation_offsets(character, offsets: dict, *, influence=1.0, name: str =
         q = rot.make_continuous(rot.normalize(np.asarray(q, float)))
         write_channels(bag, _rot_path(bone), q, frame_start, bone)
     return _add_layer(rig, act, slot, frame_start, "COMBINE", influence, name)
+
+
+def local_offsets_from_world(character, world_offsets: dict, *, frame_start: int = 1) -> dict:
+    """Turn world-space rotations into the local offsets ``add_rotation_offsets`` takes.
+
+    world_offsets : {bone: (F, 4) wxyz}: rotate that bone by ``R`` in world axes (about its head),
+        on top of whatever its ancestors' offsets already did. For gaze: a yaw share on the neck
+        and the rest on the head add up to the full turn.
+    The current layers are evaluated on frames ``frame_start ..`` to find each bone's posed
+    frame, so call this after the layers it should sit on. Returns {bone: (F, 4)} local offsets.
+    """
+    sk = character.skeleton
+    n = len(next(iter(world_offsets.values())))
+    _, below = sample_world_pose(character, frame_start + np.arange(n))
+    delta = rot.identity((n, sk.n_joints))         # accumulated world change of each bone
+    out = {}
+    for j, name in enumerate(sk.names):
+        parent_delta = delta[:, sk.parents[j]] if j else rot.identity((n,))
+        if name not in world_offsets:
+            delta[:, j] = parent_delta
+            continue
+        r = rot.normalize(np.asarray(world_offsets[name], float))
+        moved = rot.mul(parent_delta, below[:, j])  # the bone after its ancestors' offsets
+        out[name] = rot.mul(rot.conj(moved), rot.mul(r, moved))
+        delta[:, j] = rot.mul(r, parent_delta)
+    return out
 
 
 # ----------------------------------------------------------------------------- reading back

@@ -80,6 +80,30 @@ def test_builtin_characters_differ_and_are_skinned():
         assert {g.name for g in mesh_ob.vertex_groups} <= set(ch.skeleton.names)
 
 
+def test_world_offsets_turn_bones_in_world_axes():
+    ch = character.build_character("default")
+    sk = ch.skeleton
+    base = random_motion(sk, seed=6)
+    animation.apply_motion(ch, base)
+    f = base.n_frames
+    frames = frames_of(base)
+    _, before = animation.sample_world_pose(ch, frames)
+    up = np.tile([0, 0, 1.0], (f, 1))
+    neck_yaw = rot.from_axis_angle(up, np.linspace(0, 0.3, f))
+    head_yaw = rot.from_axis_angle(up, np.linspace(0, 0.5, f))
+    world = {"mixamorig:Neck": neck_yaw, "mixamorig:Head": head_yaw}
+    animation.add_rotation_offsets(ch, animation.local_offsets_from_world(ch, world))
+    _, after = animation.sample_world_pose(ch, frames)
+    neck, head, eye = (sk.index(f"mixamorig:{n}") for n in ("Neck", "Head", "LeftEye"))
+    total = rot.mul(head_yaw, neck_yaw)
+    # tolerance in degrees: the keys are float32, and arccos is coarse near zero
+    assert np.degrees(rot.angle_between(after[:, neck], rot.mul(neck_yaw, before[:, neck]))).max() < 0.01
+    assert np.degrees(rot.angle_between(after[:, head], rot.mul(total, before[:, head]))).max() < 0.01
+    assert np.degrees(rot.angle_between(after[:, eye], rot.mul(total, before[:, eye]))).max() < 0.01
+    spine2 = sk.index("mixamorig:Spine2")
+    assert np.degrees(rot.angle_between(after[:, spine2], before[:, spine2])).max() < 0.01
+
+
 @pytest.mark.parametrize("rig", ["default", "default-b"])
 def test_written_action_plays_back_as_numpy_fk(rig):
     ch = character.build_character(rig)

@@ -54,13 +54,14 @@ class Character:
     materials: list = field(default_factory=list)
 
 
-def build_character(rig: str | Path, *, collection=None) -> Character:
+def build_character(rig: str | Path, *, collection=None, verbose: bool = False) -> Character:
     """Create a character in the current scene.
 
     rig : ``"default"`` (model A), ``"default-b"`` (model B), a character TOML like
         ``rigs/model_a.toml``, or a path to a Mixamo-rigged ``.glb``/``.gltf``/``.fbx`` file.
     collection : bpy collection to put the objects in (default: the scene's master collection);
         it must be linked into the current scene.
+    verbose : show the importers' log output (otherwise silenced).
     Raises ``FVAError`` for a missing file or an unsupported extension, ``RigError`` when the
     armature lacks bones a retargeted motion needs.
     """
@@ -77,7 +78,7 @@ def build_character(rig: str | Path, *, collection=None) -> Character:
                        path=path)
     if not path.is_file():
         raise FVAError("character file not found", path=path)
-    return _import_character(path.resolve(), collection)
+    return _import_character(path.resolve(), collection, verbose)
 
 
 # ----------------------------------------------------------------------------- built-in
@@ -187,10 +188,10 @@ def _material(name: str, rgb) -> object:
 # ----------------------------------------------------------------------------- imported
 
 
-def _import_character(path: Path, collection) -> Character:
+def _import_character(path: Path, collection, verbose: bool = False) -> Character:
     before = {o.name for o in bpy.data.objects}
     actions_before = set(bpy.data.actions)
-    with session.quiet():
+    with session.quiet(verbose):
         try:
             if path.suffix.lower() == ".fbx":
                 bpy.ops.import_scene.fbx(filepath=str(path), use_anim=False, ignore_leaf_bones=False,

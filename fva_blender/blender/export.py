@@ -152,7 +152,7 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     check_writable_dir(out)
     source = read_bvh(src)
     session.reset()
-    character = build_character(rig)
+    character = build_character(rig, verbose=verbose)
     motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place)
     apply_motion(character, motion)
     path = export_character(character, out, fps, verbose=verbose)

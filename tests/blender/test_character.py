@@ -2,6 +2,9 @@
 play back exactly as numpy FK predicts, layers compose as documented, and the mannequin bends."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -287,6 +290,20 @@ def test_character_from_toml_path_and_collection(tmp_path):
     ch = character.build_character(tmp_path / "model_c.toml", collection=coll)
     assert ch.name == "model_c" and ch.rig.name in coll.objects and ch.meshes[0].name in coll.objects
     assert tuple(ch.materials[1].diffuse_color)[:3] == pytest.approx((0.1, 0.5, 0.1))
+
+
+def test_session_quiet_silences_c_level_output_and_sets_rates():
+    code = ("import os; from fva_blender.blender import session\n"
+            "with session.quiet():\n    os.write(1, b'C-NOISE'); os.write(2, b'C-ERR'); print('py-noise')\n"
+            "with session.quiet(verbose=True):\n    os.write(1, b'SHOWN ')\n"
+            "print('after')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["SHOWN", "after"] and "C-ERR" not in out.stderr
+    scene = bpy.context.scene
+    for fps, (num, base) in ((30, (30, 1.0)), (29.97, (2997, 100.0)), (30000 / 1001, (30000, 1001.0))):
+        session.set_fps(fps)
+        assert (scene.render.fps, scene.render.fps_base) == (num, base) and session.get_fps() == pytest.approx(fps)
+    assert session.set_frame_range(5, 10) == (5, 14) and scene.frame_current == 5
 
 
 def test_bad_character_inputs(tmp_path):

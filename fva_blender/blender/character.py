@@ -42,6 +42,11 @@ class Character:
     rig_map : the name map (``mixamo``) for retargeting onto this character.
     height_m : standing height (floor to top of the head) in metres, at rest.
     name : ``model_a``, ``model_b`` or the imported file's stem.
+    source : the rig TOML or the imported file.
+    materials : the built-in body's materials in ``mannequin.COLOR_PARTS`` order (empty for imports).
+
+    ``skeleton`` reflects the armature object's transform when it was built; after moving the
+    object, refresh it with ``skeleton_of(character.rig)`` before retargeting.
     """
 
     rig: object

@@ -146,3 +146,28 @@ def test_idle_heading_turns_the_whole_figure():
     toe, ankle = SK.index("mixamorig:LeftToe_End"), SK.index("mixamorig:LeftFoot")
     d = pos[0, toe] - pos[0, ankle]
     assert d[0] > 0.1 and abs(d[1]) < 0.03
+
+
+def test_swing_twist_blend_hits_both_ends_and_follows_the_great_circle():
+    rng = np.random.default_rng(7)
+    a = rot.normalize(rng.normal(size=(50, 4)))
+    b = rot.normalize(rng.normal(size=(50, 4)))
+    axis = np.array([-1.0, 0.0, 0.0])
+    keep = np.sum(rot.rotate(a, axis) * rot.rotate(b, axis), axis=-1) > -0.9
+    a, b = a[keep], b[keep]
+    assert rot.angle_between(layering.blend_swing_twist(a, b, np.zeros(len(a)), axis), a).max() < 1e-6
+    assert rot.angle_between(layering.blend_swing_twist(a, b, np.ones(len(a)), axis), b).max() < 1e-6
+    mid = rot.rotate(layering.blend_swing_twist(a, b, np.full(len(a), 0.5), axis), axis)
+    da, db = rot.rotate(a, axis), rot.rotate(b, axis)
+    half = (da + db) / np.linalg.norm(da + db, axis=-1, keepdims=True)
+    np.testing.assert_allclose(mid, half, atol=1e-9)                     # the arc's midpoint
+
+
+def test_closed_wave_raises_the_hand_without_swinging_it_out():
+    base = idle.idle(4.0)
+    clip = gestures.wave("closed")
+    pos, _ = fk(layering.layer(base, clip))
+    hand = SK.index("mixamorig:RightHandMiddle1")
+    ready = int(clip.timing.ready_s * clip.fps)
+    x = pos[:ready + 1, hand, 0]                                          # the right side is -X
+    assert x.min() >= min(x[0], x[-1]) - 0.01

@@ -4,8 +4,14 @@ Only the clip's joints change, and only while its blend weight is non-zero. Per 
 with ``L`` the base's local rotation (relative to the canonical parent), ``G`` the clip's and
 ``w`` its weight:
 
-    override:  L' = slerp(L, G, w)          (waves, folded arms replace the arm swing)
-    additive:  L' = L * slerp(1, G, w)       (nods and shakes ride on top of the base head motion)
+    override:  L' = swing-twist blend of L towards G by w   (waves, folded arms replace the arm swing)
+    additive:  L' = L * slerp(1, G, w)                      (nods, shakes ride on the base head motion)
+
+The override blend splits each rotation into a swing of the joint's segment (its canonical rest
+direction) and a twist about it, moves the segment direction along the great circle and the twist
+angle linearly. A plain slerp would mix a large elbow flexion with a forearm twist into one
+rotation about a diagonal axis and swing the forearm out sideways on the way (measured: the hand
+of the closed wave passed 12 cm outside both end poses).
 
 World rotations are recomposed from the edited local ones, so joints below an edited joint follow
 it, while the hips and legs are never touched: the legs keep walking exactly as before.
@@ -19,10 +25,35 @@ import numpy as np
 from fva_blender.behavior.gestures import GestureClip
 from fva_blender.behavior.timing import GestureError
 from fva_blender.core import rotations as rot
-from fva_blender.retarget.humanoid import CANONICAL_INDEX, UPPER_BODY, CanonicalMotion
+from fva_blender.retarget.humanoid import CANONICAL_INDEX, CANONICAL_REST_DIR, UPPER_BODY, CanonicalMotion
 
 LAYERABLE_JOINTS: frozenset[str] = frozenset(UPPER_BODY)
 MODES = ("override", "additive")
+
+
+def _twist_angle(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Angle (rad) of the twist about unit ``axis`` left after removing the swing of ``axis`` from ``q``."""
+    swing = rot.between(np.broadcast_to(axis, q.shape[:-1] + (3,)), rot.rotate(q, axis))
+    twist = rot.mul(rot.conj(swing), q)
+    return 2.0 * np.arctan2(twist[..., 1:] @ axis, twist[..., 0])
+
+
+def blend_swing_twist(a: np.ndarray, b: np.ndarray, w: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(..., 4) from ``a`` (w = 0) to ``b`` (w = 1): segment direction on the great circle, twist linear.
+
+    a, b : (..., 4) wxyz; w : (...) weights; axis : (3,) the segment's rest direction.
+    Falls back to slerp where the two directions are nearly opposite (the great circle is undefined).
+    """
+    axis = np.asarray(axis, float)
+    w = np.asarray(w, float)
+    da, db = rot.rotate(a, axis), rot.rotate(b, axis)
+    arc = rot.between(da, db)
+    d = rot.rotate(rot.slerp(rot.identity(arc.shape[:-1]), arc, w), da)
+    ta, tb = _twist_angle(a, axis), _twist_angle(b, axis)
+    t = ta + w * (np.mod(tb - ta + np.pi, 2.0 * np.pi) - np.pi)
+    out = rot.mul(rot.between(np.broadcast_to(axis, d.shape), d), rot.from_axis_angle(np.broadcast_to(axis, d.shape), t))
+    opposite = np.sum(da * db, axis=-1) < -0.995
+    return np.where(opposite[..., None], rot.slerp(a, b, w), out)
 
 
 def _check(base: CanonicalMotion, clip: GestureClip) -> None:
@@ -69,7 +100,7 @@ def layer_all(base: CanonicalMotion, clips: list[tuple[GestureClip, int]]) -> Ca
             cur = local[start:stop, c]
             w_j = np.broadcast_to(w, cur.shape[:-1])
             if clip.mode == "override":
-                local[start:stop, c] = rot.slerp(cur, g, w_j)
+                local[start:stop, c] = blend_swing_twist(cur, g, w_j, CANONICAL_REST_DIR[name])
             else:
                 local[start:stop, c] = rot.mul(cur, rot.slerp(rot.identity(g.shape[:-1]), g, w_j))
         applied.append({**clip.meta, "clip": clip.name, "start_frame": start, "frames": k, "mode": clip.mode})

@@ -276,15 +276,17 @@ def _polyline(points: np.ndarray, s: np.ndarray) -> np.ndarray:
     return points[k] * (1 - t) + points[k + 1] * t
 
 
-def _limb(name, points, bones, radii, hint, depth_ratio, material, n_rings=40, blend=0.12):
+def _limb(name, points, bones, radii, hint, depth_ratio, material, n_rings=40, blend=0.12, root_cap=1.0):
     """A limb tube from joint 0 to joint 2 of ``points (3, 3)``; ball caps centred on the end
-    joints (so the limb can swing about them without gaps) and a smooth blend at the middle."""
+    joints (so the limb can swing about them without gaps) and a smooth blend at the middle.
+    ``root_cap`` < 1 flattens the cap at joint 0 (a raised arm's cap would poke above the
+    shoulder line otherwise)."""
     s = np.linspace(0.0, 2.0, n_rings)
     centers = _polyline(points, s)
     r = _pchip([0, 0.5, 1.0, 1.45, 2.0], radii, s)
     tangents = np.gradient(centers, axis=0)
     u, v = _frames(tangents, hint)
-    verts, faces, ring = loft(centers, u, v, r, r * depth_ratio, cap_start=r[0], cap_end=r[-1])
+    verts, faces, ring = loft(centers, u, v, r, r * depth_ratio, cap_start=root_cap * r[0], cap_end=r[-1])
     w = chain_weights(s[ring], [1.0], blend)
     return _part(name, verts, faces, {bones[0]: w[:, 0], bones[1]: w[:, 1]}, material)
 
@@ -404,7 +406,7 @@ def build_body(defn: CharacterDef) -> Body:
     for side in ("Left", "Right"):
         arm = [f"mixamorig:{side}{b}" for b in ("Arm", "ForeArm", "Hand")]
         parts.append(_limb(f"{side}_arm", np.array([h[b] for b in arm]), arm[:2], body["arm_radii"],
-                           [0, 0, 1.0], 0.9, "top"))
+                           [0, 0, 1.0], 0.9, "top", root_cap=0.55))
         leg = [f"mixamorig:{side}{b}" for b in ("UpLeg", "Leg", "Foot")]
         parts.append(_limb(f"{side}_leg", np.array([h[b] for b in leg]), leg[:2], body["leg_radii"],
                            [1.0, 0, 0], 0.95, "bottom", n_rings=48))

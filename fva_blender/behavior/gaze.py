@@ -170,9 +170,9 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
     n_sub = max(1, math.ceil(dt * omega / 0.2))     # keeps the explicit update stable at low fps
     h = dt / n_sub
     vmax = limits.max_speed_rad_s
-    lo = np.array([-limits.max_yaw_rad, -limits.max_pitch_rad])
+    ylim, plim = float(limits.max_yaw_rad), float(limits.max_pitch_rad)
     out = np.empty_like(goal)
-    a = np.clip(np.asarray(start, float), lo, -lo).tolist()
+    a = np.clip(np.asarray(start, float), [-ylim, -plim], [ylim, plim]).tolist()
     v = [0.0, 0.0]
     for i in range(goal.shape[0]):
         g0, g1 = float(goal[i, 0]), float(goal[i, 1])
@@ -184,8 +184,8 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
             if speed > vmax:
                 v[0] *= vmax / speed
                 v[1] *= vmax / speed
-            a[0] = min(max(a[0] + h * v[0], lo[0]), -lo[0])
-            a[1] = min(max(a[1] + h * v[1], lo[1]), -lo[1])
+            a[0] = min(max(a[0] + h * v[0], -ylim), ylim)
+            a[1] = min(max(a[1] + h * v[1], -plim), plim)
         out[i] = a
     return out
 

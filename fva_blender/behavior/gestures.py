@@ -56,7 +56,11 @@ class GestureClip:
 
 @dataclass(frozen=True)
 class ArmShape:
-    """One arm pose of the right arm (unit directions in the upright body frame)."""
+    """One pose of the right arm: segment directions in the upright body frame (need not be unit).
+
+    palm_normal sets the twist of forearm and hand (pronation lives in the forearm); the upper
+    arm's twist follows from its elbow hinge. The swings are amplitudes of the wave oscillation.
+    """
 
     upper_dir: tuple[float, float, float]
     forearm_dir: tuple[float, float, float]
@@ -79,7 +83,8 @@ _WAVES: dict[str, ArmShape] = {
                       shoulder_raise_deg=14.0, forearm_swing_deg=26.0, wrist_swing_deg=12.0),
 }
 
-# Folded arms: elbows forward of the belly, forearms across (left over right), hands at the elbows.
+# Folded arms: elbows forward of the belly, forearms across (left over right), hands on the
+# other arm near its elbow. Each arm in world axes (the left one is mirrored when built).
 _FOLD_RIGHT = ArmShape((-0.05, -0.45, -0.89), (0.97, -0.15, -0.05), (0.70, 0.45, 0.55), (0.0, 0.3, -1.0))
 _FOLD_LEFT = ArmShape((0.05, -0.62, -0.74), (-0.93, -0.22, 0.30), (-0.62, 0.75, -0.15), (0.0, 0.3, -1.0))
 

@@ -85,12 +85,16 @@ def _check_bones(rig, names) -> None:
 
 
 def clear_animation(character) -> None:
-    """Remove our action(s), all NLA tracks and any pose on the armature (rest pose)."""
+    """Remove the armature's action, all NLA tracks (and their clips once unused) and any pose."""
     rig = character.rig
     ad = rig.animation_data_create()
+    used = [ad.action] + [s.action for t in ad.nla_tracks for s in t.strips]
     ad.action = None
     for track in list(ad.nla_tracks):
         ad.nla_tracks.remove(track)
+    for act in {a for a in used if a is not None}:
+        if act.users == 0:  # orphaned clips would otherwise pile up over repeated jobs
+            bpy.data.actions.remove(act)
     for pb in rig.pose.bones:
         pb.rotation_mode = "QUATERNION"
         pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)

@@ -238,6 +238,7 @@ def test_rotation_offsets_compose_on_top_of_all_layers():
     # the gait is still underneath: re-applying the gait removes every layer
     animation.apply_motion(ch, base)
     assert len(ch.rig.animation_data.nla_tracks) == 0
+    assert [a.name for a in bpy.data.actions] == [ch.rig.animation_data.action.name]  # no orphans
 
 
 def test_retargeted_walk_on_builtin_matches_fk(cmu_dir):

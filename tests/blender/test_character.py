@@ -214,6 +214,27 @@ def test_override_replaces_only_its_bones_and_blends_by_influence():
     assert np.abs(heads[:, legs] - base_pos[:, legs]).max() < TOL_M
 
 
+def test_short_override_applies_only_within_its_frames():
+    ch = character.build_character("default-b")
+    sk = ch.skeleton
+    base = random_motion(sk, n_frames=30, seed=7)
+    gesture = random_motion(sk, n_frames=8, scale=2.0, seed=8)
+    animation.apply_motion(ch, base)
+    arm = ["mixamorig:RightArm", "mixamorig:RightForeArm"]
+    animation.add_override(ch, gesture, arm, frame_start=11)
+    heads, _ = animation.sample_world_pose(ch, frames_of(base))
+    base_pos = base.fk()[0]
+    inside = np.zeros(base.n_frames, bool)
+    inside[10:18] = True                               # Blender frames 11..18
+    expected = base.rotations.copy()
+    for n in arm:
+        expected[10:18, sk.index(n)] = gesture.rotations[:, sk.index(n)]
+    assert np.abs(heads - Motion(sk, expected, base.root_positions, 30.0).fk()[0]).max() < TOL_M
+    hand = sk.index("mixamorig:RightHand")
+    assert np.abs(heads[~inside, hand] - base_pos[~inside, hand]).max() < TOL_M
+    assert np.abs(heads[inside, hand] - base_pos[inside, hand]).max() > 0.05
+
+
 def test_rotation_offsets_compose_on_top_of_all_layers():
     ch = character.build_character("default")
     sk = ch.skeleton
@@ -280,6 +301,21 @@ def test_fbx_character_from_xbot(xbot_path, cmu_dir, tmp_path):
     animation.apply_motion(ch, motion)
     heads, _ = animation.sample_world_pose(ch, frames_of(motion)[::7])
     assert np.abs(heads - motion.fk()[0][::7]).max() < 1e-3
+
+
+def test_gltf_separate_character(tmp_path):
+    ch = character.build_character("default-b")
+    with session.quiet():
+        bpy.ops.export_scene.gltf(filepath=str(tmp_path / "b.gltf"), export_format="GLTF_SEPARATE",
+                                  export_animations=False)
+    session.reset()
+    ch2 = character.build_character(tmp_path / "b.gltf")
+    assert ch2.skeleton.names[0] == "mixamorig:Hips" and len(ch2.skeleton.names) == len(ch.skeleton.names)
+    heads = dict(zip(ch.skeleton.names, ch.skeleton.rest_world()[0]))
+    heads2 = dict(zip(ch2.skeleton.names, ch2.skeleton.rest_world()[0]))
+    assert heads2.keys() == heads.keys()
+    assert max(np.abs(heads2[n] - heads[n]).max() for n in heads) < 1e-5
+    assert ch2.height_m == pytest.approx(ch.height_m, abs=0.01)
 
 
 def test_character_from_toml_path_and_collection(tmp_path):

@@ -171,3 +171,16 @@ def test_closed_wave_raises_the_hand_without_swinging_it_out():
     ready = int(clip.timing.ready_s * clip.fps)
     x = pos[:ready + 1, hand, 0]                                          # the right side is -X
     assert x.min() >= min(x[0], x[-1]) - 0.01
+
+
+def test_gesture_stimulus_over_a_gait_keeps_the_walk(walk):
+    from fva_blender.behavior.stimulus import gesture_motion
+
+    motion, facts = gesture_motion("wave", SK, MAP, openness="open", fps=walk.fps, gait=walk)
+    plain = from_canonical(walk, SK, MAP)
+    assert facts["base"] == "gait" and motion.n_frames == walk.n_frames
+    pos, plain_pos = motion.fk()[0], plain.fk()[0]
+    legs = [SK.index(n) for n in LEG_BONES]
+    np.testing.assert_allclose(pos[:, legs], plain_pos[:, legs], atol=1e-9)
+    with pytest.raises(GestureError, match="resample"):
+        gesture_motion("nod", SK, MAP, fps=30.0, gait=walk)

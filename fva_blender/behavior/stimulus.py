@@ -15,6 +15,7 @@ from fva_blender.behavior import gaze, gestures, idle, layering
 from fva_blender.behavior.timing import GestureError, check_positive
 from fva_blender.core.motion import Motion
 from fva_blender.core.skeleton import Skeleton
+from fva_blender.retarget.humanoid import CanonicalMotion
 from fva_blender.retarget.maps import RigMap
 from fva_blender.retarget.solve import from_canonical
 
@@ -36,21 +37,30 @@ def _clip(kind: str, fps: float, openness: str, repeats: int | None) -> gestures
 
 def gesture_motion(kind: str, skeleton: Skeleton, rig_map: RigMap, *, openness: str = "open",
                    repeats: int | None = None, fps: float = 30.0, lead_s: float = 0.5,
-                   tail_s: float = 0.5) -> tuple[Motion, dict]:
-    """A standing idle with one gesture starting after ``lead_s`` seconds, retargeted to ``skeleton``.
+                   tail_s: float = 0.5, gait: CanonicalMotion | None = None,
+                   in_place: bool = False) -> tuple[Motion, dict]:
+    """One gesture starting after ``lead_s`` seconds, over a standing idle or a gait, on ``skeleton``.
 
     kind : "wave" (with ``openness`` closed|slight|open), "nod", "shake" or "folded-arms".
     repeats : strokes (waves, nods, shakes); None keeps each gesture's default.
+    gait : a walk on the canonical humanoid (at ``fps``) to layer over instead of the idle; the
+        gesture is cut where the walk ends. in_place : remove the walk's travel.
     """
     fps = check_positive("fps", fps)
     clip = _clip(kind, fps, openness, repeats)
     lead = check_positive("lead_s", lead_s, allow_zero=True)
-    duration = lead + clip.timing.duration_s + check_positive("tail_s", tail_s, allow_zero=True)
-    base = idle.idle(duration, fps)
+    if gait is None:
+        duration = lead + clip.timing.duration_s + check_positive("tail_s", tail_s, allow_zero=True)
+        base, in_place = idle.idle(duration, fps), True
+    elif abs(gait.fps - fps) > 1e-6:
+        raise GestureError(f"the gait is at {gait.fps:g} fps; resample it to {fps:g} fps first")
+    else:
+        base = gait
     start = int(round(lead * fps))
     canon = layering.layer(base, clip, start_frame=start)
-    motion = from_canonical(canon, skeleton, rig_map, in_place=True)
-    facts = {"job": "gesture", "gesture": kind, "base": "idle", "clip": clip.name, "start_frame": start,
+    motion = from_canonical(canon, skeleton, rig_map, in_place=in_place)
+    facts = {"job": "gesture", "gesture": kind, "base": "idle" if gait is None else "gait", "clip": clip.name,
+             "start_frame": start, "frames_shown": canon.meta["layers"][-1]["frames"] if canon.meta["layers"] else 0,
              "timing_s": {k: round(lead + getattr(clip.timing, k), 4)
                           for k in ("start_s", "ready_s", "stroke_s", "relax_s", "end_s")},
              "params": {k: v for k, v in clip.meta.items() if k != "gesture"}}

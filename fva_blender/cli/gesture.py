@@ -43,15 +43,34 @@ def gesture() -> None:
     """Render a standing agent performing a gesture, or seeking eye contact (gaze)."""
 
 
+def _load_gait(path: str | None, fps: float):
+    """The walk in ``path`` on the canonical humanoid at ``fps``, or None for the standing idle."""
+    if path is None:
+        return None
+    from fva_blender.core.motion import resample
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.solve import to_canonical
+
+    if Path(path).suffix.lower() != ".bvh":
+        raise RenderError(f"--gait expects a .bvh file, got '{path}'")
+    return to_canonical(resample(read_bvh(path), fps))
+
+
 def _gesture_command(kind: str, doc: str, with_openness: bool = False):
-    def command(openness="open", repeats=None, **kw):
+    def command(openness="open", repeats=None, gait=None, in_place=False, **kw):
         from fva_blender.behavior.stimulus import gesture_motion
 
-        _run(lambda sk, rig_map, fps: gesture_motion(kind, sk, rig_map, openness=openness, repeats=repeats,
-                                                      fps=fps), **kw)
+        def build(sk, rig_map, fps):
+            return gesture_motion(kind, sk, rig_map, openness=openness, repeats=repeats, fps=fps,
+                                  gait=_load_gait(gait, fps), in_place=in_place)
+
+        _run(build, **kw)
 
     command.__doc__ = doc
     command = render_options(command)
+    command = click.option("--gait", type=click.Path(dir_okay=False), metavar="SRC.bvh",
+                           help="Layer the gesture over this walk (legs keep walking) instead of standing.")(command)
+    command = click.option("--in-place", is_flag=True, help="With --gait: remove the walk's travel.")(command)
     if kind != "folded-arms":
         command = click.option("--repeats", type=int, default=None,
                                help="Number of strokes (default: 3 waves, 2 nods/shakes).")(command)
@@ -66,7 +85,9 @@ _gesture_command("wave", """Wave with the right hand at an openness level.
     \b
     closed: elbow tucked, hand low in front of the chest, small wrist wave
     slight: hand raised beside the head; open: arm high and out, large wave
-    Example: fva render gesture wave --openness closed -o renders/wave_closed.mp4
+    Examples:
+      fva render gesture wave --openness closed -o renders/wave_closed.mp4
+      fva render gesture wave --gait walk.bvh --camera three-quarter -o renders/walk_wave.mp4
     """, with_openness=True)
 _gesture_command("nod", "Head nod (agreeing): pitch strokes of 15 degrees, 0.5 s each.")
 _gesture_command("shake", "Head shake (disagreeing): yaw strokes of 18 degrees, 0.5 s each.")

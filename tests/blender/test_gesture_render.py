@@ -84,3 +84,18 @@ def test_gaze_rejects_a_camera_preset(tmp_path):
     res = fva("render", "gesture", "gaze", "--camera", "side", "-o", tmp_path / "g.mp4")
     assert res.exit_code == 2 and "--camera does not apply" in res.output
     assert not list(tmp_path.iterdir())
+
+
+def test_wave_over_a_walk(tmp_path):
+    from conftest import CMU_DIR
+
+    bvh = CMU_DIR / "02_01_mb.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    out = tmp_path / "walk_wave.mp4"
+    res = fva("render", "gesture", "wave", "--gait", bvh, "--fps", 5, "--frames", 8, "--resolution", SMALL, "-o", out)
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.with_suffix(".json").read_text())
+    assert doc["base"] == "gait" and video.probe(out).n_frames == 8
+    res = fva("render", "gesture", "nod", "--gait", tmp_path / "walk.txt", "-o", tmp_path / "x.mp4")
+    assert res.exit_code == 2 and "--gait expects a .bvh" in res.output

@@ -210,7 +210,7 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
-    sheet = video.contact_sheet(outputs.mp4)
+    sheet = video.contact_sheet(outputs.mp4, n_frames=motion.n_frames)
     timings["outputs_s"] = time.perf_counter() - t1
     doc = dict(facts or {})
     doc.update({

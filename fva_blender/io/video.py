@@ -149,16 +149,17 @@ def sheet_path(video: str | Path) -> Path:
 
 
 def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: int = 4, rows: int = 3,
-                  label: bool = True) -> Path:
+                  label: bool = True, n_frames: int | None = None) -> Path:
     """A grid of ``cols x rows`` evenly spaced frames of ``video`` as one PNG (written atomically).
 
     Each tile is labelled with its 1-based frame number (Blender's numbering) so a reviewer can
-    name the frame where something looks wrong. Returns the PNG's path.
+    name the frame where something looks wrong. ``n_frames``, when the caller knows it, saves
+    decoding the video twice. Returns the PNG's path.
     """
     import cv2
 
     out_png = Path(out_png) if out_png is not None else sheet_path(video)
-    n = count_frames(video)
+    n = count_frames(video) if n_frames is None else int(n_frames)
     if n == 0:
         raise RenderError("video has no decodable frames", path=video)
     picks = np.unique(np.linspace(0, n - 1, cols * rows).round().astype(int))

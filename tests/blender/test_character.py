@@ -179,6 +179,22 @@ def segment_distance(points, a, b) -> np.ndarray:
     return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
 
 
+@pytest.mark.parametrize("bone", ["mixamorig:LeftHand", "mixamorig:RightFoot"])
+def test_wrist_and_ankle_twist_leaves_the_limb_alone(bone):
+    """No candy-wrapper: twisting a hand or foot about its own axis moves only the hand/foot."""
+    ch = character.build_character("default")
+    sk = ch.skeleton
+    rotations = rot.identity((2, sk.n_joints))
+    rotations[1, sk.index(bone)] = rot.from_axis_angle(np.array([0, 1.0, 0]), np.radians(90))
+    animation.apply_motion(ch, Motion(sk, rotations, np.tile(sk.offsets[0], (2, 1)), 30.0))
+    mesh_ob = ch.meshes[0]
+    moved = np.linalg.norm(evaluated_vertices(mesh_ob, 2) - evaluated_vertices(mesh_ob, 1), axis=1)
+    descendants = {bone} | {b.name for b in ch.rig.data.bones[bone].children_recursive}
+    groups = {mesh_ob.vertex_groups[n].index for n in descendants if n in mesh_ob.vertex_groups}
+    follows = np.array([any(g.group in groups and g.weight > 0 for g in v.groups) for v in mesh_ob.data.vertices])
+    assert moved[follows].max() > 0.01 and moved[~follows].max() < 1e-6
+
+
 def evaluated_vertices(ob, frame) -> np.ndarray:
     bpy.context.scene.frame_set(frame)
     ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())

@@ -22,13 +22,7 @@ DEG = math.pi / 180
 
 def rig_gaze_error_deg(canon, camera):
     """Gaze error measured on the retargeted Mixamo rig itself: eye bones and head bone forward."""
-    pos, quat = from_canonical(canon, SK, MAP).fk()
-    eye = pos[:, [SK.index("mixamorig:LeftEye"), SK.index("mixamorig:RightEye")]].mean(axis=1)
-    h = SK.index("mixamorig:Head")
-    fwd = rot.rotate(rot.mul(quat[:, h], rot.conj(SK.rest_world()[1][h])), np.array([0.0, -1.0, 0.0]))
-    to_cam = np.broadcast_to(camera, eye.shape) - eye
-    cos = np.sum(fwd * to_cam, axis=1) / np.linalg.norm(to_cam, axis=1)
-    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    return rig_gaze_error_deg_motion(from_canonical(canon, SK, MAP), camera)
 
 
 # --- Eq 6-7 -----------------------------------------------------------------------------------
@@ -282,3 +276,30 @@ def test_user_passing_behind_keeps_the_head_on_its_side():
     behind = (np.degrees(ang) > 100) & (np.degrees(ang) < 255)
     assert np.all(yaw[behind] > 80.0)                               # stays turned left while out of reach
     assert yaw[-1] == pytest.approx(-60.0, abs=2.0)                 # then turns right once reachable
+
+
+def test_gaze_stimulus_over_a_walk_places_the_viewer_ahead():
+    from fva_blender.behavior.stimulus import gaze_motion
+
+    path = CMU_DIR / "02_01_mb.bvh"
+    if not path.is_file():
+        pytest.skip(f"real walk fixture not found at {path}")
+    walk = to_canonical(read_bvh(path))
+    motion, facts = gaze_motion(SK, MAP, None, contact_from_s=0.0, fps=walk.fps, gait=walk)
+    hips = motion.root_positions
+    eye = np.array(facts["user_eye_m"])
+    travel = hips[-1, :2] - hips[0, :2]
+    assert np.dot(eye[:2] - hips[-1, :2], travel) > 0                   # the viewer is ahead of the walk
+    assert facts["base"] == "gait" and facts["gaze_error_deg"]["max_error_deg"] < 2.0
+    assert rig_gaze_error_deg_motion(motion, eye)[int(0.8 * walk.fps):].max() < 2.0
+
+
+def rig_gaze_error_deg_motion(motion, camera):
+    """(F,) degrees between the Mixamo head bone's forward axis and the eyes -> camera direction."""
+    pos, quat = motion.fk()
+    eye = pos[:, [SK.index("mixamorig:LeftEye"), SK.index("mixamorig:RightEye")]].mean(axis=1)
+    h = SK.index("mixamorig:Head")
+    fwd = rot.rotate(rot.mul(quat[:, h], rot.conj(SK.rest_world()[1][h])), np.array([0.0, -1.0, 0.0]))
+    to_cam = np.broadcast_to(camera, eye.shape) - eye
+    cos = np.sum(fwd * to_cam, axis=1) / np.linalg.norm(to_cam, axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))

@@ -67,27 +67,54 @@ def gesture_motion(kind: str, skeleton: Skeleton, rig_map: RigMap, *, openness: 
     return motion, facts
 
 
-def gaze_motion(skeleton: Skeleton, rig_map: RigMap, eye_m, *, contact: bool = True, heading_deg: float = -35.0,
-                contact_from_s: float = 1.0, duration_s: float = 4.0, fps: float = 30.0,
-                obstacles=()) -> tuple[Motion, dict]:
-    """An idle agent turned ``heading_deg`` away, seeking eye contact with ``eye_m`` from ``contact_from_s``.
+STANDING_VIEWER_EYE_M = (0.0, -4.5, 1.6)    # in front of an agent at the origin, far enough to frame it
 
-    eye_m : (3,) the viewer's eye (the camera) in world metres; the agent stands at the origin.
-    contact : False gives the paper's "no eye contact" agent (xi = 0 throughout).
+
+def viewer_eye_for_walk(hips_m: np.ndarray, *, ahead_m: float = 4.5, left_m: float = 1.5,
+                        height_m: float = 1.6) -> np.ndarray:
+    """(3,) a viewer standing ``ahead_m`` beyond the walk's end and ``left_m`` to the walker's left."""
+    travel = hips_m[-1, :2] - hips_m[0, :2]
+    if np.linalg.norm(travel) < 0.3:
+        raise GestureError("the gait barely travels; give the viewer's eye explicitly")
+    ahead = travel / np.linalg.norm(travel)
+    left = np.array([-ahead[1], ahead[0]])
+    return np.append(hips_m[-1, :2] + ahead_m * ahead + left_m * left, height_m)
+
+
+def gaze_motion(skeleton: Skeleton, rig_map: RigMap, eye_m=None, *, contact: bool = True,
+                heading_deg: float = -35.0, contact_from_s: float = 1.0, duration_s: float = 4.0,
+                fps: float = 30.0, obstacles=(), gait: CanonicalMotion | None = None) -> tuple[Motion, dict]:
+    """An agent seeking eye contact with the viewer's eye ``eye_m`` from ``contact_from_s`` seconds on.
+
+    Standing (default): an idle at the origin, body turned ``heading_deg`` away from -Y, lasting
+    ``duration_s``; eye_m defaults to ``STANDING_VIEWER_EYE_M``. With ``gait`` (at ``fps``): the
+    walk as it travels, eye_m defaulting to a viewer ahead of and beside its end
+    (``viewer_eye_for_walk``). contact : False gives the paper's "no eye contact" agent (xi = 0).
     """
     fps = check_positive("fps", fps)
-    eye = np.asarray(eye_m, float).reshape(3)
-    base = idle.idle(duration_s, fps, heading_rad=math.radians(float(heading_deg)))
+    if gait is None:
+        base = idle.idle(duration_s, fps, heading_rad=math.radians(float(heading_deg)))
+    elif abs(gait.fps - fps) > 1e-6:
+        raise GestureError(f"the gait is at {gait.fps:g} fps; resample it to {fps:g} fps first")
+    else:
+        base = gait
+    in_place = gait is None
+    hips = from_canonical(base, skeleton, rig_map, in_place=in_place).root_positions
+    if eye_m is None:
+        eye = np.asarray(STANDING_VIEWER_EYE_M) if gait is None else viewer_eye_for_walk(hips)
+    else:
+        eye = np.asarray(eye_m, float).reshape(3)
     n = base.n_frames
     xi = (np.arange(n) / fps >= check_positive("contact_from_s", contact_from_s, allow_zero=True)) & bool(contact)
-    hips = from_canonical(base, skeleton, rig_map, in_place=True).root_positions
     geometry = gaze.HeadGeometry.from_rig(skeleton, rig_map)
     canon, trace = gaze.apply_gaze(base, eye, xi, geometry=geometry, hips_world_m=hips, obstacles=obstacles,
                                    start="base")
-    motion = from_canonical(canon, skeleton, rig_map, in_place=True)
+    motion = from_canonical(canon, skeleton, rig_map, in_place=in_place)
     summary = trace.summary(0.8, fps)
-    facts = {"job": "gaze", "contact": bool(contact), "heading_deg": float(heading_deg),
-             "contact_from_s": contact_from_s, "user_eye_m": eye.round(4).tolist(),
+    facts = {"job": "gaze", "base": "idle" if gait is None else "gait", "contact": bool(contact),
+             "heading_deg": float(heading_deg) if gait is None else None, "contact_from_s": contact_from_s,
+             "user_eye_m": eye.round(4).tolist(),
              "gaze_error_deg": {k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()},
-             "final_error_deg": round(math.degrees(float(trace.error_rad[-1])), 3)}
+             "final_error_deg": round(math.degrees(float(trace.error_rad[-1])), 3),
+             "max_yaw_deg": round(math.degrees(float(np.abs(trace.yaw_rad).max())), 2)}
     return motion, facts

@@ -6,6 +6,7 @@ on the character's own skeleton and hands it to the render job shared with ``fva
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -31,6 +32,8 @@ def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_c
     session.reset()
     character = build_character(rig)
     motion, facts = build(character.skeleton, character.rig_map, options.fps)
+    if options.camera == "viewer":      # the motion decided where the viewer stands
+        options = replace(options, eye_m=tuple(facts["user_eye_m"]))
     if frames is not None:
         motion = motion.slice(0, frames)
     facts["rig"] = str(rig)
@@ -96,25 +99,33 @@ _gesture_command("folded-arms", "Arms folded across the chest (a closed posture)
 
 @gesture.command()
 @render_options
-@click.option("--eye", "eye", type=float, nargs=3, default=(0.0, -4.5, 1.6), show_default=True,
-              metavar="X Y Z", help="The viewer's eye = the camera, world metres (the agent stands at the origin).")
+@click.option("--eye", "eye", type=float, nargs=3, default=None, metavar="X Y Z",
+              help="The viewer's eye = the camera, world metres. Default: 4.5 m in front of the standing "
+                   "agent at the origin, or (with --gait) 4.5 m beyond the walk's end and 1.5 m to its left.")
 @click.option("--heading", type=float, default=-35.0, show_default=True,
-              help="Where the agent's body faces, degrees about +Z from -Y (negative: turned to its right).")
+              help="Standing only: where the body faces, degrees about +Z from -Y (negative: turned to its right).")
 @click.option("--contact-from", type=float, default=1.0, show_default=True,
               help="Seconds into the clip when eye contact starts (the head turns to the camera).")
 @click.option("--no-contact", is_flag=True, help="The paper's low-friendliness agent: no eye contact (xi = 0).")
-@click.option("--duration", type=float, default=4.0, show_default=True, help="Clip length in seconds.")
-def gaze(eye, heading, contact_from, no_contact, duration, camera, **kw):
+@click.option("--duration", type=float, default=4.0, show_default=True, help="Standing only: clip length in seconds.")
+@click.option("--gait", type=click.Path(dir_okay=False), metavar="SRC.bvh",
+              help="Walk this gait (it travels) while keeping eye contact with the viewer.")
+def gaze(eye, heading, contact_from, no_contact, duration, gait, camera, **kw):
     """Eye contact (Eq 6-7): the head turns to the viewer's eye and holds it.
 
     \b
     Filmed from the viewer's eye (--eye); --camera does not apply.
-    Example: fva render gesture gaze --heading -40 -o renders/gaze.mp4
+    Examples:
+      fva render gesture gaze --heading -40 -o renders/gaze.mp4
+      fva render gesture gaze --gait walk.bvh --contact-from 0 -o renders/walk_gaze.mp4
     """
     from fva_blender.behavior.stimulus import gaze_motion
 
     if click.get_current_context().get_parameter_source("camera") == click.core.ParameterSource.COMMANDLINE:
         raise RenderError("gaze is filmed from the viewer's eye (--eye X Y Z); --camera does not apply")
-    _run(lambda sk, rig_map, fps: gaze_motion(sk, rig_map, eye, contact=not no_contact, heading_deg=heading,
-                                               contact_from_s=contact_from, duration_s=duration, fps=fps),
-         camera="viewer", eye_m=tuple(eye), **kw)
+
+    def build(sk, rig_map, fps):
+        return gaze_motion(sk, rig_map, eye, contact=not no_contact, heading_deg=heading,
+                           contact_from_s=contact_from, duration_s=duration, fps=fps, gait=_load_gait(gait, fps))
+
+    _run(build, camera="viewer", eye_m=(0.0, 0.0, 0.0) if eye is None else tuple(eye), **kw)

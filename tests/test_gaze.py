@@ -256,6 +256,9 @@ def test_gaze_stimulus_on_the_mixamo_rig():
     assert motion.n_frames == 91 and motion.skeleton is SK
     assert facts["gaze_error_deg"]["max_error_deg"] < 2.0 and facts["final_error_deg"] < 2.0
     assert facts["gaze_error_deg"]["active_frames"] == 91 - 30
+    per_frame = facts["per_frame"]
+    assert len(per_frame["error_deg"]) == 91 and per_frame["active"][29:31] == [False, True]
+    assert max(per_frame["error_deg"][60:]) < 2.0 and per_frame["yaw_deg"][0] == pytest.approx(0.0, abs=1.0)
     pos, quat = motion.fk()
     h = SK.index("mixamorig:Head")
     fwd = rot.rotate(rot.mul(quat[:, h], rot.conj(SK.rest_world()[1][h])), np.array([0.0, -1.0, 0.0]))

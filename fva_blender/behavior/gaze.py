@@ -240,6 +240,15 @@ def clamp_to_limits(want: np.ndarray, lim: np.ndarray) -> np.ndarray:
     return out
 
 
+def trace_columns(trace: GazeTrace, decimals: int = 3) -> dict[str, list]:
+    """The trace as plain per-frame lists (degrees, bools) for a JSON sidecar."""
+    deg = {"theta_f_deg": trace.theta_f_rad, "theta_r_deg": trace.theta_r_rad, "yaw_deg": trace.yaw_rad,
+           "pitch_deg": trace.pitch_rad, "error_deg": trace.error_rad}
+    out: dict[str, list] = {k: np.round(np.degrees(v), decimals).tolist() for k, v in deg.items()}
+    out.update(visible=trace.visible.tolist(), active=trace.active.tolist(), within_limits=trace.within_limits.tolist())
+    return out
+
+
 def _flags(xi, n: int) -> np.ndarray:
     arr = np.asarray(xi)
     if arr.dtype != bool and not (np.issubdtype(arr.dtype, np.integer) and np.isin(arr, (0, 1)).all()):

@@ -116,5 +116,6 @@ def gaze_motion(skeleton: Skeleton, rig_map: RigMap, eye_m=None, *, contact: boo
              "user_eye_m": eye.round(4).tolist(),
              "gaze_error_deg": {k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()},
              "final_error_deg": round(math.degrees(float(trace.error_rad[-1])), 3),
-             "max_yaw_deg": round(math.degrees(float(np.abs(trace.yaw_rad).max())), 2)}
+             "max_yaw_deg": round(math.degrees(float(np.abs(trace.yaw_rad).max())), 2),
+             "per_frame": gaze.trace_columns(trace)}
     return motion, facts

@@ -43,7 +43,7 @@ def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_c
 
 @click.group()
 def gesture() -> None:
-    """Render a standing agent performing a gesture, or seeking eye contact (gaze)."""
+    """Render an agent (standing, or over a walk with --gait) gesturing or seeking eye contact."""
 
 
 def _load_gait(path: str | None, fps: float):

@@ -19,10 +19,12 @@ the evident intent, the lateral component, which for an agent facing +x is y.
 The head direction with flexion ``theta_f`` and yaw ``psi`` is ``(cos f cos psi, cos f sin psi,
 sin f)`` in (x', y', z'), so the yaw that points it exactly at the user is
 ``psi = atan2(y', x')`` (= asin(sin theta_r / cos theta_f) for users in front). Yaw and pitch are
-clamped to the neck limits (beyond them the head turns as far as allowed), followed by a
-critically damped tracker with a maximum angular speed and a velocity feed-forward (no lag on a
-steadily moving user), and spread over neck and head. Without eye contact (``xi = 0``, or the user
-hidden by an obstacle) the head returns to the base motion's own orientation.
+clamped to the neck limits (beyond them the head turns as far as allowed). A critically damped
+tracker with a maximum angular speed and a velocity feed-forward (no lag on a steadily moving
+user) runs on the head's *world* direction, so the neck absorbs the chest's sway during a walk as
+people's does; the result is clamped again and spread over neck and head. Without eye contact
+(``xi = 0``, or the user hidden by an obstacle) the head returns to the base motion's own
+orientation and the layer fades out: with ``xi = 0`` throughout the base comes out untouched.
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fva_blender.behavior.timing import GestureError, check_positive
+from fva_blender.behavior.timing import GestureError, check_positive, smootherstep
 from fva_blender.behavior.visibility import line_of_sight
 from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
@@ -159,18 +161,22 @@ class GazeLimits:
 
 
 def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeLimits,
-          start: np.ndarray) -> np.ndarray:
+          start: np.ndarray, *, clamp: bool = True) -> np.ndarray:
     """(F, 2) yaw/pitch following ``goal (F, 2)`` with a critically damped, speed-limited tracker.
 
-    goal_velocity : (F, 2) rad/s feed-forward; start : (2,) state at frame 0.
-    The speed limit bounds ``|(yaw', pitch')|``, which is exactly the head's angular speed.
+    goal_velocity : (F, 2) rad/s feed-forward; start : (2,) state at frame 0; clamp : keep the
+    state inside the neck limits (off when tracking world angles).
+    The speed ``|(yaw', pitch')|`` (exactly the head's angular speed relative to the chest) is
+    capped at ``max(max_speed, |goal_velocity|)``: turning towards a new goal never exceeds the
+    limit, while pursuit may keep up with a goal that itself moves faster (the chest swaying under
+    the neck during a walk) -- people stabilise the head rather than let it wobble with the torso.
     """
     omega = 1.0 / limits.time_constant_s
     dt = 1.0 / float(fps)
     n_sub = max(1, math.ceil(dt * omega / 0.2))     # keeps the explicit update stable at low fps
     h = dt / n_sub
     vmax = limits.max_speed_rad_s
-    ylim, plim = float(limits.max_yaw_rad), float(limits.max_pitch_rad)
+    ylim, plim = (float(limits.max_yaw_rad), float(limits.max_pitch_rad)) if clamp else (math.inf, math.inf)
     out = np.empty_like(goal)
     a = np.clip(np.asarray(start, float), [-ylim, -plim], [ylim, plim]).tolist()
     v = [0.0, 0.0]
@@ -181,9 +187,10 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
             v[0] += h * (omega * omega * (g0 - a[0]) + 2.0 * omega * (gv0 - v[0]))
             v[1] += h * (omega * omega * (g1 - a[1]) + 2.0 * omega * (gv1 - v[1]))
             speed = math.hypot(v[0], v[1])
-            if speed > vmax:
-                v[0] *= vmax / speed
-                v[1] *= vmax / speed
+            cap = max(vmax, math.hypot(gv0, gv1))
+            if speed > cap:
+                v[0] *= cap / speed
+                v[1] *= cap / speed
             a[0] = min(max(a[0] + h * v[0], -ylim), ylim)
             a[1] = min(max(a[1] + h * v[1], -plim), plim)
         out[i] = a
@@ -261,12 +268,84 @@ def _flags(xi, n: int) -> np.ndarray:
 
 
 def _goal_velocity(goal: np.ndarray, steady: np.ndarray, fps: float, vmax: float) -> np.ndarray:
-    """Finite-difference goal velocity (F, 2), zero around switches where ``steady`` is False."""
-    vel = np.gradient(goal, axis=0) * fps if goal.shape[0] > 1 else np.zeros_like(goal)
+    """Finite-difference goal velocity (F, 2), zero around switches where ``steady`` is False.
+
+    Capped at ``vmax`` (the pursuit cap, see ``track``) so a teleporting user cannot whip the head.
+    """
+    if goal.shape[0] < 2:
+        return np.zeros_like(goal)
+    vel = np.gradient(goal, axis=0) * fps
+    jump = np.r_[False, np.linalg.norm(np.diff(goal, axis=0), axis=1) * fps > vmax]
+    steady = steady & ~jump         # a goal that leaps (the user reappears on the other side) is no pursuit
     still = ~steady | ~np.roll(steady, 1) | ~np.roll(steady, -1)
     vel[still] = 0.0
     speed = np.linalg.norm(vel, axis=1, keepdims=True)
     return vel * np.minimum(1.0, vmax / np.maximum(speed, 1e-12))
+
+
+ENGAGE_RAMP_S = 0.15      # fade of the gaze layer in and out around eye contact
+_BACK_AT_BASE_RAD = math.radians(1.0)
+
+
+def _engagement(active: np.ndarray, away: np.ndarray, fps: float, linger_s: float) -> np.ndarray:
+    """(F,) weight of the gaze layer: 1 while seeking contact and while the head returns to the base.
+
+    away : (F,) the tracked head is still more than ~1 degree from the base head direction. The
+    layer lingers at most ``linger_s`` after contact ends, then fades over ``ENGAGE_RAMP_S``, so with
+    xi = 0 the base motion comes out exactly.
+    """
+    n = active.shape[0]
+    engaged = active.copy()
+    last = -math.inf
+    for i in range(n):
+        if active[i]:
+            last = i
+        elif (i - last) / fps < linger_s and away[i]:
+            engaged[i] = True
+    step = 1.0 / max(1.0, ENGAGE_RAMP_S * fps)
+    w = np.empty(n)
+    cur = 1.0 if engaged[0] else 0.0
+    for i in range(n):
+        cur = min(cur + step, 1.0) if engaged[i] else max(cur - step, 0.0)
+        w[i] = cur
+    return smootherstep(w)
+
+
+def _world_angles(chest: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    """(F, 2) world yaw (unwrapped) and pitch of chest-relative yaw/pitch ``rel (F, 2)``."""
+    d = rot.rotate(chest, rot.rotate(swing(rel[:, 0], rel[:, 1]), FORWARD))
+    out = np.stack(yaw_pitch(d), axis=1)
+    out[:, 0] = np.unwrap(out[:, 0])
+    return out
+
+
+def _head_offsets(chest: np.ndarray, goal: np.ndarray, base: np.ndarray, active: np.ndarray, fps: float,
+                  limits: GazeLimits, start: str) -> tuple[np.ndarray, np.ndarray]:
+    """Chest-frame head offsets (F, 4) and the achieved chest-relative yaw/pitch (F, 2).
+
+    The tracker runs on the head's *world* direction, so the neck absorbs the chest's sway (people
+    stabilise the head in space while walking); the result is then clamped to the neck limits.
+    goal, base : (F, 2) chest-relative yaw/pitch of the goal and of the base motion's head.
+    """
+    goal_w = _world_angles(chest, goal)
+    vel = _goal_velocity(goal_w, active == np.roll(active, 1), fps, 2.0 * limits.max_speed_rad_s)
+    first = goal_w[0].copy()
+    if start == "base":
+        first = _world_angles(chest[:1], base[:1])[0]
+        first[0] += 2.0 * math.pi * round((goal_w[0, 0] - first[0]) / (2.0 * math.pi))
+    state_w = track(goal_w, vel, fps, limits, first, clamp=False)
+    head = rot.rotate(swing(state_w[:, 0], state_w[:, 1]), FORWARD)
+    rel = np.stack(yaw_pitch(rot.rotate(rot.conj(chest), head)), axis=1)
+    lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
+    rel = np.clip(rel, -lim, lim)
+    base_dir = rot.rotate(swing(base[:, 0], base[:, 1]), FORWARD)
+    rel_dir = rot.rotate(swing(rel[:, 0], rel[:, 1]), FORWARD)
+    away = np.sum(base_dir * rel_dir, axis=1) < math.cos(_BACK_AT_BASE_RAD)
+    w = _engagement(active, away, fps, linger_s=math.pi / limits.max_speed_rad_s + 1.0)
+    full = rot.mul(swing(rel[:, 0], rel[:, 1]), rot.conj(swing(base[:, 0], base[:, 1])))
+    offset = rot.slerp(rot.identity((goal.shape[0],)), full, w)
+    achieved = np.stack(yaw_pitch(rot.rotate(offset, base_dir)), axis=1)
+    return offset, achieved
 
 
 def _with_head_offset(world: np.ndarray, local: np.ndarray, offset: np.ndarray, neck_share: float) -> np.ndarray:
@@ -310,8 +389,7 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
     world, local = canon.world_rotations, canon.local_rotations()
     chest_inv = rot.conj(world[:, _I_CHEST])
     base_rel = rot.mul(chest_inv, world[:, _I_HEAD])
-    base_yaw, base_pitch = yaw_pitch(rot.rotate(base_rel, FORWARD))
-    base_swing_inv = rot.conj(swing(base_yaw, base_pitch))
+    base = np.stack(yaw_pitch(rot.rotate(base_rel, FORWARD)), axis=1)
     lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
     new_world, eye = world, geometry.eye_positions(world, hips)
     for _ in range(max(1, int(iterations))):
@@ -320,11 +398,8 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
         visible = line_of_sight(eye, target, obstacles)
         active = xi & visible
         within = np.all(np.abs(want) <= lim, axis=1)
-        goal = np.where(active[:, None], clamp_to_limits(want, lim), np.stack([base_yaw, base_pitch], axis=1))
-        vel = _goal_velocity(goal, active == np.roll(active, 1), canon.fps, limits.max_speed_rad_s)
-        first = goal[0] if start == "target" else np.array([base_yaw[0], base_pitch[0]])
-        state = track(goal, vel, canon.fps, limits, first)
-        offset = rot.mul(swing(state[:, 0], state[:, 1]), base_swing_inv)
+        goal = np.where(active[:, None], clamp_to_limits(want, lim), base)
+        offset, state = _head_offsets(world[:, _I_CHEST], goal, base, active, canon.fps, limits, start)
         new_world = _with_head_offset(world, local, offset, float(neck_share))
         eye = geometry.eye_positions(new_world, hips)
     to_user = target - eye

@@ -21,8 +21,11 @@ from fva_blender.errors import RenderError
 
 CAMERA_PRESETS = ("side", "front", "three-quarter", "viewer")
 SENSOR_WIDTH_MM = 36.0
-MARGIN = 0.07                           # room around the joints (head top, capsule radius), in heights
+MARGIN = 0.10                           # room around the joints (head top, capsule radius), in heights
 FLOOR_STRIP = -0.10                     # floor shown below the feet, in heights (negative z)
+# The floor's far edge must sit within a pixel of the horizon, or a seam of sky shows under it
+# (at 200 m it was a 1-pixel line at 160x120, which the video checks read as foreground).
+FLOOR_SIZE_M = 10_000.0
 EYE_HEIGHT = 0.52                       # where a "viewer" camera aims, as a fraction of character height
 FOLLOW_SMOOTH_S = 0.6                   # Gaussian sigma of the follow camera's path (seconds)
 
@@ -220,7 +223,7 @@ def add_camera(scene: bpy.types.Scene, spec: StageSpec, eye: np.ndarray, target:
     cam_data.lens = spec.lens_mm
     cam_data.sensor_fit = "HORIZONTAL"
     cam_data.sensor_width = SENSOR_WIDTH_MM
-    cam_data.clip_start, cam_data.clip_end = 0.05, 500.0
+    cam_data.clip_start, cam_data.clip_end = 0.1, FLOOR_SIZE_M
     cam = _link(bpy.data.objects.new("Camera", cam_data), scene)
     cam.rotation_mode = "QUATERNION"
     quats = look_at_quaternions(eye, target)
@@ -232,7 +235,8 @@ def add_camera(scene: bpy.types.Scene, spec: StageSpec, eye: np.ndarray, target:
     return cam
 
 
-def add_floor(scene: bpy.types.Scene, spec: StageSpec, centre_xy: np.ndarray, size_m: float = 400.0) -> bpy.types.Object:
+def add_floor(scene: bpy.types.Scene, spec: StageSpec, centre_xy: np.ndarray,
+              size_m: float = FLOOR_SIZE_M) -> bpy.types.Object:
     """A square floor at z = 0 centred under the walk."""
     half = size_m / 2
     mesh = bpy.data.meshes.new("Floor")

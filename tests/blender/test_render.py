@@ -63,6 +63,23 @@ def test_fixture_walk_on_default_character(bvh, tmp_path):
     assert res.contact_sheet.is_file() and res.sidecar.is_file()
 
 
+@pytest.mark.parametrize("camera", ["side", "front", "three-quarter"])
+@pytest.mark.parametrize("follow", [True, False], ids=["follow", "fixed"])
+def test_camera_presets_keep_the_walker_in_shot(camera, follow, tmp_path):
+    bvh = CMU_DIR / "08_04_daz.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    fps = 4.0
+    expected = resample(read_bvh(bvh), fps).n_frames
+    res = _render(bvh, tmp_path / "c.mp4", fps=fps, camera=camera, follow=follow, style="skeleton")
+    frames = _check_clip(res.mp4, expected, fps)
+    boxes = [video.bounding_box(video.foreground_mask(f, video.border_colours(f))) for f in frames]
+    heights = np.array([b[3] - b[1] for b in boxes])
+    if follow:
+        # A following camera keeps the figure's size; a fixed one sees it shrink or grow with distance.
+        assert heights.min() > 0.8 * heights.max()
+
+
 def test_xbot_every_style_and_sidecar(xbot_path, tmp_path):
     bvh = CMU_DIR / "02_01_mb.bvh"
     if not bvh.is_file():

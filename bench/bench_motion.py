@@ -168,7 +168,7 @@ def main() -> None:
         ours_parse_fk(big)
         t_ours = timed(lambda: ours_parse_fk(big), args.repeat)
         with quiet():
-            t_bl = min(blender_import(bpy, big) for _ in range(max(2, args.repeat // 2)))
+            t_bl = min(blender_import(bpy, big) for _ in range(args.repeat))
         print(f"source: {src.name} tiled to 2000 frames")
         print(f"{'parse + FK, 2000 frames':44s} fva {t_ours * 1e3:8.1f} ms | Blender import_anim.bvh "
               f"{t_bl * 1e3:8.1f} ms | ratio {t_bl / t_ours:6.1f}x (target >= 20x)")
@@ -178,7 +178,7 @@ def main() -> None:
         t_rt = timed(lambda: retarget(source, target, target_map=tmap, floor=False), args.repeat)
         t_rt_floor = timed(lambda: retarget(source, target, target_map=tmap), args.repeat)
         runs = []
-        for _ in range(3):
+        for _ in range(args.repeat):
             with quiet():
                 runs.append(blender_bake(bpy, clip, read_bvh(clip, keep_tpose=True), target, tmap))
         setup, bake = min((r[0], r[1]) for r in runs)

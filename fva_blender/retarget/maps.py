@@ -21,6 +21,7 @@ TIP_END = "end"        # the direction runs to the joint's End Site
 TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
 
 
+@functools.lru_cache(maxsize=4096)
 def normalize_name(name: str) -> str:
     """``'mixamorig:LeftUpLeg'`` -> ``'leftupleg'``: drop a namespace prefix, case and separators."""
     base = re.split(r"[:|]", name)[-1]

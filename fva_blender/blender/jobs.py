@@ -146,8 +146,7 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
                             fps=float(fps), camera=camera, follow=follow, seed=seed, max_frames=max_frames,
                             verbose=verbose)
-    options.check()
-    outputs = Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir).check()
+    outputs = check_job(options, Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir))
     t0 = time.perf_counter()
     source = load_bvh(src_bvh)
     session.reset()
@@ -158,12 +157,19 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     if options.max_frames is not None:
         motion = motion.slice(0, options.max_frames)
     inputs = {"motion": Path(src_bvh)}
-    if Path(str(rig)).suffix.lower() in (".glb", ".gltf", ".fbx"):
-        inputs["rig"] = Path(rig)
     facts = {"job": "gait", "rig": str(rig), "in_place": in_place,
              "source": {"frames": source.n_frames, "fps": source.fps, "tpose_dropped": source.meta.get("tpose_dropped")}}
     timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
     return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
+
+
+def check_job(options: RenderOptions, outputs: Outputs) -> Outputs:
+    """Every option and output path checked together, before any work; returns absolute outputs."""
+    options.check()
+    outputs = outputs.check()
+    if options.engine == FAST_ENGINE and outputs.png_dir is not None:
+        raise RenderError("--png-dir needs a Blender engine (workbench, cycles, eevee), not 'fast'")
+    return outputs
 
 
 def render_motion(character: Character, motion: Motion, options: RenderOptions, outputs: Outputs, *,
@@ -176,8 +182,7 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     layers on top (``animation.add_override`` / ``add_rotation_offsets``). ``inputs`` are hashed
     into the sidecar; ``facts`` (job kind, rig, ...) are copied into it.
     """
-    options.check()
-    outputs = outputs.check()
+    outputs = check_job(options, outputs)
     timings = dict(timings or {})
     t0 = time.perf_counter()
     scene = bpy.context.scene
@@ -188,25 +193,9 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
                            follow=options.follow, eye_m=options.eye_m, background=look.background,
                            floor=look.floor)
-    joints = motion.fk()[0]
-    stage.setup_stage(scene, spec, joints, character.height_m)
+    stage.setup_stage(scene, spec, motion.fk()[0], character.height_m)
     figure = styles.apply_style(character, options.style)
-    if options.engine == FAST_ENGINE:
-        if outputs.png_dir is not None:
-            raise RenderError("--png-dir needs a Blender engine (workbench, cycles, eevee), not 'fast'")
-        settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="", antialiasing="LINE_AA",
-                                     samples=None, seed=options.seed, denoise=False, warnings=())
-        timings["scene_s"] = time.perf_counter() - t0
-        colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
-        timings["render_s"] = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
-                                                   floor_colour=FAST_FLOOR if look.floor else None)
-    else:
-        settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
-                                       denoise=options.denoise, flat=look.flat)
-        timings["scene_s"] = time.perf_counter() - t0
-        timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
-    if outputs.png_dir is not None:
-        timings["png_s"] = rd.render_png_sequence(scene, outputs.png_dir, verbose=options.verbose)
+    settings = _film(scene, figure, look, options, outputs, timings, t0)
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
@@ -224,7 +213,32 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
                     "blend": outputs.blend and outputs.blend.name, "png_dir": outputs.png_dir and str(outputs.png_dir)},
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     })
+    inputs = dict(inputs)
+    if "rig" not in inputs and character.source and Path(character.source).is_file():
+        inputs["rig"] = Path(character.source)       # a built-in's definition (rigs/model_a.toml)
     sidecar = rd.write_sidecar(outputs.mp4, doc, inputs)
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
                         png_dir=outputs.png_dir, n_frames=motion.n_frames, fps=options.fps,
                         resolution=tuple(options.resolution), timings_s=timings, warnings=settings.warnings)
+
+
+def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,
+          timings: dict, t0: float) -> rd.EngineSettings:
+    """Render the MP4 (and PNG sequence) with the chosen engine; fills ``timings``."""
+    if options.engine == FAST_ENGINE:
+        settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="",
+                                     antialiasing="LINE_AA", samples=None, seed=options.seed, denoise=False,
+                                     warnings=())
+        timings["scene_s"] = time.perf_counter() - t0
+        colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
+        timings["render_s"] = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour,
+                                                   background=look.background,
+                                                   floor_colour=FAST_FLOOR if look.floor else None)
+        return settings
+    settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
+                                   denoise=options.denoise, flat=look.flat)
+    timings["scene_s"] = time.perf_counter() - t0
+    timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
+    if outputs.png_dir is not None:
+        timings["png_s"] = rd.render_png_sequence(scene, outputs.png_dir, verbose=options.verbose)
+    return settings

@@ -26,6 +26,8 @@ FLOOR_STRIP = -0.10                     # floor shown below the feet, in heights
 # The floor's far edge must sit within a pixel of the horizon, or a seam of sky shows under it
 # (at 200 m it was a 1-pixel line at 160x120, which the video checks read as foreground).
 FLOOR_SIZE_M = 10_000.0
+FLOOR_LIT = (0.50, 0.50, 0.50)          # floor base colour for Cycles/EEVEE (sRGB)
+AMBIENT = 0.35                          # world light strength for non-camera rays
 EYE_HEIGHT = 0.52                       # where a "viewer" camera aims, as a fraction of character height
 FOLLOW_SMOOTH_S = 0.6                   # Gaussian sigma of the follow camera's path (seconds)
 
@@ -182,14 +184,16 @@ def _link(ob: bpy.types.Object, scene: bpy.types.Scene) -> bpy.types.Object:
     return ob
 
 
-def material(name: str, colour, *, emission: float = 0.0, roughness: float = 0.6) -> bpy.types.Material:
-    """A material that looks the same in Workbench (viewport colour) and Cycles/EEVEE (nodes)."""
+def material(name: str, colour, *, emission: float = 0.0, roughness: float = 0.6,
+             lit_colour=None) -> bpy.types.Material:
+    """A material for Workbench (viewport colour ``colour``) and Cycles/EEVEE (node base colour
+    ``lit_colour``, default the same), both sRGB 0-1."""
     lin = srgb_to_linear(colour)
     mat = bpy.data.materials.new(name)
     mat.diffuse_color = (*lin, 1.0)
     mat.roughness = roughness
     bsdf = mat.node_tree.nodes.get("Principled BSDF")
-    bsdf.inputs["Base Color"].default_value = (*lin, 1.0)
+    bsdf.inputs["Base Color"].default_value = (*srgb_to_linear(colour if lit_colour is None else lit_colour), 1.0)
     bsdf.inputs["Roughness"].default_value = roughness
     if emission > 0:
         bsdf.inputs["Emission Color"].default_value = (*lin, 1.0)
@@ -243,7 +247,8 @@ def add_floor(scene: bpy.types.Scene, spec: StageSpec, centre_xy: np.ndarray,
     mesh.from_pydata([(-half, -half, 0), (half, -half, 0), (half, half, 0), (-half, half, 0)], [], [(0, 1, 2, 3)])
     floor = _link(bpy.data.objects.new("Floor", mesh), scene)
     floor.location = (float(centre_xy[0]), float(centre_xy[1]), 0.0)
-    mesh.materials.append(material("Floor", spec.floor_colour, roughness=0.9))
+    # Workbench's studio light renders a horizontal floor much darker than the path tracers do.
+    mesh.materials.append(material("Floor", spec.floor_colour, roughness=0.9, lit_colour=FLOOR_LIT))
     return floor
 
 
@@ -251,7 +256,7 @@ def add_lights(scene: bpy.types.Scene, heading_xy: np.ndarray) -> list[bpy.types
     """Soft key and fill suns (Cycles/EEVEE; Workbench uses its studio light instead)."""
     lights = []
     yaw = float(np.arctan2(heading_xy[1], heading_xy[0]))
-    for name, energy, angle_deg, elev_deg, az_deg in (("Key", 3.0, 15.0, 50.0, 35.0), ("Fill", 1.0, 40.0, 25.0, -70.0)):
+    for name, energy, angle_deg, elev_deg, az_deg in (("Key", 1.2, 15.0, 50.0, 35.0), ("Fill", 0.35, 40.0, 25.0, -70.0)):
         data = bpy.data.lights.new(name, "SUN")
         data.energy = energy
         data.angle = np.radians(angle_deg)
@@ -260,6 +265,31 @@ def add_lights(scene: bpy.types.Scene, heading_xy: np.ndarray) -> list[bpy.types
         ob.rotation_euler = (np.radians(90.0 - elev_deg), 0.0, yaw + np.radians(90.0 + az_deg))
         lights.append(ob)
     return lights
+
+
+def studio_world(background) -> bpy.types.World:
+    """A world seen by the camera as ``background`` (sRGB) that lights the scene only softly.
+
+    Workbench draws ``world.color``. For Cycles/EEVEE, camera rays see the background colour at
+    full strength while other rays see it at ``AMBIENT`` strength, so a light studio background
+    does not flood the character and floor with light.
+    """
+    lin = (*srgb_to_linear(background), 1.0)
+    world = bpy.data.worlds.new("Studio")
+    world.color = lin[:3]
+    nodes, links = world.node_tree.nodes, world.node_tree.links
+    seen = nodes.get("Background")
+    seen.inputs["Color"].default_value = lin
+    ambient = nodes.new("ShaderNodeBackground")
+    ambient.inputs["Color"].default_value = lin
+    ambient.inputs["Strength"].default_value = AMBIENT
+    mix = nodes.new("ShaderNodeMixShader")
+    path = nodes.new("ShaderNodeLightPath")
+    links.new(path.outputs["Is Camera Ray"], mix.inputs["Fac"])
+    links.new(ambient.outputs["Background"], mix.inputs[1])
+    links.new(seen.outputs["Background"], mix.inputs[2])
+    links.new(mix.outputs["Shader"], nodes.get("World Output").inputs["Surface"])
+    return world
 
 
 def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, height_m: float,
@@ -282,12 +312,7 @@ def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, hei
     scene.view_settings.look = "None"
     scene.view_settings.exposure, scene.view_settings.gamma = 0.0, 1.0
     r.film_transparent = False
-    world = bpy.data.worlds.new("Studio")
-    world.color = tuple(srgb_to_linear(spec.background))
-    bg = world.node_tree.nodes.get("Background")
-    bg.inputs["Color"].default_value = (*srgb_to_linear(spec.background), 1.0)
-    bg.inputs["Strength"].default_value = 1.0
-    scene.world = world
+    scene.world = studio_world(spec.background)
     if spec.floor:
         add_floor(scene, spec, joints[:, 0, :2].mean(axis=0))
     add_lights(scene, walk_heading(joints[:, 0, :2]))

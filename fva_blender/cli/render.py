@@ -28,10 +28,21 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
-def report(result) -> None:
-    """Print what a job wrote, one path per line (warnings go to stderr)."""
+def preflight(engine: str) -> tuple[str, ...]:
+    """Warnings a user should see before a long render starts (printed now, to stderr)."""
+    if engine != "eevee":
+        return ()
+    from fva_blender.blender.render import EEVEE_WARNING
+
+    click.echo(f"warning: {EEVEE_WARNING}", err=True)
+    return (EEVEE_WARNING,)
+
+
+def report(result, already_shown: tuple[str, ...] = ()) -> None:
+    """Print what a job wrote, one path per line (warnings not yet shown go to stderr)."""
     for w in result.warnings:
-        click.echo(f"warning: {w}", err=True)
+        if w not in already_shown:
+            click.echo(f"warning: {w}", err=True)
     click.echo(f"video: {result.mp4}  ({result.n_frames} frames, {result.fps:g} fps, "
                f"{result.resolution[0]}x{result.resolution[1]})")
     click.echo(f"contact sheet: {result.contact_sheet}")
@@ -101,8 +112,9 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
     """
     from fva_blender.blender.jobs import render_gait
 
+    shown = preflight(engine)
     result = render_gait(src, rig=rig, style=style, engine=engine, quality=quality,
                          resolution=parse_resolution(resolution), fps=fps, camera=camera, out_mp4=out,
                          blend=blend, png_dir=png_dir, seed=seed, in_place=in_place, verbose=verbose,
                          follow=not fixed_camera, max_frames=frames)
-    report(result)
+    report(result, shown)

@@ -76,8 +76,10 @@ def test_contact_sheet(clip, tmp_path):
     out = video.contact_sheet(clip, tmp_path / "sheet.png", cols=3, rows=2)
     img = cv2.imread(str(out))
     assert img.shape == (2 * H, 3 * W, 3)
+    small = cv2.imread(str(video.contact_sheet(clip, tmp_path / "small.png", cols=3, rows=2, max_tile_width=80)))
+    assert small.shape == (2 * H // 2, 3 * W // 2, 3)
     assert video.sheet_path(tmp_path / "walk.mp4") == tmp_path / "walk.sheet.png"
-    assert [p.name for p in tmp_path.iterdir()] == ["sheet.png"]     # no temporary left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet.png", "small.png"]   # no temporaries left
 
 
 def test_missing_video_is_a_render_error(tmp_path):

@@ -149,12 +149,13 @@ def sheet_path(video: str | Path) -> Path:
 
 
 def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: int = 4, rows: int = 3,
-                  label: bool = True, n_frames: int | None = None) -> Path:
+                  label: bool = True, n_frames: int | None = None, max_tile_width: int = 480) -> Path:
     """A grid of ``cols x rows`` evenly spaced frames of ``video`` as one PNG (written atomically).
 
     Each tile is labelled with its 1-based frame number (Blender's numbering) so a reviewer can
     name the frame where something looks wrong. ``n_frames``, when the caller knows it, saves
-    decoding the video twice. Returns the PNG's path.
+    decoding the video twice. Tiles wider than ``max_tile_width`` are scaled down (area
+    averaging) to keep the sheet small. Returns the PNG's path.
     """
     import cv2
 
@@ -164,6 +165,9 @@ def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: in
         raise RenderError("video has no decodable frames", path=video)
     picks = np.unique(np.linspace(0, n - 1, cols * rows).round().astype(int))
     frames = read_frames(video, list(picks))
+    if frames.shape[2] > max_tile_width:
+        f = max_tile_width / frames.shape[2]
+        frames = np.stack([cv2.resize(x, None, fx=f, fy=f, interpolation=cv2.INTER_AREA) for x in frames])
     h, w = frames.shape[1:3]
     sheet = np.zeros((rows * h, cols * w, 3), np.uint8)
     for k, (idx, frame) in enumerate(zip(picks, frames)):

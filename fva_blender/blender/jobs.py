@@ -139,13 +139,17 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
                 engine: str = "workbench", quality: str = "preview", resolution=(640, 480), fps: float = 30.0,
                 camera: str = "side", out_mp4: str | Path, blend: str | Path | None = None,
                 png_dir: str | Path | None = None, seed: int = 0, in_place: bool = False,
-                verbose: bool = False, follow: bool = True, max_frames: int | None = None) -> RenderResult:
-    """Render the walk in ``src_bvh`` on character ``rig`` (``default``, ``default-b`` or a file)."""
+                verbose: bool = False, follow: bool = True, max_frames: int | None = None,
+                eye_m: tuple[float, float, float] | None = None) -> RenderResult:
+    """Render the walk in ``src_bvh`` on character ``rig`` (``default``, ``default-b`` or a file).
+
+    ``camera="viewer"`` films from ``eye_m`` (world metres; the walk starts at the origin facing -Y).
+    """
     from fva_blender.retarget.solve import retarget
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
-                            fps=float(fps), camera=camera, follow=follow, seed=seed, max_frames=max_frames,
-                            verbose=verbose)
+                            fps=float(fps), camera=camera, follow=follow, eye_m=eye_m, seed=seed,
+                            max_frames=max_frames, verbose=verbose)
     outputs = check_job(options, Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir))
     t0 = time.perf_counter()
     source = load_bvh(src_bvh)

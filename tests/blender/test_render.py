@@ -80,6 +80,18 @@ def test_camera_presets_keep_the_walker_in_shot(camera, follow, tmp_path):
         assert heights.min() > 0.8 * heights.max()
 
 
+def test_viewer_camera_watches_an_in_place_walk(tmp_path):
+    bvh = CMU_DIR / "07_01_daz.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    fps = 4.0
+    expected = resample(read_bvh(bvh), fps).n_frames
+    res = _render(bvh, tmp_path / "v.mp4", fps=fps, camera="viewer", eye_m=(1.5, -4.0, 1.6), in_place=True)
+    frames = _check_clip(res.mp4, expected, fps)
+    centres = [np.mean(video.bounding_box(video.foreground_mask(f, video.border_colours(f)))[::2]) for f in frames]
+    assert np.ptp(centres) < 0.1 * SMALL[0]            # in place: the figure stays where it is in the image
+
+
 def test_xbot_every_style_and_sidecar(xbot_path, tmp_path):
     bvh = CMU_DIR / "02_01_mb.bvh"
     if not bvh.is_file():

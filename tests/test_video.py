@@ -89,3 +89,12 @@ def test_missing_video_is_a_render_error(tmp_path):
     bad.write_bytes(b"not a video at all")
     with pytest.raises(RenderError, match="not a readable video"):
         video.probe(bad)
+
+
+def test_render_cli_and_video_checks_import_without_blender():
+    import subprocess
+    import sys
+
+    code = ("import sys, fva_blender.cli.render, fva_blender.io.video; "
+            "assert 'bpy' not in sys.modules and 'cv2' not in sys.modules, sorted(sys.modules)")
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -13,6 +13,8 @@ import time
 from fractions import Fraction
 from pathlib import Path
 
+from fva_blender.blender import session  # noqa: F401  (first: imports bpy itself)
+
 import bpy
 import numpy as np
 

@@ -8,7 +8,6 @@ Workbench frames and MP4 files. Blender's own log lines are kept out of the term
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
@@ -19,10 +18,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from fva_blender.blender import session  # first: the one module that imports bpy itself
+
 import bpy
 
 from fva_blender import __version__
-from fva_blender.blender import session
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import atomic_path, check_writable_dir, write_text_atomic
 
@@ -237,16 +237,3 @@ def write_sidecar(video: str | Path, facts: dict, inputs: dict[str, str | Path])
         "python": sys.version.split()[0],
     }
     return write_text_atomic(sidecar_path(video), json.dumps(doc, indent=2, sort_keys=False, default=str) + "\n")
-
-
-@contextlib.contextmanager
-def unrendered(objects):
-    """Hide ``objects`` from the render inside the block (restored afterwards)."""
-    saved = [(ob, ob.hide_render) for ob in objects]
-    try:
-        for ob, _ in saved:
-            ob.hide_render = True
-        yield
-    finally:
-        for ob, state in saved:
-            ob.hide_render = state

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fva_blender.blender import session  # first: the one module that imports bpy itself
+
 import bpy
 import numpy as np
-
-from fva_blender.blender import session
 from fva_blender.errors import RenderError
 
 CAMERA_PRESETS = ("side", "front", "three-quarter", "viewer")
@@ -337,10 +337,3 @@ def projection_matrices(scene: bpy.types.Scene, frames: range | list[int]) -> np
         out.append(proj @ np.array(cam.matrix_world.inverted()))
     scene.frame_set(current)
     return np.stack(out)
-
-
-def world_matrix(ob: bpy.types.Object) -> np.ndarray:
-    """``(4, 4)`` world matrix of an object as numpy (for callers outside ``blender/``)."""
-    return np.array(ob.matrix_world)
-
-

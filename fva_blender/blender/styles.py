@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fva_blender.blender import session  # noqa: F401  (first: imports bpy itself)
+
 import bpy
 import numpy as np
 

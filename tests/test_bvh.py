@@ -68,10 +68,13 @@ def test_real_fixture_reads_and_round_trips(path, tmp_path):
     assert m.n_frames > 100 and m.fps == 120.0
     assert np.all(np.isfinite(m.rotations)) and np.all(np.isfinite(m.root_positions))
     assert m.meta["tpose_detected"] == ("_mb" in path.name or "_daz" in path.name)
-    assert m.meta["frames_in_file"] == m.n_frames + int(m.meta["tpose_dropped"])
-    # keep_tpose: Daz-friendly files ease out of the calibration pose over a few frames, so their
-    # new first frame still jumps like one.
-    back = read_bvh(write_bvh(m, tmp_path / path.name), keep_tpose=True)  # same channel orders
+    assert m.meta["frames_in_file"] == m.n_frames + m.meta["lead_in_frames_dropped"]
+    # cgspeed MB: just the T-pose frame; Daz-friendly: the T-pose plus a short ease-out.
+    if "_mb" in path.name:
+        assert m.meta["lead_in_frames_dropped"] == 1
+    elif "_daz" in path.name:
+        assert 1 < m.meta["lead_in_frames_dropped"] <= 30
+    back = read_bvh(write_bvh(m, tmp_path / path.name))  # same channel orders as the source
     assert back.skeleton.channels == m.skeleton.channels
     p0, p1 = m.fk()[0], back.fk()[0]
     extent = np.ptp(p0[0], axis=0).max()
@@ -83,6 +86,14 @@ def test_keep_tpose(cmu_dir):
     dropped = read_bvh(cmu_dir / "02_01_mb.bvh")
     assert kept.n_frames == dropped.n_frames + 1
     assert np.allclose(kept.rotations[1:], dropped.rotations)
+
+
+def test_daz_lead_in_is_dropped_whole(cmu_dir):
+    """After the drop, the first frame moves like the rest of the capture, not like an ease-out."""
+    m = read_bvh(cmu_dir / "07_01_daz.bvh")
+    pos = m.fk()[0]
+    steps = np.linalg.norm(np.diff(pos, axis=0), axis=-1).max(axis=1)
+    assert steps[0] < 4.0 * np.median(steps)
 
 
 def test_resample_every_fourth_frame_and_midpoints():

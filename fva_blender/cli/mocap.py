@@ -27,7 +27,7 @@ def info(files: tuple[Path, ...], as_json: bool, keep_tpose: bool) -> None:
         return
     for r in rows:
         height = f"{r['figure_height_m']:.2f} m" if r["figure_height_m"] is not None else "unknown units"
-        tpose = "detected, dropped" if r["tpose_frame_dropped"] else ("detected, kept" if r["tpose_frame_detected"]
+        tpose = f"detected, dropped ({r['lead_in_frames_dropped']} lead-in frames)" if r["tpose_frame_dropped"] else ("detected, kept" if r["tpose_frame_detected"]
                                                                      else "none")
         click.echo(f"{r['file']}\n  convention  {r['convention']} ({r['convention_note']})\n"
                    f"  joints      {r['joints']} ({r['channels']} channels)\n"
@@ -60,6 +60,7 @@ def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose:
     target, target_map = load_rig_skeleton(rig)
     out = solve(source, target, target_map=target_map, fps=fps, in_place=in_place)
     write_retargeted_bvh(out, output)
-    note = " (T-pose frame 0 dropped)" if source.meta.get("tpose_dropped") else ""
+    lead = source.meta.get("lead_in_frames_dropped", 0)
+    note = f" (calibration T-pose: {lead} lead-in frame{'s' if lead > 1 else ''} dropped)" if lead else ""
     click.echo(f"wrote {output}: {out.n_frames} frames at {out.fps:g} fps on rig '{rig}' "
                f"from {src.name}{note}")

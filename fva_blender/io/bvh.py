@@ -245,31 +245,48 @@ def _decode_channels(hier: _Hierarchy, values: np.ndarray) -> tuple[np.ndarray, 
     return rotations, root, translations
 
 
-def detect_tpose_frame(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
-                       translations: np.ndarray | None = None) -> bool:
-    """True when frame 0 is a calibration pose prepended to the capture (as cgspeed's are).
+MAX_LEAD_IN_S = 0.25   # longest ease-out from a calibration pose that is dropped with it
 
-    Such a frame jumps to frame 1 by far more than any later frame moves: the test is that the
-    largest joint displacement 0->1 is over 8x the median later per-frame displacement and over
-    5% of the figure's extent. (The median, not a high percentile: Daz-friendly files ease out of
-    the calibration pose over a few frames, which a percentile would count as normal motion.)
+
+def calibration_lead_in(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray, fps: float,
+                        translations: np.ndarray | None = None) -> int:
+    """How many leading frames are a calibration pose (0 when there is none).
+
+    cgspeed conversions prepend a T-pose frame: it jumps to frame 1 by far more than any later
+    frame moves (the largest joint displacement 0->1 is over 8x the median later per-frame
+    displacement and over 5% of the figure's extent; the median, not a high percentile, because
+    of what follows). Daz-friendly files then ease out of that pose over a few more frames, each
+    still moving several times faster than the capture; those frames (up to ``MAX_LEAD_IN_S``)
+    count as lead-in too, so the motion starts where the capture does.
     """
     n = min(rotations.shape[0], 240)
     if n < 4:
-        return False
+        return 0
     tr = None if translations is None else translations[:n]
     pos, _ = forward_kinematics(skeleton, rotations[:n], root[:n] - root[:1], tr)
     steps = np.linalg.norm(np.diff(pos, axis=0), axis=-1).max(axis=1)   # (n-1,)
     extent = float(np.ptp(pos[0], axis=0).max()) or 1.0
-    later = float(np.median(steps[1:]))
-    return bool(steps[0] > 8.0 * max(later, 1e-9) and steps[0] > 0.05 * extent)
+    typical = max(float(np.median(steps[1:])), 1e-9)
+    if not (steps[0] > 8.0 * typical and steps[0] > 0.05 * extent):
+        return 0
+    lead = 1
+    while lead < min(len(steps), int(MAX_LEAD_IN_S * fps)) and steps[lead] > 4.0 * typical:
+        lead += 1
+    return lead
+
+
+def detect_tpose_frame(skeleton: Skeleton, rotations: np.ndarray, root: np.ndarray,
+                       translations: np.ndarray | None = None, fps: float = 120.0) -> bool:
+    """True when the motion starts with a calibration pose (see ``calibration_lead_in``)."""
+    return calibration_lead_in(skeleton, rotations, root, fps, translations) > 0
 
 
 def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
     """Read a BVH file into a ``Motion`` (file axes and units).
 
-    keep_tpose : keep a detected calibration frame 0 (cgspeed conversions prepend one); by
-        default it is dropped and ``meta["tpose_dropped"]`` says so.
+    keep_tpose : keep a detected calibration frame 0 (cgspeed conversions prepend one) and the
+        ease-out frames after it; by default they are dropped and ``meta["tpose_dropped"]`` /
+        ``meta["lead_in_frames_dropped"]`` say so.
     """
     path = str(path)
     try:
@@ -320,13 +337,14 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
     # Frame Time is often printed rounded (.0083333 for 1/120): snap to a whole rate within 0.01%.
     if abs(fps - round(fps)) < 1e-4 * fps:
         fps = float(round(fps))
-    tpose = n_frames > 1 and detect_tpose_frame(skeleton, rotations, root, translations)
-    meta = {"path": path, "up_axis": "y", "frame_time_s": frame_time, "tpose_detected": tpose, "tpose_dropped": False,
-            "frames_in_file": n_frames}
-    if tpose and not keep_tpose:
-        rotations, root = rotations[1:], root[1:]
-        translations = None if translations is None else translations[1:]
+    lead = calibration_lead_in(skeleton, rotations, root, fps, translations) if n_frames > 1 else 0
+    meta = {"path": path, "up_axis": "y", "frame_time_s": frame_time, "tpose_detected": lead > 0,
+            "tpose_dropped": False, "lead_in_frames_dropped": 0, "frames_in_file": n_frames}
+    if lead and not keep_tpose:
+        rotations, root = rotations[lead:], root[lead:]
+        translations = None if translations is None else translations[lead:]
         meta["tpose_dropped"] = True
+        meta["lead_in_frames_dropped"] = lead
     return Motion(skeleton, rotations, root, fps, translations, meta)
 
 

@@ -48,4 +48,5 @@ def motion_info(motion: Motion) -> dict:
         "figure_height_m": None if scale is None else round(height_units * scale, 3),
         "tpose_frame_detected": bool(motion.meta.get("tpose_detected", False)),
         "tpose_frame_dropped": bool(motion.meta.get("tpose_dropped", False)),
+        "lead_in_frames_dropped": int(motion.meta.get("lead_in_frames_dropped", 0)),
     }

@@ -19,6 +19,7 @@ from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
 RIGS_DIR = Path(__file__).resolve().parents[2] / "rigs"
 TIP_END = "end"        # the direction runs to the joint's End Site
 TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
+TIP_REST = "rest"      # no usable tip: the joint's rest frame already is the canonical T-pose's
 
 
 @functools.lru_cache(maxsize=4096)
@@ -62,7 +63,7 @@ class RigMap:
     def tip_index(self, canonical: str, skeleton: Skeleton) -> int | str | None:
         """Joint index named by ``[tips]``, or "end"/"parent", or None when not set or not found."""
         tip = self.tips.get(canonical)
-        if tip is None or tip in (TIP_END, TIP_PARENT):
+        if tip is None or tip in (TIP_END, TIP_PARENT, TIP_REST):
             return tip
         lookup = {normalize_name(n): i for i, n in enumerate(skeleton.names)}
         return lookup.get(normalize_name(tip))

@@ -134,6 +134,28 @@ def test_same_inputs_give_identical_bytes(tmp_path):
     np.testing.assert_array_equal(video.read_frames(a.mp4), video.read_frames(b.mp4))
 
 
+def test_identical_bytes_across_processes(tmp_path):
+    bvh = CMU_DIR / "02_01_mb.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    here = _render(bvh, tmp_path / "here.mp4", resolution=(96, 72), max_frames=4)
+    proc = _cli([bvh, "--resolution", "96x72", "--frames", "4", "-o", tmp_path / "there.mp4"])
+    assert proc.returncode == 0, proc.stderr
+    assert str(tmp_path / "there.mp4") in proc.stdout          # the CLI prints where it wrote
+    assert here.mp4.read_bytes() == (tmp_path / "there.mp4").read_bytes()
+
+
+def test_cycles_seed_is_deterministic_and_used(tmp_path):
+    bvh = CMU_DIR / "02_01_mb.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    clips = [_render(bvh, tmp_path / f"{name}.mp4", engine="cycles", resolution=(64, 48), max_frames=2, seed=seed).mp4
+             for name, seed in (("a", 1), ("b", 1), ("c", 2))]
+    a, b, c = (video.read_frames(p) for p in clips)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a.astype(int) - c).mean() > 0.05             # another seed, another noise pattern
+
+
 def test_cycles_png_and_blend_outputs(tmp_path):
     bvh = CMU_DIR / "02_01_mb.bvh"
     if not bvh.is_file():

@@ -63,6 +63,14 @@ def test_fixture_walk_on_default_character(bvh, tmp_path):
     assert res.contact_sheet.is_file() and res.sidecar.is_file()
 
 
+@pytest.mark.parametrize("bvh", cmu_params())
+def test_fixture_walk_on_xbot(bvh, xbot_path, tmp_path):
+    fps = 4.0
+    expected = resample(read_bvh(bvh), fps).n_frames
+    res = _render(bvh, tmp_path / "walk.mp4", rig=xbot_path, fps=fps)
+    _check_clip(res.mp4, expected, fps)
+
+
 @pytest.mark.parametrize("camera", ["side", "front", "three-quarter"])
 @pytest.mark.parametrize("follow", [True, False], ids=["follow", "fixed"])
 def test_camera_presets_keep_the_walker_in_shot(camera, follow, tmp_path):

@@ -8,13 +8,16 @@ Workbench frames and MP4 files. Blender's own log lines are kept out of the term
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,8 +141,39 @@ def _set_png(scene: bpy.types.Scene, folder: Path) -> None:
     r.filepath = str(folder / "frame_####")
 
 
-def _render_animation(scene: bpy.types.Scene, desc: str, verbose: bool) -> float:
-    """``render(animation=True)`` with a progress bar; returns wall seconds. RenderError on failure."""
+@contextlib.contextmanager
+def _interruptible(cleanup: Callable[[], None], tty) -> Iterator[None]:
+    """Make Ctrl-C (and SIGTERM) stop a render, removing its temporary output first.
+
+    Python runs signal handlers between bytecodes of the main thread; during
+    ``render(animation=True)`` that is inside our per-frame ``render_write`` handler, and Blender
+    swallows any exception a handler raises, so a KeyboardInterrupt would be ignored until the
+    whole clip had rendered (measured). Nothing can cancel a running render from Python, so the
+    handler cleans up and ends the process with the conventional 128 + signal status.
+    """
+    def on_signal(signum, _frame):
+        cleanup()
+        tty.write("\ninterrupted: the render was stopped and its partial output removed\n")
+        tty.flush()
+        os._exit(128 + signum)
+
+    try:
+        saved = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:          # not the main thread: leave signals alone
+        saved = {}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _render_animation(scene: bpy.types.Scene, desc: str, verbose: bool,
+                      cleanup: Callable[[], None] = lambda: None) -> float:
+    """``render(animation=True)`` with a progress bar; returns wall seconds. RenderError on failure.
+
+    cleanup : removes the partial output if the user interrupts the render.
+    """
     from tqdm import tqdm
 
     n = scene.frame_end - scene.frame_start + 1
@@ -154,7 +188,7 @@ def _render_animation(scene: bpy.types.Scene, desc: str, verbose: bool) -> float
     bpy.app.handlers.render_write.append(on_write)
     t0 = time.perf_counter()
     try:
-        with session.quiet(verbose):
+        with _interruptible(cleanup, tty), session.quiet(verbose):
             bpy.ops.render.render(animation=True)
     except RuntimeError as exc:
         raise RenderError(f"Blender could not render: {str(exc).strip()}") from None
@@ -173,7 +207,7 @@ def render_mp4(scene: bpy.types.Scene, out_mp4: str | Path, *, verbose: bool = F
     disable_stamps(scene)
     with atomic_path(out_mp4) as tmp:
         _set_mp4(scene, tmp)
-        seconds = _render_animation(scene, out_mp4.name, verbose)
+        seconds = _render_animation(scene, out_mp4.name, verbose, cleanup=lambda: tmp.unlink(missing_ok=True))
         if not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError("Blender wrote no video", path=out_mp4)
     return seconds
@@ -191,7 +225,8 @@ def render_png_sequence(scene: bpy.types.Scene, png_dir: str | Path, *, verbose:
     tmp = Path(tempfile.mkdtemp(prefix=f".{png_dir.name}.", dir=parent))
     try:
         _set_png(scene, tmp)
-        seconds = _render_animation(scene, png_dir.name + "/", verbose)
+        seconds = _render_animation(scene, png_dir.name + "/", verbose,
+                                    cleanup=lambda: shutil.rmtree(tmp, ignore_errors=True))
         png_dir.mkdir(exist_ok=True)
         for old in png_dir.glob("frame_*.png"):
             old.unlink()

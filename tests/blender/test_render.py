@@ -239,6 +239,28 @@ def _rig_without_legs(tmp_path):
     return path
 
 
+def test_ctrl_c_stops_the_render_and_leaves_nothing(tmp_path):
+    import signal
+    import time
+
+    bvh = CMU_DIR / "05_20_mb.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} missing")
+    cmd = [sys.executable, "-c", "from fva_blender.cli import main; main()", "render", "gait", str(bvh),
+           "--resolution", "160x120", "-o", str(tmp_path / "x.mp4")]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, FVA_NO_PROGRESS="1"))
+    deadline = time.monotonic() + 60
+    while not any(p.stat().st_size > 0 for p in tmp_path.glob(".x.*.mp4")):   # frames are being written
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert "interrupted" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_failed_render_leaves_no_partial_video(tmp_path):
     """A render Blender itself rejects (odd width set behind the checks' back) -> RenderError, no file."""
     import bpy

@@ -13,6 +13,15 @@ render) the bare time is the job's own drawing + encoding time from the sidecar.
 
     .venv/bin/python bench/bench_render.py                      # 640x480, Workbench styles + fast
     .venv/bin/python bench/bench_render.py --configs workbench:character,cycles:character --frames 24
+
+Measured 2026-12-12 on the 2-core dev machine (shared; load average 1.4), 05_20_mb (274 frames at
+30 fps) on model A, 640x480, best of 2 (job s / bare s / ratio / bare frames/s):
+workbench character 31.97 / 30.87 / 1.036 / 8.9; skeleton 32.48 / 32.35 / 1.004 / 8.5;
+points 26.47 / 24.96 / 1.060 / 11.0; fast skeleton 4.32 / 2.92 / 1.48 / 94; fast points
+4.10 / 2.66 / 1.54 / 103. Cycles preview (16 spp, 12 frames): character 0.4, skeleton 0.5
+frames/s; EEVEE preview (4 samples, 6 frames): 0.15 frames/s. The job's fixed cost (Python,
+import bpy + scipy ~1.5 s, character ~0.6 s, sheet + sidecar ~0.3 s) is ~2.5 s, so the 1.15 target
+holds once the bare render takes more than ~17 s (about 150 Workbench frames at 640x480).
 """
 from __future__ import annotations
 

@@ -162,7 +162,8 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
         motion = motion.slice(0, options.max_frames)
     inputs = {"motion": Path(src_bvh)}
     facts = {"job": "gait", "rig": str(rig), "in_place": in_place,
-             "source": {"frames": source.n_frames, "fps": source.fps, "tpose_dropped": source.meta.get("tpose_dropped")}}
+             "source": {"frames": source.n_frames, "fps": source.fps,
+                        "tpose_dropped": source.meta.get("tpose_dropped")}}
     timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
     return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
 

@@ -256,7 +256,8 @@ def add_lights(scene: bpy.types.Scene, heading_xy: np.ndarray) -> list[bpy.types
     """Soft key and fill suns (Cycles/EEVEE; Workbench uses its studio light instead)."""
     lights = []
     yaw = float(np.arctan2(heading_xy[1], heading_xy[0]))
-    for name, energy, angle_deg, elev_deg, az_deg in (("Key", 1.2, 15.0, 50.0, 35.0), ("Fill", 0.35, 40.0, 25.0, -70.0)):
+    suns = (("Key", 1.2, 15.0, 50.0, 35.0), ("Fill", 0.35, 40.0, 25.0, -70.0))   # W/m2, angle, elevation, azimuth
+    for name, energy, angle_deg, elev_deg, az_deg in suns:
         data = bpy.data.lights.new(name, "SUN")
         data.energy = energy
         data.angle = np.radians(angle_deg)

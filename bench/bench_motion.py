@@ -46,10 +46,10 @@ def tiled_bvh(src: Path, n_frames: int, out: Path) -> Path:
     return out
 
 
-# CPU time of this process, not wall time: the measured work is single-threaded on both sides,
-# and CPU time is far less disturbed by other load on a shared 2-core machine. Each figure is
-# the best of the repeats.
-clock = time.process_time
+# Each figure is the best of the repeats. --clock cpu uses this process's CPU time instead of
+# wall time: the measured work is single-threaded on both sides, and CPU time is less disturbed
+# by other load on a shared 2-core machine (wall time is the default: it is what a user waits).
+clock = time.perf_counter
 
 
 def timed(fn, repeat: int) -> float:
@@ -158,27 +158,34 @@ def blender_bake(bpy, src_path: Path, source, target, tmap) -> tuple[float, floa
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     args = ap.parse_args()
+    global clock
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
     src = FIXTURE if FIXTURE.is_file() else OWN
     import bpy  # noqa: F401  (imported once, like a real session)
     from fva_blender.blender.session import quiet
     with tempfile.TemporaryDirectory() as tmp:
         big = tiled_bvh(src, 2000, Path(tmp) / "clip2000.bvh")
         clip = tiled_bvh(src, 601, Path(tmp) / "clip600.bvh")   # 600 frames after the T-pose drop
-        ours_parse_fk(big)
-        t_ours = timed(lambda: ours_parse_fk(big), args.repeat)
-        with quiet():
-            t_bl = min(blender_import(bpy, big) for _ in range(args.repeat))
-        print(f"source: {src.name} tiled to 2000 frames")
+        # Interleaved, best of N each: right after `import bpy` the process runs slower for a
+        # while (measured: 41 vs 29 ms for the same parse), so neither side may run only then.
+        t_ours, t_bl = float("inf"), float("inf")
+        for _ in range(args.repeat):
+            t_ours = min(t_ours, timed(lambda: ours_parse_fk(big), 1))
+            with quiet():
+                t_bl = min(t_bl, blender_import(bpy, big))
+        print(f"source: {src.name} tiled to 2000 frames; {args.clock} clock, best of {args.repeat}")
         print(f"{'parse + FK, 2000 frames':44s} fva {t_ours * 1e3:8.1f} ms | Blender import_anim.bvh "
               f"{t_bl * 1e3:8.1f} ms | ratio {t_bl / t_ours:6.1f}x (target >= 20x)")
         source = read_bvh(clip, keep_tpose=False)
         target, tmap = load_rig_skeleton("mixamo")
         ours = retarget(source, target, target_map=tmap, floor=False)
-        t_rt = timed(lambda: retarget(source, target, target_map=tmap, floor=False), args.repeat)
-        t_rt_floor = timed(lambda: retarget(source, target, target_map=tmap), args.repeat)
+        t_rt = t_rt_floor = float("inf")
         runs = []
-        for _ in range(args.repeat):
+        for _ in range(args.repeat):          # interleaved with the bake, as above
+            t_rt = min(t_rt, timed(lambda: retarget(source, target, target_map=tmap, floor=False), 1))
+            t_rt_floor = min(t_rt_floor, timed(lambda: retarget(source, target, target_map=tmap), 1))
             with quiet():
                 runs.append(blender_bake(bpy, clip, read_bvh(clip, keep_tpose=True), target, tmap))
         setup, bake = min((r[0], r[1]) for r in runs)

@@ -94,19 +94,22 @@ def from_euler(angles_rad: np.ndarray, order: str) -> np.ndarray:
     """
     angles_rad = np.asarray(angles_rad, float)
     order = order.upper()
-    c, s = np.cos(0.5 * angles_rad), np.sin(0.5 * angles_rad)
+    # Component-first (3, ...) copies keep every elementwise product on contiguous memory.
+    half = np.moveaxis(0.5 * angles_rad, -1, 0).copy()
+    c, s = np.cos(half), np.sin(half)
     if len(order) == 3 and len(set(order)) == 3:
         i, j, k = ("XYZ".index(a) for a in order)
         eps = 1.0 if (j - i) % 3 == 1 else -1.0          # +1 for cyclic orders (XYZ, YZX, ZXY)
-        ci, cj, ck = c[..., 0], c[..., 1], c[..., 2]
-        si, sj, sk = s[..., 0], s[..., 1], s[..., 2]
+        ci, cj, ck = c
+        si, sj, sk = s
         pw, pi, pj, pk = ci * cj, si * cj, ci * sj, eps * si * sj      # e_i * e_j
-        q = np.empty(angles_rad.shape[:-1] + (4,))
-        q[..., 0] = ck * pw - sk * pk                                  # (e_i * e_j) * e_k
-        q[..., 1 + i] = ck * pi + eps * sk * pj
-        q[..., 1 + j] = ck * pj - eps * sk * pi
-        q[..., 1 + k] = ck * pk + sk * pw
-        return q
+        q = np.empty((4,) + angles_rad.shape[:-1])
+        q[0] = ck * pw - sk * pk                                       # (e_i * e_j) * e_k
+        q[1 + i] = ck * pi + eps * sk * pj
+        q[1 + j] = ck * pj - eps * sk * pi
+        q[1 + k] = ck * pk + sk * pw
+        return np.moveaxis(q, 0, -1)
+    c, s = np.moveaxis(c, 0, -1), np.moveaxis(s, 0, -1)
     q = None
     for n, axis in enumerate(order):
         e = np.zeros(angles_rad.shape[:-1] + (4,))

@@ -153,10 +153,10 @@ def _header_value(line: str, key: str, path: str, lineno: int) -> str:
     return m.group(1)
 
 
-def _motion_block_start(text: str) -> int:
-    """Offset just past the 'Frame Time:' line (the first frame row), or len(text) if absent."""
-    m = re.search(r"^[ \t]*MOTION[ \t]*\n[^\n]*\n[^\n]*(\n|$)", text, re.M)
-    return m.end() if m else len(text)
+def _motion_block_start(raw: bytes) -> int:
+    """Byte offset just past the 'Frame Time:' line (the first frame row), or len(raw) if absent."""
+    m = re.search(rb"^[ \t]*MOTION[ \t]*\r?\n[^\n]*\n[^\n]*(\n|$)", raw, re.M)
+    return m.end() if m else len(raw)
 
 
 def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
@@ -168,7 +168,8 @@ def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, p
         values = None
     if values is not None and values.shape == (n_frames, n_channels) and np.all(np.isfinite(values)):
         return values
-    _diagnose_values(body.split("\n"), first_lineno, n_frames, n_channels, path)
+    _diagnose_values(body.replace("\r\n", "\n").replace("\r", "\n").split("\n"), first_lineno, n_frames,
+                     n_channels, path)
     raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
 
 
@@ -295,15 +296,15 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         raise BVHError("no such file", path=path) from None
     except OSError as exc:
         raise BVHError(f"cannot read: {exc.strerror}", path=path) from None
+    # Decode and split only the header; the frame block (most of the file) goes to the C table
+    # reader in one piece (it is plain ASCII numbers, and the reader takes any line ending).
+    head_end = _motion_block_start(raw)
+    head = raw[:head_end]
     try:
-        text = raw.decode("utf-8-sig")
+        text = head.decode("utf-8-sig")
     except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    text = text.replace("\r\n", "\n").replace("\r", "\n")
-    # Split only the header into lines; the frame block (most of the file) goes to the table
-    # reader in one piece.
-    head_end = _motion_block_start(text)
-    lines = text[:head_end].split("\n")
+        text = head.decode("latin-1")
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     m = _find_motion_line(lines, path)
     hier = _parse_hierarchy(lines[:m], path)
     if len(lines) < m + 3:
@@ -324,7 +325,7 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         raise BVHError(f"Frame Time {ft_txt} s is absurd; expected between {MIN_FRAME_TIME_S} and "
                        f"{MAX_FRAME_TIME_S} s per frame", path=path, line=m + 3)
     n_channels = sum(len(j.channels) for j in hier.joints)
-    values = _read_values(text[head_end:], m + 4, n_frames, n_channels, path)
+    values = _read_values(raw[head_end:].decode("latin-1"), m + 4, n_frames, n_channels, path)
     skeleton = Skeleton(
         names=[j.name for j in hier.joints],
         parents=[j.parent for j in hier.joints],

@@ -106,14 +106,15 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     q_axes = rot.from_matrix(axes)
     names = [c for c in CANONICAL_JOINTS if c in found]
     js = np.array([found[c] for c in names])
-    delta = rot.mul(quat[:, js], rot.conj(rest_q[js])[None])                 # file axes
-    delta = rot.mul(rot.mul(q_axes, delta), rot.conj(q_axes))                # world axes
     canon_dirs = np.stack([CANONICAL_REST_DIR[c] for c in names])
     align = rot.between(canon_dirs, np.stack([axes @ dirs[c] for c in names]))
     # A "rest" tip: the source's rest pose of that joint is taken as the canonical one.
     align[[rig_map.tips.get(c) == TIP_REST for c in names]] = rot.IDENTITY
+    # Q_c = Ax * (R_s * Rest_s^-1) * Ax^-1 * A_s (Ax: file axes -> world): one product per side,
+    # with the constant factors folded together first.
+    right = rot.mul(rot.mul(rot.conj(rest_q[js]), rot.conj(q_axes)[None]), align)
     world = np.empty((motion.n_frames, len(CANONICAL_JOINTS), 4))
-    world[:, [CANONICAL_INDEX[c] for c in names]] = rot.mul(delta, align[None])
+    world[:, [CANONICAL_INDEX[c] for c in names]] = rot.mul(rot.mul(q_axes, quat[:, js]), right[None])
     for ci, c in enumerate(CANONICAL_JOINTS):
         if c not in found:
             world[:, ci] = world[:, CANONICAL_PARENT_INDEX[ci]]
@@ -161,7 +162,7 @@ def _basis_from_world(target: Skeleton, world: np.ndarray) -> np.ndarray:
     par = target.parents[1:]
     basis[:, 1:] = rot.mul(rot.conj(target.rest_rotations[1:])[None],
                            rot.mul(rot.conj(world[:, par]), world[:, 1:]))
-    return rot.make_continuous(rot.normalize(basis))
+    return rot.make_continuous(basis)     # products of unit quaternions stay unit to ~1e-15
 
 
 def _positions_from_world(target: Skeleton, world: np.ndarray, root: np.ndarray) -> np.ndarray:

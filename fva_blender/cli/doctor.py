@@ -1,13 +1,13 @@
 """``fva doctor``: is this machine able to run fva_blender?
 
-Each check runs in a child process where a failure could abort the interpreter: a Workbench
-render without an EGL driver dies with SIGABRT instead of raising (see notes on bpy headless).
+Each Blender check runs in a child process (``fva_blender/blender/probes.py``) because a failure
+could abort the interpreter: a Workbench render without an EGL driver dies with SIGABRT instead of
+raising.
 """
 from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from dataclasses import dataclass
 
 import click
@@ -21,10 +21,11 @@ class Check:
     fix: str = ""
 
 
-def _child(code: str, timeout_s: float = 180.0) -> tuple[int, str, str]:
+def _child(probe: str, timeout_s: float = 180.0) -> tuple[int, str, str]:
+    """Run ``fva_blender.blender.probes <probe>`` in a fresh interpreter."""
     try:
-        p = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                           timeout=timeout_s)
+        p = subprocess.run([sys.executable, "-m", "fva_blender.blender.probes", probe], capture_output=True,
+                           text=True, timeout=timeout_s)
         return p.returncode, p.stdout, p.stderr
     except subprocess.TimeoutExpired:
         return -1, "", f"timed out after {timeout_s:.0f} s"
@@ -53,48 +54,14 @@ def check_numpy() -> Check:
 
 
 def check_bpy() -> Check:
-    rc, out, err = _child("import bpy; print(bpy.app.version_string)")
+    rc, out, err = _child("version")
     if rc == 0:
         return Check("bpy", True, _last_line(out))
     return Check("bpy", False, _last_line(err) or f"exit {rc}", "pip install -e . (pins bpy==5.0.1, Python 3.11)")
 
 
-_EGL_PROBE = """
-import bpy, os
-s = bpy.context.scene
-s.render.engine = 'BLENDER_WORKBENCH'
-s.render.resolution_x = s.render.resolution_y = 16
-s.world = bpy.data.worlds.new('W')
-s.render.filepath = os.path.join(os.environ.get('TMPDIR', '/tmp'), 'fva_doctor_egl.png')
-bpy.ops.render.render(write_still=True)
-import gpu
-print(gpu.platform.renderer_get())
-"""
-
-_MP4_PROBE = """
-import bpy, os, tempfile
-s = bpy.context.scene
-s.render.engine = 'CYCLES'
-s.cycles.samples = 1
-s.cycles.use_denoising = False
-s.render.resolution_x = s.render.resolution_y = 32
-s.frame_start, s.frame_end = 1, 3
-im = s.render.image_settings
-im.media_type = 'VIDEO'
-s.render.ffmpeg.format = 'MPEG4'
-s.render.ffmpeg.codec = 'H264'
-d = tempfile.mkdtemp()
-s.render.filepath = os.path.join(d, 'probe.mp4')
-bpy.ops.render.render(animation=True)
-import av
-with av.open(s.render.filepath) as c:
-    st = c.streams.video[0]
-    print(st.codec_context.name, st.codec_context.pix_fmt, sum(1 for _ in c.decode(st)))
-"""
-
-
 def check_egl() -> Check:
-    rc, out, err = _child(_EGL_PROBE)
+    rc, out, err = _child("egl")
     if rc == 0:
         return Check("OpenGL/EGL (Workbench, EEVEE)", True, _last_line(out))
     why = "aborted (SIGABRT): no EGL/GL driver" if rc in (-6, 134) else (_last_line(err) or f"exit {rc}")
@@ -103,7 +70,7 @@ def check_egl() -> Check:
 
 
 def check_mp4() -> Check:
-    rc, out, err = _child(_MP4_PROBE)
+    rc, out, err = _child("mp4")
     if rc == 0 and _last_line(out).split()[:1] == ["h264"]:
         return Check("H.264 MP4 writing", True, _last_line(out))
     return Check("H.264 MP4 writing", False, _last_line(err) or _last_line(out) or f"exit {rc}",

@@ -1,0 +1,4 @@
+"""``python -m fva_blender.cli`` is the ``fva`` command."""
+from fva_blender.cli import main
+
+main()

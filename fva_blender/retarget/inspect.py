@@ -3,15 +3,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
 from fva_blender.errors import RigError
 from fva_blender.retarget.maps import detect_map
+from fva_blender.retarget.solve import KNOWN_UNITS_M
 
 
 def figure_height_units(motion: Motion, up_axis: int) -> float:
     """Rest-pose extent along the up axis, End Sites included, in file units."""
     rest_pos, rest_q = motion.skeleton.rest_world()
-    from fva_blender.core import rotations as rot
     pts = [rest_pos] + [rest_pos[j] + rot.rotate(rest_q[j], off) for j, off in motion.skeleton.end_sites.items()]
     pts = np.vstack([np.atleast_2d(p) for p in pts])
     return float(np.ptp(pts[:, up_axis]))
@@ -29,7 +30,7 @@ def motion_info(motion: Motion) -> dict:
     # A human figure is 1.0-2.2 m tall: trust the map's unit unless it says otherwise.
     scale = None
     hint = rig_map.unit_scale_m if rig_map else None
-    for s in ((hint,) if hint else ()) + (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001):
+    for s in ((hint,) if hint else ()) + KNOWN_UNITS_M:
         if 1.0 <= height_units * s <= 2.3:
             scale = s
             break

@@ -71,12 +71,12 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
 
 
 # Common mocap units, metres per unit: metre, centimetre, inch, cgspeed MB (inch / 0.45), millimetre.
-_KNOWN_UNITS_M = (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001)
+KNOWN_UNITS_M = (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001)
 
 
 def plausible_unit_scale(leg_units: float, hint: float | None) -> float | None:
     """Metres per unit: the map's ``hint`` if it gives a human leg (0.5-1.3 m), else a known unit that does."""
-    for scale in ((hint,) if hint else ()) + _KNOWN_UNITS_M:
+    for scale in ((hint,) if hint else ()) + KNOWN_UNITS_M:
         if 0.5 <= leg_units * scale <= 1.3:
             return scale
     return None

@@ -129,3 +129,20 @@ def test_detect_contacts_on_a_hand_made_step():
     (a0, b0), (a1, b1) = contacts.stances("left")
     assert a0 == 0 and 45 <= b0 <= 52 and 88 <= a1 <= 95 and b1 == 2 * rest + swing
     assert np.allclose(stance_slides_m(contacts, "left"), 0.0, atol=0.01)
+
+
+def test_features_of_a_retargeted_bvh_keep_the_gait(cmu_dir, tmp_path):
+    """A retargeted walk written as BVH (Mixamo names, Y-up) is read in its file's axes, not the
+    Mixamo map's Z-up: timing, normalised stride and arm swing survive the retarget."""
+    from click.testing import CliRunner
+
+    from fva_blender.cli import main
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.features import gait_features
+
+    out = tmp_path / "walk_mixamo.bvh"
+    assert CliRunner().invoke(main, ["mocap", "retarget", str(cmu_dir / "02_01_mb.bvh"), "-o", str(out)]).exit_code == 0
+    a, b = gait_features(read_bvh(cmu_dir / "02_01_mb.bvh")), gait_features(read_bvh(out))
+    for key in ("cadence_steps_s", "stride_norm"):
+        assert abs(a[key] - b[key]) < 0.01 * abs(a[key])
+    assert abs(a["arm_swing_deg"] - b["arm_swing_deg"]) < 0.5

@@ -26,6 +26,7 @@ from scipy.ndimage import percentile_filter, uniform_filter1d
 from fva_blender.core.motion import BVH_TO_WORLD, Motion, change_basis
 from fva_blender.errors import RigError
 from fva_blender.retarget.maps import RigMap, detect_map
+from fva_blender.retarget.solve import leg_length
 
 SIDES = ("left", "right")
 DEFAULT_HEIGHT_TOL_M = 0.03
@@ -60,15 +61,14 @@ def world_fk(motion: Motion, rig_map: RigMap | None = None) -> WorldFK:
     if rig_map.unit_scale_m is None:
         raise RigError(f"rig map '{rig_map.name}' has no unit_scale_m, so distances cannot be given in metres",
                        path=where or None)
-    if rig_map.up_axis == "y":
+    if rig_map.is_y_up(motion.meta):
         motion = change_basis(motion, BVH_TO_WORLD)
     found = rig_map.resolve(motion.skeleton, where=where)
     pos, quat = motion.fk()
     rest_pos, rest_q = motion.skeleton.rest_world()
-    legs = [np.linalg.norm(rest_pos[found[f"{s}_leg"]] - rest_pos[found[f"{s}_upleg"]])
-            + np.linalg.norm(rest_pos[found[f"{s}_foot"]] - rest_pos[found[f"{s}_leg"]]) for s in SIDES]
     scale = rig_map.unit_scale_m
-    return WorldFK(pos * scale, quat, rest_q, found, rig_map, float(np.mean(legs)) * scale, motion.fps)
+    legs_m = leg_length(motion.skeleton, found, rest_pos) * scale
+    return WorldFK(pos * scale, quat, rest_q, found, rig_map, legs_m, motion.fps)
 
 
 def foot_points_m(pos_m: np.ndarray, found: dict[str, int], fps: float) -> dict[str, np.ndarray]:

@@ -49,6 +49,11 @@ class RigMap:
     path: str = ""
     data: dict = field(default_factory=dict, repr=False, compare=False)
 
+    def is_y_up(self, meta: dict) -> bool:
+        """Whether a motion with this ``meta`` is Y-up: the file format decides (a BVH is Y-up
+        whatever its joint names, and ``read_bvh`` records it); the map's axis is the fallback."""
+        return meta.get("up_axis", self.up_axis) == "y"
+
     def resolve(self, skeleton: Skeleton, *, where: str = "") -> dict[str, int]:
         """{canonical joint: joint index} for ``skeleton``; ``RigError`` listing missing required joints."""
         lookup = {normalize_name(n): i for i, n in enumerate(skeleton.names)}

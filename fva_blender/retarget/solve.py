@@ -100,9 +100,8 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     pos, quat = motion.fk()
     rest_pos, rest_q = sk.rest_world()
     dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q)
-    # The file format decides the axes (BVH is Y-up whatever its joint names); the map is the
-    # fallback. Only the results are converted, not the whole motion.
-    axes = BVH_TO_WORLD if motion.meta.get("up_axis", rig_map.up_axis) == "y" else np.eye(3)
+    # Only the results are converted to world axes, not the whole motion.
+    axes = BVH_TO_WORLD if rig_map.is_y_up(motion.meta) else np.eye(3)
     q_axes = rot.from_matrix(axes)
     names = [c for c in CANONICAL_JOINTS if c in found]
     js = np.array([found[c] for c in names])

@@ -7,6 +7,8 @@ cd "$(dirname "$0")"
 # Workbench/EEVEE render through EGL (Mesa's llvmpipe on a machine without a GPU); bpy also
 # links a few X/GL client libraries even headless. Debian/Ubuntu package names.
 SYSTEM_PACKAGES="libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglx-mesa0 libxrender1 libxxf86vm1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6"
+# The web-study tier plays the jsPsych bundle in Debian's headless Chromium (driven by selenium).
+SYSTEM_PACKAGES="$SYSTEM_PACKAGES chromium chromium-driver"
 if command -v dpkg-query >/dev/null 2>&1; then
   missing=""
   for p in $SYSTEM_PACKAGES; do
@@ -17,8 +19,8 @@ if command -v dpkg-query >/dev/null 2>&1; then
       echo "installing system libraries:$missing"
       apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
     else
-      echo "warning: missing system libraries:$missing (install them with apt-get as root;" \
-           "without EGL only --engine cycles renders)" >&2
+      echo "warning: missing system packages:$missing (install them with apt-get as root;" \
+           "without EGL only --engine cycles renders; without chromium the browser tests skip)" >&2
     fi
   fi
 fi
@@ -39,4 +41,11 @@ fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[dev]"
 .venv/bin/python -m pip check
+
+# jsPsych for `fva study bundle`, pinned by web/package-lock.json (no network at run time).
+if command -v npm >/dev/null 2>&1; then
+  (cd web && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error >/dev/null)
+else
+  echo "warning: npm not found: \`fva study bundle\` needs it once (apt-get install npm), then ./install.sh" >&2
+fi
 echo "installed: $(.venv/bin/fva --version)  (activate with: source .venv/bin/activate)"

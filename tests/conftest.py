@@ -39,9 +39,11 @@ def cmu_params():
 
 
 # ---------------------------------------------------------------- test tiers
-# `pytest` runs the fast pure-Python tier (seconds). `pytest --tier all` adds the bpy tier
-# (real Blender renders/imports; what CI runs); `--tier blender` runs only that. Naming a file
-# under tests/blender/ on the command line runs it whatever the tier.
+# `pytest` runs the fast pure-Python tier (seconds). `pytest --tier all` adds the slow tier
+# (real Blender renders/imports, a Dask LocalCluster, headless Chromium; what CI runs);
+# `--tier blender` runs only that. Naming a file under tests/blender/ on the command line runs it
+# whatever the tier. Every marker in SLOW_MARKERS puts a test in the slow tier.
+SLOW_MARKERS = ("blender", "browser", "cluster")
 
 def pytest_addoption(parser):
     parser.addoption("--tier", choices=("fast", "blender", "all"), default="fast",
@@ -53,7 +55,7 @@ def pytest_collection_modifyitems(config, items):
     explicit = any("blender" in Path(str(a)).parts for a in config.args)
     keep, drop = [], []
     for item in items:
-        is_bpy = item.get_closest_marker("blender") is not None
+        is_bpy = any(item.get_closest_marker(m) is not None for m in SLOW_MARKERS)
         wanted = tier == "all" or (tier == "blender") == is_bpy or (explicit and is_bpy)
         (keep if wanted else drop).append(item)
     if drop:

@@ -26,7 +26,7 @@ def info(files: tuple[Path, ...], as_json: bool, keep_tpose: bool) -> None:
         click.echo(json.dumps(rows, indent=2))
         return
     for r in rows:
-        height = f"{r['figure_height_m']:.2f} m" if r["figure_height_m"] is not None else "unknown units"
+        height = f"{r['figure_height_m']:.2f} m (unit {r['unit']}; {r['figure_height_method']})"
         tpose = f"detected, dropped ({r['lead_in_frames_dropped']} lead-in frames)" if r["tpose_frame_dropped"] else ("detected, kept" if r["tpose_frame_detected"]
                                                                      else "none")
         click.echo(f"{r['file']}\n  convention  {r['convention']} ({r['convention_note']})\n"
@@ -64,3 +64,31 @@ def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose:
     note = f" (calibration T-pose: {lead} lead-in frame{'s' if lead > 1 else ''} dropped)" if lead else ""
     click.echo(f"wrote {output}: {out.n_frames} frames at {out.fps:g} fps on rig '{rig}' "
                f"from {src.name}{note}")
+
+
+@mocap.command("map")
+@click.argument("src", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the map here (e.g. rigs/NAME.toml) instead of printing it.")
+@click.option("--name", default=None, help="The map's [rig] name (default: the output file's stem).")
+def map_(src: Path, output: Path | None, name: str | None) -> None:
+    """Infer the rig map of the BVH SRC from its skeleton and print or write it as a rig TOML.
+
+    Roles come from the topology (legs down, spine up to the head, arms from the upper spine),
+    the names (left/right tokens; twist, roll, RIGMESH, face and finger helpers left unmapped)
+    and the rest pose (up, facing, left). Edit the file where it guessed, put it under rigs/,
+    and every file of that convention uses it.
+    """
+    from fva_blender.io.atomic import write_text_atomic
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.automap import infer_map, rig_toml
+
+    motion = read_bvh(src)
+    inference = infer_map(motion.skeleton, where=str(src))
+    text = rig_toml(inference, name or (output.stem if output else "inferred"), source=src.name)
+    if output is None:
+        click.echo(text, nl=False)
+        return
+    write_text_atomic(output, text)
+    guesses = f", {len(inference.guesses)} guesses (see the file's comments)" if inference.guesses else ""
+    click.echo(f"wrote {output}: {len(inference.roles)} roles{guesses}; figure {inference.height_m:.2f} m")

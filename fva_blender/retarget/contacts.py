@@ -23,10 +23,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.ndimage import percentile_filter, uniform_filter1d
 
-from fva_blender.core.motion import BVH_TO_WORLD, Motion, change_basis
+from fva_blender.core.motion import Motion, change_basis
 from fva_blender.errors import RigError
 from fva_blender.retarget.maps import RigMap, detect_map
-from fva_blender.retarget.solve import leg_length
+from fva_blender.retarget.solve import file_to_world, leg_length
 
 SIDES = ("left", "right")
 DEFAULT_HEIGHT_TOL_M = 0.03
@@ -61,8 +61,9 @@ def world_fk(motion: Motion, rig_map: RigMap | None = None) -> WorldFK:
     if rig_map.unit_scale_m is None:
         raise RigError(f"rig map '{rig_map.name}' has no unit_scale_m, so distances cannot be given in metres",
                        path=where or None)
-    if rig_map.is_y_up(motion.meta):
-        motion = change_basis(motion, BVH_TO_WORLD)
+    axes = file_to_world(rig_map, motion.meta)
+    if not np.array_equal(axes, np.eye(3)):
+        motion = change_basis(motion, axes)
     found = rig_map.resolve(motion.skeleton, where=where)
     pos, quat = motion.fk()
     rest_pos, rest_q = motion.skeleton.rest_world()

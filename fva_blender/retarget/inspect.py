@@ -6,8 +6,9 @@ import numpy as np
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
 from fva_blender.errors import RigError
-from fva_blender.retarget.maps import detect_map
-from fva_blender.retarget.solve import KNOWN_UNITS_M
+from fva_blender.retarget.maps import TIP_END, RigMap, detect_map
+from fva_blender.retarget.solve import file_to_world
+from fva_blender.retarget.stature import Stature, infer_unit, standing_height, unit_name
 
 
 def figure_height_units(motion: Motion, up_axis: int) -> float:
@@ -18,6 +19,20 @@ def figure_height_units(motion: Motion, up_axis: int) -> float:
     return float(np.ptp(pts[:, up_axis]))
 
 
+def figure_stature(motion: Motion, rig_map: RigMap | None) -> Stature:
+    """Standing height in file units (see ``stature``); the rest-pose extent when no map fits."""
+    sk = motion.skeleton
+    if rig_map is None:
+        up = 1 if motion.meta.get("up_axis", "y") == "y" else 2
+        return Stature(figure_height_units(motion, up), "vertical extent of the rest pose (no humanoid roles)",
+                       False)
+    found = rig_map.resolve(sk)
+    tip = rig_map.tip_index("head", sk)
+    head = found["head"]
+    head_top = tip if isinstance(tip, (int, np.integer)) else TIP_END if head in sk.end_sites else None
+    return standing_height(sk, found, file_to_world(rig_map, motion.meta)[2], head_top)
+
+
 def motion_info(motion: Motion) -> dict:
     """Joints, frames, fps, duration, convention, figure height (m), T-pose frame."""
     try:
@@ -25,17 +40,12 @@ def motion_info(motion: Motion) -> dict:
         convention, note = rig_map.name, rig_map.description
     except RigError as exc:
         rig_map, convention, note = None, "unknown", str(exc)
-    up_axis = motion.meta.get("up_axis") or (rig_map.up_axis if rig_map else "y")
-    height_units = figure_height_units(motion, 1 if up_axis == "y" else 2)
-    # A human figure is 1.0-2.2 m tall: trust the map's unit unless it says otherwise.
-    scale = None
-    hint = rig_map.unit_scale_m if rig_map else None
-    for s in ((hint,) if hint else ()) + KNOWN_UNITS_M:
-        if 1.0 <= height_units * s <= 2.3:
-            scale = s
-            break
+    stature = figure_stature(motion, rig_map)
+    # A human figure is 1.0-2.3 m tall: trust the map's unit unless it says otherwise.
+    scale, guessed = infer_unit(stature.height_units, rig_map.unit_scale_m if rig_map else None)
     return {
         "unit_scale_m": scale,
+        "unit": unit_name(scale) + (" (inferred from proportions)" if guessed else ""),
         "file": motion.meta.get("path", ""),
         "joints": motion.skeleton.n_joints,
         "channels": sum(len(c) for c in motion.skeleton.channels),
@@ -45,8 +55,9 @@ def motion_info(motion: Motion) -> dict:
         "duration_s": round(motion.duration_s, 4),
         "convention": convention,
         "convention_note": note,
-        "figure_height_units": round(height_units, 3),
-        "figure_height_m": None if scale is None else round(height_units * scale, 3),
+        "figure_height_units": round(stature.height_units, 3),
+        "figure_height_m": round(stature.height_units * scale, 3),
+        "figure_height_method": stature.method,
         "tpose_frame_detected": bool(motion.meta.get("tpose_detected", False)),
         "tpose_frame_dropped": bool(motion.meta.get("tpose_dropped", False)),
         "lead_in_frames_dropped": int(motion.meta.get("lead_in_frames_dropped", 0)),

@@ -150,8 +150,13 @@ def detect_map(skeleton: Skeleton, *, where: str = "") -> RigMap:
     if best is None:
         raise RigError("no rig maps found in " + str(RIGS_DIR))
     if best_missing:
+        from fva_blender.retarget.automap import infer_map   # no map fits: infer one from the skeleton
+        try:
+            return infer_map(skeleton, where=where).rig_map
+        except RigError as auto:
+            inferred = f" ({auto.message})"
         names = ", ".join(f"{c} (expected '{best.joints.get(c, '?')}')"
                           for c in sorted(best_missing, key=CANONICAL_JOINTS.index))
         raise RigError(f"no rig map fits this skeleton; closest is '{best.name}', which lacks the required "
-                       f"joints {names}. Add a map under rigs/ for this naming convention.", path=where or None)
+                       f"joints {names}. Add a map under rigs/ for this naming convention{inferred}.", path=where or None)
     return best

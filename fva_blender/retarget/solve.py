@@ -91,6 +91,23 @@ def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) 
     return float(np.mean(total))
 
 
+_SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
+
+
+def file_to_world(rig_map: RigMap, meta: dict) -> np.ndarray:
+    """3x3 taking a motion's file axes to world axes (Z-up, facing -Y, left +X).
+
+    A map's ``[rig] up`` and ``forward`` (signed file axes such as "+y", "+z", written by
+    ``retarget.automap``) say it; otherwise the file format decides (``RigMap.is_y_up``).
+    """
+    rig = (rig_map.data or {}).get("rig", {})
+    if rig.get("up") in _SIGNED_AXES and rig.get("forward") in _SIGNED_AXES:
+        up, fwd = (np.array(_SIGNED_AXES[rig[k]], float) for k in ("up", "forward"))
+        if abs(up @ fwd) < 0.5:
+            return np.stack([np.cross(up, fwd), -fwd, up])
+    return BVH_TO_WORLD if rig_map.is_y_up(meta) else np.eye(3)
+
+
 def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMotion:
     """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
     where = motion.meta.get("path", "")
@@ -101,7 +118,7 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     rest_pos, rest_q = sk.rest_world()
     dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q)
     # Only the results are converted to world axes, not the whole motion.
-    axes = BVH_TO_WORLD if rig_map.is_y_up(motion.meta) else np.eye(3)
+    axes = file_to_world(rig_map, motion.meta)
     q_axes = rot.from_matrix(axes)
     names = [c for c in CANONICAL_JOINTS if c in found]
     js = np.array([found[c] for c in names])

@@ -1,0 +1,185 @@
+"""Automatic rig maps (retarget/automap.py): conventions the project has no map for.
+
+The test BVHs are written here from a CMU fixture (tests/bvh_families.py): Bandai-Namco style
+(extra root, six channels everywhere, in-chain twist joints, metres), CMU 3ds Max-friendly (Z-up
+facing +Y, inches), Reallusion CC (100+ joints: twist, share, face, tongue, eye, finger and toe
+bones, cm) and MotionBuilder HumanIK (Character1_ prefix, roll and RIGMESH helpers, non-zero
+root offset, mm); all with rotation orders mixed per joint.
+"""
+import json
+import shutil
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from bvh_families import FAMILIES, write_family
+from conftest import REPO, TEST_DATA
+from fva_blender.cli import main
+from fva_blender.core.skeleton import Skeleton
+from fva_blender.errors import RigError
+from fva_blender.io.bvh import read_bvh
+from fva_blender.retarget import maps
+from fva_blender.retarget.automap import helper_kind, infer_map, name_tokens, side_of
+from fva_blender.retarget.inspect import motion_info
+from fva_blender.retarget.solve import load_rig_skeleton, retarget
+
+LIMBS = [("left_arm", "left_forearm"), ("left_forearm", "left_hand"), ("right_arm", "right_forearm"),
+         ("right_forearm", "right_hand"), ("left_upleg", "left_leg"), ("left_leg", "left_foot"),
+         ("right_upleg", "right_leg"), ("right_leg", "right_foot"), ("left_foot", "left_toe"),
+         ("right_foot", "right_toe"), ("spine", "neck"), ("neck", "head")]
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture
+def cmu_mb(cmu_dir):
+    return cmu_dir / "02_01_mb.bvh"
+
+
+def limb_errors_deg(src, family, out, target_map):
+    """(F, L) angle between each limb in the source (its own FK, known axes) and in the output."""
+    names = src.skeleton.names
+    sp = src.fk()[0] @ family.file_to_world.T
+    tp = out.fk()[0]
+    tf = target_map.resolve(out.skeleton)
+    errs = []
+    for a, b in LIMBS:
+        u = sp[:, names.index(family.truth[b])] - sp[:, names.index(family.truth[a])]
+        v = tp[:, tf[b]] - tp[:, tf[a]]
+        cos = np.sum(u * v, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(v, axis=-1)
+        errs.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return np.stack(errs, axis=1)
+
+
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_family_is_mapped_retargeted_and_measured(name, cmu_mb, tmp_path):
+    fam = write_family(name, cmu_mb, tmp_path)
+    src = read_bvh(fam.path)
+    assert _fitting_maps(src) == []        # no map under rigs/ fits: the inferred one is used
+    inf = infer_map(src.skeleton)
+    assert {c: inf.roles.get(c) for c in fam.truth} == fam.truth
+    assert maps.detect_map(src.skeleton) is inf.rig_map
+    target, tmap = load_rig_skeleton("mixamo")
+    out = retarget(src, target, target_map=tmap)
+    err = limb_errors_deg(src, fam, out, tmap)
+    assert np.percentile(err[:, :10], 99) <= 1.0, err.max(axis=0)
+    # Height within 3% of the original's, in metres, whatever the file's unit.
+    original = motion_info(read_bvh(cmu_mb))["figure_height_m"]
+    info = motion_info(src)
+    assert info["convention"] == "inferred" and inf.unit_scale_m == fam.unit_m
+    assert abs(info["figure_height_m"] / original - 1) < 0.03
+    assert "End Site" in info["figure_height_method"]
+
+
+def _fitting_maps(src):
+    fits = []
+    for m in maps.available_maps():
+        try:
+            m.resolve(src.skeleton)
+            fits.append(m.name)
+        except RigError:
+            pass
+    return fits
+
+
+def test_cc_family_has_100_joints_and_helpers_stay_unmapped(cmu_mb, tmp_path):
+    src = read_bvh(write_family("cc", cmu_mb, tmp_path).path)
+    assert src.skeleton.n_joints >= 100
+    inf = infer_map(src.skeleton)
+    mapped = set(inf.roles.values())
+    for n in src.skeleton.names:
+        if any(w in n for w in ("Twist0", "ShareBone", "Tongue", "Eye", "Teeth", "Index", "Pinky", "Breast")):
+            assert n not in mapped or n.startswith("CC_Base_NeckTwist"), n
+    assert "CC_Base_L_UpperarmTwist02" in inf.helpers and "CC_Base_Tongue03" in inf.helpers
+    assert any("NeckTwist" in g for g in inf.guesses)     # where it had to guess, it says so
+
+
+def test_info_names_a_convention_for_every_family(cmu_mb, tmp_path):
+    paths = [write_family(n, cmu_mb, tmp_path).path for n in FAMILIES]
+    r = run("mocap", "info", *paths, "--json")
+    assert r.exit_code == 0, r.output
+    rows = json.loads(r.output)
+    assert [x["convention"] for x in rows] == ["inferred"] * len(FAMILIES)
+    assert all(1.3 < x["figure_height_m"] < 1.7 for x in rows)
+    r = run("mocap", "info", paths[0])
+    assert "convention  inferred" in r.output and "head top (End Site)" in r.output
+
+
+def test_written_map_under_rigs_gives_byte_identical_output(cmu_mb, tmp_path, monkeypatch):
+    rigs = tmp_path / "rigs"
+    rigs.mkdir()
+    for p in (REPO / "rigs").glob("*.toml"):
+        shutil.copy(p, rigs / p.name)
+    for name in ("max", "hik"):
+        src = write_family(name, cmu_mb, tmp_path).path
+        auto = tmp_path / f"{name}_auto.bvh"
+        assert run("mocap", "retarget", src, "--fps", 30, "-o", auto).exit_code == 0
+        r = run("mocap", "map", src, "-o", rigs / f"my_{name}.toml")
+        assert r.exit_code == 0, r.output
+        monkeypatch.setattr(maps, "RIGS_DIR", rigs)
+        assert maps.detect_map(read_bvh(src).skeleton).name == f"my_{name}"
+        fixed = tmp_path / f"{name}_map.bvh"
+        assert run("mocap", "retarget", src, "--fps", 30, "-o", fixed).exit_code == 0
+        assert fixed.read_bytes() == auto.read_bytes()
+        monkeypatch.undo()
+
+
+def test_map_prints_an_editable_toml(cmu_mb, tmp_path):
+    import tomllib
+    src = write_family("bandai", cmu_mb, tmp_path).path
+    r = run("mocap", "map", src)
+    assert r.exit_code == 0, r.output
+    data = tomllib.loads(r.output)
+    assert data["joints"]["left_arm"] == "UpperArm_L" and data["joints"]["hips"] == "Hips"
+    assert data["rig"]["up"] == "+y" and data["rig"]["forward"] == "+z" and data["rig"]["unit_scale_m"] == 1.0
+    assert "UpperArmTwist_L" in r.output          # listed as a helper, unmapped
+    assert "UpperArmTwist_L" not in data["joints"].values()
+
+
+def test_ambiguous_skeleton_is_one_clear_error(tmp_path):
+    r = run("mocap", "map", TEST_DATA / "tiny3.bvh")
+    assert r.exit_code == 2 and "automatic mapping failed" in r.output and "Traceback" not in r.output
+    assert "Knee" in r.output or "Ankle" in r.output      # names what it found
+
+
+def test_sides_without_names_come_from_geometry(cmu_mb, tmp_path):
+    """Strip every side token: the feet say which way the figure faces, so left is still left."""
+    m = read_bvh(cmu_mb)
+    sk = m.skeleton
+    names = [n.replace("Left", "A").replace("Right", "B").replace("LHip", "AHip").replace("RHip", "BHip")
+             .replace("LThumb", "AThumb").replace("RThumb", "BThumb") for n in sk.names]
+    anon = Skeleton(names=names, parents=sk.parents, offsets=sk.offsets, end_sites=sk.end_sites)
+    inf = infer_map(anon)
+    assert inf.roles["left_arm"] == "AArm" and inf.roles["right_upleg"] == "BUpLeg"
+    assert any("rest geometry" in g for g in inf.guesses)
+
+
+def test_mirrored_names_are_followed_and_reported(cmu_mb):
+    sk = read_bvh(cmu_mb).skeleton
+    swap = {"Left": "Right", "Right": "Left", "LHip": "RHip", "RHip": "LHip", "LThumb": "RThumb", "RThumb": "LThumb"}
+    import re
+    names = [re.sub("|".join(swap), lambda mt: swap[mt.group(0)], n) for n in sk.names]
+    inf = infer_map(Skeleton(names=names, parents=sk.parents, offsets=sk.offsets, end_sites=sk.end_sites))
+    assert inf.roles["left_arm"] == "LeftArm"
+    assert any("followed the names" in g for g in inf.guesses)
+
+
+@pytest.mark.parametrize("name, side, kind", [
+    ("UpperArm_L", "L", None), ("CC_Base_R_Upperarm", "R", None), ("Character1_LeftArm", "L", None),
+    ("thigh.L", "L", None), ("hand_r", "R", None), ("lShldr", "L", None), ("RIGHTFOOT", "R", None),
+    ("mixamorig:LeftHandIndex1", "L", "finger"), ("Character1_LeftArm_RIGMESH", "L", "helper"),
+    ("CC_Base_L_ForearmTwist01", "L", "helper"), ("LeftArmRoll", "L", "helper"), ("CC_Base_Tongue02", None, "face"),
+    ("CC_Base_JawRoot", None, "face"), ("Hips", None, None), ("lowerback", None, None), ("Chest2", None, None),
+])
+def test_name_tokens(name, side, kind):
+    toks = name_tokens(name)
+    assert side_of(toks) == side and helper_kind(toks) == kind, toks
+
+
+def test_inference_is_cached_per_hierarchy(cmu_mb):
+    a = read_bvh(cmu_mb).skeleton
+    b = read_bvh(cmu_mb).skeleton
+    assert a is not b and infer_map(a) is infer_map(b)

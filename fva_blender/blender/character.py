@@ -211,6 +211,7 @@ def _import_character(path: Path, collection, verbose: bool = False) -> Characte
     new = [o for o in bpy.data.objects if o.name not in before]
     rig = _pick_armature([o for o in new if o.type == "ARMATURE"], path)
     meshes = [o for o in new if o.type == "MESH" and _deformed_by(o, rig)]
+    _show_base_colour_textures(meshes)
     _drop_imported_animation(rig, meshes, actions_before)
     for ob in [rig, *meshes]:
         _move_to(ob, collection)
@@ -225,6 +226,32 @@ def _import_character(path: Path, collection, verbose: bool = False) -> Characte
     _check_bones(skeleton, rig_map, path)
     return Character(rig=rig, meshes=meshes, skeleton=skeleton, rig_map=rig_map,
                      height_m=_height(rig, meshes), name=path.stem, source=str(path))
+
+
+def base_colour_image(mat):
+    """The image texture node feeding a material's Principled BSDF Base Color (None if there is none)."""
+    nodes = mat.node_tree.nodes if mat is not None and mat.node_tree else ()
+    todo = [b.inputs["Base Color"] for b in nodes if b.type == "BSDF_PRINCIPLED"]
+    seen = set()
+    while todo:
+        for link in todo.pop().links:
+            node = link.from_node
+            if node.type == "TEX_IMAGE" and node.image is not None:
+                return node
+            if node.name not in seen:
+                seen.add(node.name)
+                todo.extend(node.inputs)
+    return None
+
+
+def _show_base_colour_textures(meshes) -> None:
+    """Make each material's base-colour image its active texture node: the one Workbench's
+    TEXTURE colour mode draws (otherwise it may pick a normal or roughness map)."""
+    for ob in meshes:
+        for slot in ob.material_slots:
+            node = base_colour_image(slot.material)
+            if node is not None:
+                slot.material.node_tree.nodes.active = node
 
 
 def _pick_armature(armatures, path: Path):

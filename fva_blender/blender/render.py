@@ -81,7 +81,9 @@ def configure_engine(scene: bpy.types.Scene, engine: str = "workbench", quality:
         scene.display.render_aa = preset["aa"]
         shading = scene.display.shading
         shading.light = "FLAT" if flat else "STUDIO"
-        shading.color_type = "MATERIAL"
+        # Imported characters with base-colour images show them; plain materials (the built-in
+        # characters, the stage) look the same in both modes, and keep MATERIAL.
+        shading.color_type = "TEXTURE" if not flat and _has_base_colour_images(scene) else "MATERIAL"
         # Specular highlights vary across a flat floor; without them the floor is one colour, which
         # keeps the stage easy to tell from the character in the video checks.
         shading.show_specular_highlight = False
@@ -102,6 +104,15 @@ def configure_engine(scene: bpy.types.Scene, engine: str = "workbench", quality:
     return EngineSettings(engine=engine, quality=quality, blender_engine=ENGINES[engine],
                           antialiasing=preset.get("aa"), samples=preset.get("samples"), seed=int(seed),
                           denoise=bool(denoise and engine == "cycles"), warnings=warnings)
+
+
+def _has_base_colour_images(scene: bpy.types.Scene) -> bool:
+    """Whether any rendered mesh has a material whose base colour comes from an image."""
+    from fva_blender.blender.character import base_colour_image
+
+    return any(base_colour_image(slot.material) is not None
+               for ob in scene.objects if ob.type == "MESH" and not ob.hide_render
+               for slot in ob.material_slots)
 
 
 def disable_stamps(scene: bpy.types.Scene) -> None:

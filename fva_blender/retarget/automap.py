@@ -22,6 +22,7 @@ cached per hierarchy (names, parents, offsets, End Sites).
 """
 from __future__ import annotations
 
+import heapq
 import re
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -132,31 +133,46 @@ def _tree(skeleton: Skeleton) -> _Tree:
 
 
 def _prune(tree: _Tree, kinds: list[str | None], scale: float) -> set[int]:
-    """Nodes left after pruning the shortest leaf chains (helper chains first) down to five leaves."""
-    alive = set(range(len(tree.parents)))
-    n_alive_children = [len(c) for c in tree.children]
-    while True:
-        leaves = [n for n in alive if n_alive_children[n] == 0]
-        if len(leaves) <= 5:
-            return alive
-        best, best_score = None, None
-        for leaf in leaves:
-            chain, n = [leaf], leaf
-            while tree.parents[n] >= 0 and n_alive_children[tree.parents[n]] == 1:
-                n = tree.parents[n]
-                chain.append(n)
-            if tree.parents[n] < 0:        # the leaf's path reaches the root without a branch
-                continue
-            length = sum(float(np.linalg.norm(tree.pos[c] - tree.pos[tree.parents[c]])) for c in chain)
-            body = any(c < tree.real and kinds[c] is None for c in chain)
-            score = (1 if body else 0, length / scale)
-            if best_score is None or score < best_score:
-                best, best_score = chain, score
-        if best is None:
-            return alive
-        for c in best:
-            alive.discard(c)
-        n_alive_children[tree.parents[best[-1]]] -= 1
+    """Nodes left after pruning the shortest leaf chains (helper chains first) down to five leaves.
+
+    A leaf chain runs from a leaf up to (not including) the nearest node with another live child.
+    Chains only grow as others are pruned, so a heap with lazily refreshed scores finds the
+    shortest one each time.
+    """
+    parents = tree.parents
+    link = np.zeros(len(parents))
+    has_parent = np.array(parents) >= 0
+    link[has_parent] = np.linalg.norm(tree.pos[has_parent] - tree.pos[np.array(parents)[has_parent]], axis=1) / scale
+    link = link.tolist()
+    body = [n < tree.real and kinds[n] is None for n in range(len(parents))]
+    live_kids = [len(c) for c in tree.children]
+    alive = set(range(len(parents)))
+
+    def chain_of(leaf: int) -> tuple[tuple, list[int]]:
+        chain, n = [leaf], leaf
+        while parents[n] >= 0 and live_kids[parents[n]] == 1:
+            n = parents[n]
+            chain.append(n)
+        if parents[n] < 0:             # reaches the root without a branch: never pruned
+            return (2, 0.0), chain
+        return (int(any(body[c] for c in chain)), sum(link[c] for c in chain)), chain
+
+    heap = []
+    for leaf in (n for n in alive if live_kids[n] == 0):
+        heapq.heappush(heap, (chain_of(leaf)[0], leaf))
+    n_leaves = len(heap)
+    while n_leaves > 5 and heap:
+        score, leaf = heapq.heappop(heap)
+        fresh, chain = chain_of(leaf)
+        if fresh != score:
+            heapq.heappush(heap, (fresh, leaf))
+            continue
+        if score[0] == 2:
+            break
+        alive.difference_update(chain)
+        live_kids[parents[chain[-1]]] -= 1
+        n_leaves -= 1
+    return alive
 
 
 def _first_split(tree: _Tree, alive: set[int], start: int) -> int:

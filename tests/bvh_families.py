@@ -286,13 +286,17 @@ class Family:
     unit_m: float
 
 
-def write_family(name: str, cmu_mb_bvh: Path, folder: Path, frames: int = 30) -> Family:
-    """Write family ``name`` (cut to ``frames``) derived from a CMU MB file; returns where and the truth."""
+def write_family(name: str, cmu_mb_bvh: Path, folder: Path, frames: int = 30, unit_m: float | None = None) -> Family:
+    """Write family ``name`` (cut to ``frames``, optionally in another unit) derived from a CMU MB
+    file; returns where and the truth."""
     edit, rename, axes, unit = FAMILIES[name]
     b = Builder.from_motion(read_bvh(cmu_mb_bvh).slice(0, frames))
     edit(b)
+    if unit_m is not None:
+        b.scale(unit / unit_m)
+        unit = unit_m
     m = b.motion(np.array([12.0, 950.0, -30.0]) if name == "hik" else None)   # a non-zero root OFFSET (mm)
     if not np.allclose(axes, np.eye(3)):
         m = change_basis(m, axes)
-    path = write_bvh(m, folder / f"{name}.bvh")
+    path = write_bvh(m, folder / f"{name}{'' if unit_m is None else f'_{unit_m:g}'}.bvh")
     return Family(path, _truth(rename), BVH_TO_WORLD @ axes.T, unit)

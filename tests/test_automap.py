@@ -183,3 +183,24 @@ def test_inference_is_cached_per_hierarchy(cmu_mb):
     a = read_bvh(cmu_mb).skeleton
     b = read_bvh(cmu_mb).skeleton
     assert a is not b and infer_map(a) is infer_map(b)
+
+
+@pytest.mark.parametrize("unit_m", [1.0, 0.01, 0.001, 0.0254, 0.0254 / 0.45])
+@pytest.mark.parametrize("name", ["bandai", "max"])
+def test_unit_is_inferred_from_proportions(name, unit_m, cmu_mb, tmp_path):
+    fam = write_family(name, cmu_mb, tmp_path, unit_m=unit_m)
+    src = read_bvh(fam.path)
+    info = motion_info(src)
+    assert info["unit_scale_m"] == pytest.approx(unit_m, rel=1e-12)
+    original = motion_info(read_bvh(cmu_mb))["figure_height_m"]
+    assert abs(info["figure_height_m"] / original - 1) < 0.03
+
+
+def test_every_fixture_has_a_height_and_one_unit_per_convention(cmu_dir):
+    units = {}
+    for f in sorted(cmu_dir.glob("*.bvh")):
+        info = motion_info(read_bvh(f))
+        assert 1.3 < info["figure_height_m"] < 1.9, (f.name, info["figure_height_m"])
+        assert info["figure_height_method"].startswith("floor to")
+        units.setdefault(info["convention"], set()).add(info["unit_scale_m"])
+    assert units == {"cmu_mb": {0.056444}, "cmu_daz": {0.01}}, units     # the maps' own units

@@ -204,3 +204,39 @@ def test_every_fixture_has_a_height_and_one_unit_per_convention(cmu_dir):
         assert info["figure_height_method"].startswith("floor to")
         units.setdefault(info["convention"], set()).add(info["unit_scale_m"])
     assert units == {"cmu_mb": {0.056444}, "cmu_daz": {0.01}}, units     # the maps' own units
+
+
+def test_arms_down_rest_pose_maps_the_same(cmu_mb):
+    """Rest pose with the arms hanging (not a T-pose): the same roles as the cmu_mb map."""
+    from fva_blender.core import rotations as rot
+    sk = read_bvh(cmu_mb).skeleton
+    offsets = sk.offsets.copy()
+    for side, sign in (("Left", -1.0), ("Right", 1.0)):
+        q = rot.from_axis_angle(np.array([0.0, 0.0, 1.0]), np.radians(80.0) * sign)
+        arm = [j for j, n in enumerate(sk.names) if n.startswith(side) and any(
+            w in n for w in ("ForeArm", "Hand", "Finger"))] + [sk.names.index(f"{side[0]}Thumb")]
+        offsets[arm] = rot.rotate(q, offsets[arm])
+    down = Skeleton(names=sk.names, parents=sk.parents, offsets=offsets, end_sites=sk.end_sites)
+    pos, _ = down.rest_world()
+    assert pos[sk.names.index("LeftHand"), 1] < pos[sk.names.index("LeftArm"), 1] - 5    # hanging
+    inf = infer_map(down)
+    assert {c: n for c, n in inf.roles.items()} == maps.load_map("cmu_mb").joints
+
+
+def test_arms_without_side_names_follow_the_legs(cmu_mb):
+    """Only the legs say left/right (and no feet point forward): the arms' sides come from the legs'."""
+    sk = read_bvh(cmu_mb).skeleton
+    names = [n.replace("LeftShoulder", "ShA").replace("RightShoulder", "ShB").replace("LeftArm", "ArmA")
+             .replace("RightArm", "ArmB").replace("LeftForeArm", "ForeArmA").replace("RightForeArm", "ForeArmB")
+             .replace("LeftHand", "HandA").replace("RightHand", "HandB").replace("LeftFinger", "FingerA")
+             .replace("RightFinger", "FingerB").replace("LThumb", "ThumbA").replace("RThumb", "ThumbB")
+             for n in sk.names]
+    ends = {j: v for j, v in sk.end_sites.items() if "Toe" not in sk.names[j]}   # no toe tips: no facing
+    offsets = sk.offsets.copy()
+    for j, n in enumerate(sk.names):
+        if "ToeBase" in n:
+            offsets[j] = [0.0, -0.5, 0.0]                 # toes straight down
+    inf = infer_map(Skeleton(names=names, parents=sk.parents, offsets=offsets, end_sites=ends))
+    assert inf.roles["left_arm"] == "ArmA" and inf.roles["right_hand"] == "HandB"
+    assert inf.forward == "+z"
+    assert any("arm names" in g for g in inf.guesses)

@@ -252,8 +252,9 @@ def _split_limbs(ctx: _Ctx, alive: set[int]) -> tuple[int, int, list[int], list[
     tree = ctx.tree
     leaves = _leaves_under(tree, alive, 0)
     if len(leaves) < 5:
-        raise RigError(f"found only {len(leaves)} limb ends ({', '.join(ctx.name(n) for n in leaves)}); a humanoid "
-                       "needs a head, two hands and two feet")
+        ends = ", ".join(ctx.name(n) for n in leaves)
+        raise RigError(f"found only {len(leaves)} limb end{'s' * (len(leaves) != 1)} ({ends}); a humanoid needs "
+                       "a head, two hands and two feet")
     hips = _first_split(tree, alive, 0)
     groups = [_leaves_under(tree, alive, c) for c in tree.children[hips] if c in alive]
     upper = [g for g in groups if len(g) == 3]
@@ -414,6 +415,32 @@ def _spine_roles(ctx: _Ctx, chain: list[int]) -> dict[str, int]:
     return roles
 
 
+def _sides(ctx: _Ctx, legs: list[dict], leg_paths: list[list[int]], arms: list[dict], arm_paths: list[list[int]],
+           up: np.ndarray) -> tuple[int, int, np.ndarray]:
+    """(index of the left leg, of the left arm, facing direction): names first, then the feet, then
+    whichever pair is known tells the other's sides."""
+    pos = ctx.tree.pos
+    forward = _forward_from_feet(ctx, legs, leg_paths, up)
+    left = _unit(np.cross(up, forward)) if forward is not None else None
+    li = _order_pair(ctx, leg_paths, [pos[r["upleg"]] for r in legs], left, "leg")
+    ai = _order_pair(ctx, arm_paths, [pos[r["arm"]] for r in arms], left, "arm")
+    if li is None and ai is None:
+        raise RigError("cannot tell left from right: no side in the names ("
+                       + ", ".join(ctx.name(legs[k]["upleg"]) for k in (0, 1)) + ") and no feet pointing forward")
+    if li is None or ai is None:
+        (known, k, key), (other, what, okey) = (((legs, li, "upleg"), (arms, "arm", "arm")) if li is not None
+                                                else ((arms, ai, "arm"), (legs, "leg", "upleg")))
+        ref = pos[known[k][key]] - pos[known[1 - k][key]]
+        idx = _order_pair(ctx, [[], []], [pos[r[okey]] for r in other], _unit(ref - (ref @ up) * up), what)
+        if idx is None:
+            raise RigError(f"cannot tell the left {what} from the right one: "
+                           + ", ".join(ctx.name(r[okey]) for r in other))
+        li, ai = (li, idx) if li is not None else (idx, ai)
+    left_vec = pos[legs[li]["upleg"]] - pos[legs[1 - li]["upleg"]] + pos[arms[ai]["arm"]] - pos[arms[1 - ai]["arm"]]
+    left_vec = _unit(left_vec - (left_vec @ up) * up)
+    return li, ai, _unit(np.cross(left_vec, up))
+
+
 def _infer(skeleton: Skeleton) -> Inference:
     ctx = _Ctx(skeleton)
     tree = ctx.tree
@@ -425,26 +452,7 @@ def _infer(skeleton: Skeleton) -> Inference:
     legs = [_leg_roles(ctx, p, up) for p in leg_paths]
     arm_paths = [_path(tree, chest, leaf) for leaf in arm_leaves]
     arms = [_arm_roles(ctx, p) for p in arm_paths]
-    forward = _forward_from_feet(ctx, legs, leg_paths, up)
-    left = _unit(np.cross(up, forward)) if forward is not None else None
-    li = _order_pair(ctx, leg_paths, [pos[r["upleg"]] for r in legs], left, "leg")
-    ai = _order_pair(ctx, arm_paths, [pos[r["arm"]] for r in arms], left, "arm")
-    if li is None and ai is None:
-        raise RigError("cannot tell left from right: no side in the names ("
-                       + ", ".join(ctx.name(legs[k]["upleg"]) for k in (0, 1)) + ") and no feet pointing forward")
-    pairs = [(legs, li, "upleg"), (arms, ai, "arm")]
-    if li is None or ai is None:            # one pair's sides give the other's
-        known, k, key = pairs[0] if li is not None else pairs[1]
-        ref = pos[known[k][key]] - pos[known[1 - k][key]]
-        other = 1 if li is not None else 0
-        idx = _order_pair(ctx, [[], []], [pos[r[pairs[other][2]]] for r in pairs[other][0]], _unit(ref - (ref @ up) * up),
-                          "leg" if other == 0 else "arm")
-        li, ai = (li, idx) if li is not None else (idx, ai)
-        if li is None or ai is None:
-            raise RigError("cannot tell the left limb from the right one")
-    left_vec = sum(pos[r[li_][key]] - pos[r[1 - li_][key]] for r, li_, key in ((legs, li, "upleg"), (arms, ai, "arm")))
-    left_vec = _unit(left_vec - (left_vec @ up) * up)
-    facing = _unit(np.cross(left_vec, up))
+    li, ai, facing = _sides(ctx, legs, leg_paths, arms, arm_paths, up)
     found = {"hips": hips}
     found.update(_spine_roles(ctx, _path(tree, hips, chest)))
     head_base = _lca(tree, head_leaf, arm_leaves[0])

@@ -158,5 +158,6 @@ def detect_map(skeleton: Skeleton, *, where: str = "") -> RigMap:
         names = ", ".join(f"{c} (expected '{best.joints.get(c, '?')}')"
                           for c in sorted(best_missing, key=CANONICAL_JOINTS.index))
         raise RigError(f"no rig map fits this skeleton; closest is '{best.name}', which lacks the required "
-                       f"joints {names}. Add a map under rigs/ for this naming convention{inferred}.", path=where or None)
+                       f"joints {names}. Add a map under rigs/ for this naming convention{inferred}.",
+                       path=where or None)
     return best

@@ -489,7 +489,8 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
     joints = {c: sk.names[found[c]] for c in CANONICAL_JOINTS if c in found}
     mapped = set(found.values())
     helpers = tuple(sk.names[i] for i in range(sk.n_joints) if ctx.kinds[i] and i not in mapped)
-    description = f"inferred from the skeleton ({len(joints)} roles, {len(ctx.guesses)} guesses)"
+    n = len(ctx.guesses)
+    description = f"inferred from the skeleton ({len(joints)} roles, {n} guess{'es' * (n != 1)})"
     rig = {"name": INFERRED, "description": description, "up_axis": up_s[1] if up_s[1] in "yz" else "z",
            "up": up_s, "forward": fwd_s, "unit_scale_m": scale}
     rig_map = RigMap(name=INFERRED, joints=joints, tips=dict(tips), up_axis=rig["up_axis"], unit_scale_m=scale,

@@ -240,3 +240,14 @@ def test_arms_without_side_names_follow_the_legs(cmu_mb):
     assert inf.roles["left_arm"] == "ArmA" and inf.roles["right_hand"] == "HandB"
     assert inf.forward == "+z"
     assert any("arm names" in g for g in inf.guesses)
+
+
+def test_gait_features_do_not_depend_on_the_convention(cmu_mb, tmp_path):
+    """A Z-up, inch, 3ds Max-named copy of a walk has the same speed, cadence and angles."""
+    from fva_blender.retarget.features import gait_features
+    original = read_bvh(cmu_mb)
+    copy = read_bvh(write_family("max", cmu_mb, tmp_path, frames=original.n_frames).path)
+    a, b = gait_features(original), gait_features(copy)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert b[k] == pytest.approx(a[k], rel=1e-4, abs=1e-4), k

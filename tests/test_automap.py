@@ -95,6 +95,8 @@ def test_cc_family_has_100_joints_and_helpers_stay_unmapped(cmu_mb, tmp_path):
             assert n not in mapped or n.startswith("CC_Base_NeckTwist"), n
     assert "CC_Base_L_UpperarmTwist02" in inf.helpers and "CC_Base_Tongue03" in inf.helpers
     assert any("NeckTwist" in g for g in inf.guesses)     # where it had to guess, it says so
+    # End Sites of body joints win over helper chains: toes and head point to their own tips.
+    assert inf.tips["left_toe"] == inf.tips["right_toe"] == inf.tips["head"] == "end"
 
 
 def test_info_names_a_convention_for_every_family(cmu_mb, tmp_path):

@@ -144,7 +144,8 @@ def _prune(tree: _Tree, kinds: list[str | None], scale: float) -> set[int]:
     has_parent = np.array(parents) >= 0
     link[has_parent] = np.linalg.norm(tree.pos[has_parent] - tree.pos[np.array(parents)[has_parent]], axis=1) / scale
     link = link.tolist()
-    body = [n < tree.real and kinds[n] is None for n in range(len(parents))]
+    # An End Site counts as body when its joint does (a head top beats the face bones).
+    body = [kinds[n if n < tree.real else parents[n]] is None for n in range(len(parents))]
     live_kids = [len(c) for c in tree.children]
     alive = set(range(len(parents)))
 
@@ -241,8 +242,8 @@ class _Ctx:
         for n in after:
             if not self.distinct(n, joint):
                 continue
-            if n >= self.tree.real:
-                return TIP_END if self.tree.parents[n] == joint else self.name(self.tree.parents[n])
+            if n >= self.tree.real:     # an End Site: of this joint, or of a joint at the same place
+                return TIP_END if self.tree.parents[n] == joint else TIP_PARENT
             return self.name(n)
         return TIP_END if joint in self.sk.end_sites else TIP_PARENT
 
@@ -490,7 +491,8 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
     mapped = set(found.values())
     helpers = tuple(sk.names[i] for i in range(sk.n_joints) if ctx.kinds[i] and i not in mapped)
     n = len(ctx.guesses)
-    description = f"inferred from the skeleton ({len(joints)} roles, {n} guess{'es' * (n != 1)})"
+    description = (f"inferred from the skeleton ({len(joints)} roles, {n} guess{'es' * (n != 1)}; "
+                   "`fva mocap map FILE` shows them)")
     rig = {"name": INFERRED, "description": description, "up_axis": up_s[1] if up_s[1] in "yz" else "z",
            "up": up_s, "forward": fwd_s, "unit_scale_m": scale}
     rig_map = RigMap(name=INFERRED, joints=joints, tips=dict(tips), up_axis=rig["up_axis"], unit_scale_m=scale,

@@ -253,3 +253,11 @@ def test_gait_features_do_not_depend_on_the_convention(cmu_mb, tmp_path):
     assert a.keys() == b.keys()
     for k in a:
         assert b[k] == pytest.approx(a[k], rel=1e-4, abs=1e-4), k
+
+
+@pytest.mark.parametrize("fixture, known", [("02_01_mb.bvh", "cmu_mb"), ("02_02_daz.bvh", "cmu_daz"),
+                                            ("xia_old_13_000.bvh", "cmu_mb")])
+def test_inference_agrees_with_the_hand_written_maps(cmu_dir, fixture, known):
+    inf = infer_map(read_bvh(cmu_dir / fixture).skeleton)
+    assert inf.roles == maps.load_map(known).joints
+    assert (inf.up, inf.forward) == ("+y", "+z") and not inf.guesses

@@ -83,8 +83,14 @@ def map_(src: Path, output: Path | None, name: str | None) -> None:
     from fva_blender.io.bvh import read_bvh
     from fva_blender.retarget.automap import infer_map, rig_toml
 
+    from fva_blender.retarget.maps import detect_map
+
     motion = read_bvh(src)
     inference = infer_map(motion.skeleton, where=str(src))
+    known = detect_map(motion.skeleton, where=str(src))
+    if known is not inference.rig_map:
+        click.echo(f"note: the map '{known.name}' ({known.path}) already fits this skeleton and is used "
+                   "for it; the inferred one follows", err=True)
     text = rig_toml(inference, name or (output.stem if output else "inferred"), source=src.name)
     if output is None:
         click.echo(text, nl=False)

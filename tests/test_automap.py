@@ -94,6 +94,7 @@ def test_cc_family_has_100_joints_and_helpers_stay_unmapped(cmu_mb, tmp_path):
         if any(w in n for w in ("Twist0", "ShareBone", "Tongue", "Eye", "Teeth", "Index", "Pinky", "Breast")):
             assert n not in mapped or n.startswith("CC_Base_NeckTwist"), n
     assert "CC_Base_L_UpperarmTwist02" in inf.helpers and "CC_Base_Tongue03" in inf.helpers
+    assert inf.zero_length == ("CC_Base_Pelvis",)       # at the hip joints' place: a zero-length link
     assert any("NeckTwist" in g for g in inf.guesses)     # where it had to guess, it says so
     # End Sites of body joints win over helper chains: toes and head point to their own tips.
     assert inf.tips["left_toe"] == inf.tips["right_toe"] == inf.tips["head"] == "end"
@@ -115,7 +116,7 @@ def test_written_map_under_rigs_gives_byte_identical_output(cmu_mb, tmp_path, mo
     rigs.mkdir()
     for p in (REPO / "rigs").glob("*.toml"):
         shutil.copy(p, rigs / p.name)
-    for name in ("max", "hik"):
+    for name in FAMILIES:
         src = write_family(name, cmu_mb, tmp_path).path
         auto = tmp_path / f"{name}_auto.bvh"
         assert run("mocap", "retarget", src, "--fps", 30, "-o", auto).exit_code == 0

@@ -89,6 +89,7 @@ class Inference:
     roles : {canonical joint: joint name}.
     guesses : where the inference had to guess (empty when names and geometry agreed).
     helpers : joints recognised as helpers (twist, roll, RIGMESH, face, fingers), left unmapped.
+    zero_length : limb-chain joints at the same place as the next one (the next takes the role).
     up, forward : signed file axes ("+y", "+z"...) of the figure's up and facing at rest.
     unit_scale_m : metres per file unit; unit_guessed : True when it came from proportions only.
     height_m : standing height; height_method : how it was measured.
@@ -104,6 +105,7 @@ class Inference:
     height_m: float
     height_method: str
     tips: dict[str, str] = field(default_factory=dict)
+    zero_length: tuple[str, ...] = ()
 
 
 @dataclass
@@ -215,6 +217,7 @@ class _Ctx:
         self.sides = [side_of(t) for t in toks] + [None] * (len(self.tree.parents) - skeleton.n_joints)
         self.scale = float(np.ptp(self.tree.pos, axis=0).max()) or 1.0
         self.guesses: list[str] = []
+        self.zero_length: set[int] = set()
 
     def name(self, n: int) -> str:
         return self.tree.names[n]
@@ -230,6 +233,7 @@ class _Ctx:
             kept = [c for i, c in enumerate(cand)
                     if i + 1 == len(cand) or self.distinct(c, cand[i + 1])]   # zero-length links drop out
             if len(kept) >= minimum:
+                self.zero_length.update(c for c in cand if c not in kept)
                 if admitted != (None,):
                     self.guesses.append("took helper-named joints as body joints: "
                                         + ", ".join(self.name(c) for c in kept if self.kinds[c]))
@@ -498,8 +502,9 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
     rig_map = RigMap(name=INFERRED, joints=joints, tips=dict(tips), up_axis=rig["up_axis"], unit_scale_m=scale,
                      description=description, data={"rig": rig, "joints": joints, "tips": dict(tips)})
     assert REQUIRED_JOINTS <= set(joints)
+    zero = tuple(sk.names[i] for i in sorted(ctx.zero_length - mapped))
     return Inference(rig_map, joints, tuple(ctx.guesses), helpers, up_s, fwd_s, scale,
-                     round(stature.height_units * scale, 4), stature.method, dict(tips))
+                     round(stature.height_units * scale, 4), stature.method, dict(tips), zero)
 
 
 # ----------------------------------------------------------------------------- cache, entry point
@@ -554,7 +559,9 @@ def rig_toml(inf: Inference, name: str = INFERRED, source: str = "") -> str:
     out += ["", "[tips]", "# Where each segment's direction is measured to: a joint, \"end\" (End Site) or "
             "\"parent\" (continue the parent segment)."]
     out += [f"{c} = {_q(t)}" for c, t in sorted(inf.tips.items(), key=lambda kv: CANONICAL_JOINTS.index(kv[0]))]
-    if inf.helpers:
-        out += ["", "# Helper joints left unmapped (twist, roll, RIGMESH, face, fingers):"]
-        out += ["#   " + ", ".join(inf.helpers[i:i + 8]) for i in range(0, len(inf.helpers), 8)]
+    for title, joints in (("Helper joints left unmapped (twist, roll, RIGMESH, face, fingers)", inf.helpers),
+                          ("Zero-length links left unmapped (the next joint, at the same place, has the role)",
+                           inf.zero_length)):
+        if joints:
+            out += ["", f"# {title}:"] + ["#   " + ", ".join(joints[i:i + 8]) for i in range(0, len(joints), 8)]
     return "\n".join(out) + "\n"

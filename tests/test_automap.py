@@ -262,3 +262,59 @@ def test_inference_agrees_with_the_hand_written_maps(cmu_dir, fixture, known):
     inf = infer_map(read_bvh(cmu_dir / fixture).skeleton)
     assert inf.roles == maps.load_map(known).joints
     assert (inf.up, inf.forward) == ("+y", "+z") and not inf.guesses
+
+
+def _proper_axis_rotations():
+    """The 24 rotations that map coordinate axes onto signed coordinate axes."""
+    import itertools
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[range(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    return out
+
+
+@pytest.mark.parametrize("k", range(24))
+def test_any_axis_aligned_orientation_is_found(cmu_mb, k):
+    """The CMU skeleton turned so that its up and facing are any signed axes: same roles, and the
+    inferred file -> world rotation is the one that undoes the turn."""
+    from fva_blender.core.motion import BVH_TO_WORLD
+    from fva_blender.retarget.solve import file_to_world
+    m = _proper_axis_rotations()[k]
+    sk = read_bvh(cmu_mb).skeleton
+    turned = Skeleton(names=sk.names, parents=sk.parents, offsets=sk.offsets @ m.T,
+                      end_sites={j: m @ v for j, v in sk.end_sites.items()})
+    inf = infer_map(turned)
+    assert inf.roles == maps.load_map("cmu_mb").joints
+    assert np.allclose(file_to_world(inf.rig_map, {"up_axis": "y"}), BVH_TO_WORLD @ m.T)
+
+
+def test_side_and_prefix_spellings(cmu_mb):
+    """Left/right as prefix or suffix in any case and separator, under any namespace or prefix."""
+    from hypothesis import given, settings, strategies as st
+
+    sk = read_bvh(cmu_mb).skeleton
+    truth = maps.load_map("cmu_mb").joints
+    words = {"Left": ("Left", "L_", "l", "left_", "LEFT"), "Right": ("Right", "R_", "r", "right_", "RIGHT")}
+    suffixes = {"Left": ("_L", ".L", "_l", "Left"), "Right": ("_R", ".R", "_r", "Right")}
+
+    def respell(name, side_style, as_suffix, prefix):
+        for side in ("Left", "Right"):
+            if name.startswith(side):
+                base = name[len(side):]
+                name = base + suffixes[side][side_style % 4] if as_suffix else words[side][side_style % 5] + base
+        return prefix + name
+
+    @settings(max_examples=25, derandomize=True, deadline=None)
+    @given(st.integers(0, 19), st.booleans(), st.sampled_from(["", "Character1_", "CC_Base_", "ns:", "Rig|"]))
+    def check(style, as_suffix, prefix):
+        names = [respell(n, style, as_suffix, prefix) for n in sk.names]
+        inf = infer_map(Skeleton(names=names, parents=sk.parents, offsets=sk.offsets, end_sites=sk.end_sites))
+        expected = {c: respell(n, style, as_suffix, prefix) for c, n in truth.items()}
+        assert inf.roles == expected
+        assert not any("rest geometry" in g or "followed the names" in g for g in inf.guesses), inf.guesses
+
+    check()

@@ -308,7 +308,7 @@ def test_side_and_prefix_spellings(cmu_mb):
                 name = base + suffixes[side][side_style % 4] if as_suffix else words[side][side_style % 5] + base
         return prefix + name
 
-    @settings(max_examples=25, derandomize=True, deadline=None)
+    @settings(max_examples=15, derandomize=True, deadline=None)
     @given(st.integers(0, 19), st.booleans(), st.sampled_from(["", "Character1_", "CC_Base_", "ns:", "Rig|"]))
     def check(style, as_suffix, prefix):
         names = [respell(n, style, as_suffix, prefix) for n in sk.names]

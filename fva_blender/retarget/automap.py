@@ -34,6 +34,7 @@ from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import RigError
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
 from fva_blender.retarget.maps import TIP_END, TIP_PARENT, RigMap, normalize_name
+from fva_blender.retarget.solve import SIGNED_AXES
 from fva_blender.retarget.stature import infer_unit, standing_height, unit_name
 
 INFERRED = "inferred"
@@ -45,7 +46,6 @@ FACE_TOKENS = frozenset("jaw jawroot tongue teeth tooth eye eyes eyeball eyelid 
 FINGER_TOKENS = frozenset("thumb index middle mid ring pinky pinkie little finger fingers carpal metacarpal "
                           "big".split())
 TOP_TOKENS = frozenset("top end nub site".split())
-_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
 
 def name_tokens(name: str) -> tuple[str, ...]:
@@ -489,7 +489,7 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
         if len(lookup[normalize_name(sk.names[j])]) > 1:
             twins = ", ".join(sk.names[i] for i in lookup[normalize_name(sk.names[j])])
             raise RigError(f"joints {twins} have the same name after normalising; cannot map {c} by name")
-    stature = standing_height(sk, found, np.array(_AXES[up_s], float), head_top)
+    stature = standing_height(sk, found, np.array(SIGNED_AXES[up_s], float), head_top)
     scale, _ = infer_unit(stature.height_units)
     joints = {c: sk.names[found[c]] for c in CANONICAL_JOINTS if c in found}
     mapped = set(found.values())

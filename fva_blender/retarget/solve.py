@@ -91,7 +91,7 @@ def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) 
     return float(np.mean(total))
 
 
-_SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
+SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
 
 def file_to_world(rig_map: RigMap, meta: dict) -> np.ndarray:
@@ -101,8 +101,8 @@ def file_to_world(rig_map: RigMap, meta: dict) -> np.ndarray:
     ``retarget.automap``) say it; otherwise the file format decides (``RigMap.is_y_up``).
     """
     rig = (rig_map.data or {}).get("rig", {})
-    if rig.get("up") in _SIGNED_AXES and rig.get("forward") in _SIGNED_AXES:
-        up, fwd = (np.array(_SIGNED_AXES[rig[k]], float) for k in ("up", "forward"))
+    if rig.get("up") in SIGNED_AXES and rig.get("forward") in SIGNED_AXES:
+        up, fwd = (np.array(SIGNED_AXES[rig[k]], float) for k in ("up", "forward"))
         if abs(up @ fwd) < 0.5:
             return np.stack([np.cross(up, fwd), -fwd, up])
     return BVH_TO_WORLD if rig_map.is_y_up(meta) else np.eye(3)

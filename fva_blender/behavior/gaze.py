@@ -105,7 +105,8 @@ class HeadGeometry:
         rest_pos, rest_q = skeleton.rest_world()
         dirs = segment_directions(skeleton, rig_map, found, rest_pos, rest_q)
         chain = tuple(c for c in _CHAIN if c in found)
-        align = {c: rot.between(dirs[c], CANONICAL_REST_DIR[c]) for c in chain}
+        align = {c: rot.IDENTITY if rig_map.uses_rest_frame(c) else rot.between(dirs[c], CANONICAL_REST_DIR[c])
+                 for c in chain}
         offsets = np.zeros((len(chain), 3))
         for k in range(1, len(chain)):
             prev = chain[k - 1]

@@ -38,6 +38,8 @@ class RigMap:
         is measured (default: to the next mapped canonical child).
     up_axis : "y" (BVH files) or "z" (Blender armatures).
     unit_scale_m : metres per unit of the rig's files (None when unknown).
+    rest_frames : canonical joints whose rest frame is taken as the canonical one (``[rig]
+        rest_frames``; like tip "rest", but the tip still says where the segment ends).
     """
 
     name: str
@@ -48,6 +50,11 @@ class RigMap:
     description: str = ""
     path: str = ""
     data: dict = field(default_factory=dict, repr=False, compare=False)
+    rest_frames: frozenset[str] = frozenset()
+
+    def uses_rest_frame(self, canonical: str) -> bool:
+        """Whether ``canonical``'s rest frame is the canonical one (no direction alignment)."""
+        return canonical in self.rest_frames or self.tips.get(canonical) == TIP_REST
 
     def is_y_up(self, meta: dict) -> bool:
         """Whether a motion with this ``meta`` is Y-up: the file format decides (a BVH is Y-up
@@ -108,7 +115,8 @@ def load_map(name_or_path: str | Path) -> RigMap:
         return RigMap(name=rig.get("name", path.stem), joints=base.joints, tips=base.tips,
                       up_axis=rig.get("up_axis", base.up_axis),
                       unit_scale_m=rig.get("unit_scale_m", base.unit_scale_m),
-                      description=rig.get("description", base.description), path=str(path), data=data)
+                      description=rig.get("description", base.description), path=str(path), data=data,
+                      rest_frames=base.rest_frames)
     joints = data.get("joints")
     if not isinstance(joints, dict):
         raise RigError("expected a [joints] table mapping canonical joints to joint names", path=path)
@@ -119,9 +127,12 @@ def load_map(name_or_path: str | Path) -> RigMap:
     up = rig.get("up_axis", "z")
     if up not in ("y", "z"):
         raise RigError(f"[rig] up_axis must be \"y\" or \"z\", found {up!r}", path=path)
+    rest_frames = rig.get("rest_frames", [])
+    if not isinstance(rest_frames, list) or not set(rest_frames) <= set(CANONICAL_JOINTS):
+        raise RigError(f"[rig] rest_frames must list canonical joints, found {rest_frames!r}", path=path)
     return RigMap(name=rig.get("name", path.stem), joints=dict(joints), tips=dict(data.get("tips", {})),
                   up_axis=up, unit_scale_m=rig.get("unit_scale_m"), description=rig.get("description", ""),
-                  path=str(path), data=data)
+                  path=str(path), data=data, rest_frames=frozenset(rest_frames))
 
 
 def available_maps() -> list[RigMap]:

@@ -23,7 +23,7 @@ from fva_blender.retarget.humanoid import (
     CANONICAL_INDEX, CANONICAL_JOINTS, CANONICAL_PARENT, CANONICAL_PARENT_INDEX, CANONICAL_REST_DIR,
     CanonicalMotion,
 )
-from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, detect_map, load_map, read_rig_toml
+from fva_blender.retarget.maps import TIP_END, TIP_PARENT, RigMap, detect_map, load_map, read_rig_toml
 
 DEFAULT_LEG_LENGTH_M = 0.85   # used only when a source's units are unknown
 CONTACT_JOINTS = ("left_foot", "left_toe", "right_foot", "right_toe")
@@ -108,7 +108,7 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     canon_dirs = np.stack([CANONICAL_REST_DIR[c] for c in names])
     align = rot.between(canon_dirs, np.stack([axes @ dirs[c] for c in names]))
     # A "rest" tip: the source's rest pose of that joint is taken as the canonical one.
-    align[[rig_map.tips.get(c) == TIP_REST for c in names]] = rot.IDENTITY
+    align[[rig_map.uses_rest_frame(c) for c in names]] = rot.IDENTITY
     # Q_c = Ax * (R_s * Rest_s^-1) * Ax^-1 * A_s (Ax: file axes -> world): one product per side,
     # with the constant factors folded together first.
     right = rot.mul(rot.mul(rot.conj(rest_q[js]), rot.conj(q_axes)[None]), align)
@@ -127,7 +127,7 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
 
 
 def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dict[str, int],
-                            dirs: dict[str, np.ndarray], rest_q: np.ndarray, tips: dict[str, str]) -> np.ndarray:
+                            dirs: dict[str, np.ndarray], rest_q: np.ndarray, rig_map: RigMap) -> np.ndarray:
     """(F, J, 4) world rotations ``M_b`` of every target bone, a tree level at a time."""
     by_joint = {j: c for c, j in found.items()}
     mapped = np.array([j in by_joint for j in range(target.n_joints)])
@@ -137,7 +137,7 @@ def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dic
     for j in range(target.n_joints):
         if mapped[j]:
             c = by_joint[j]
-            align = rot.IDENTITY if tips.get(c) == TIP_REST else rot.between(dirs[c], CANONICAL_REST_DIR[c])
+            align = rot.IDENTITY if rig_map.uses_rest_frame(c) else rot.between(dirs[c], CANONICAL_REST_DIR[c])
             right[j] = rot.mul(align, rest_q[j])
         elif target.parents[j] >= 0:
             right[j] = rot.mul(rot.conj(rest_q[target.parents[j]]), rest_q[j])
@@ -203,7 +203,7 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
         raise RigError(f"the hips bone ({target.names[found['hips']]}) must be the root of the target skeleton")
     rest_pos, rest_q = target.rest_world()
     dirs = segment_directions(target, target_map, found, rest_pos, rest_q)
-    world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map.tips)
+    world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map)
     basis = _basis_from_world(target, world)
     hips = canon.hips_positions * leg_length(target, found, rest_pos)
     hips = hips.copy()

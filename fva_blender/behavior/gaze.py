@@ -223,15 +223,19 @@ class GazeTrace:
 
     def summary(self, settle_s: float, fps: float) -> dict:
         """Max/mean error over frames that have been active and within limits for ``settle_s``."""
-        ok = self.active & self.within_limits
-        run = np.zeros(ok.shape[0], int)
-        for i in range(ok.shape[0]):
-            run[i] = (run[i - 1] + 1 if i else 1) if ok[i] else 0
-        settled = run > int(round(settle_s * fps))
+        settled = settled_mask(self.active & self.within_limits, settle_s, fps)
         err = np.degrees(self.error_rad[settled])
         return {"settled_frames": int(settled.sum()), "max_error_deg": float(err.max()) if err.size else None,
                 "mean_error_deg": float(err.mean()) if err.size else None,
                 "visible_frames": int(self.visible.sum()), "active_frames": int(self.active.sum())}
+
+
+def settled_mask(ok: np.ndarray, settle_s: float, fps: float) -> np.ndarray:
+    """(F,) frames where ``ok`` has held for more than ``settle_s`` seconds without a break."""
+    run = np.zeros(ok.shape[0], int)
+    for i in range(ok.shape[0]):
+        run[i] = (run[i - 1] + 1 if i else 1) if ok[i] else 0
+    return run > int(round(settle_s * fps))
 
 
 def clamp_to_limits(want: np.ndarray, lim: np.ndarray) -> np.ndarray:

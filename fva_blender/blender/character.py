@@ -22,6 +22,7 @@ import numpy as np
 from mathutils import Matrix
 
 from fva_blender.blender import mannequin
+from fva_blender.retarget import facing
 from fva_blender.core.skeleton import Skeleton, bone_matrix, skeleton_from_bones
 from fva_blender.errors import FVAError, RigError
 from fva_blender.retarget.maps import RigMap, load_map, normalize_name
@@ -44,6 +45,8 @@ class Character:
     name : ``model_a``, ``model_b`` or the imported file's stem.
     source : the rig TOML or the imported file.
     materials : the built-in body's materials in ``mannequin.COLOR_PARTS`` order (empty for imports).
+    rest_turn_deg : how far an imported character was turned (about the world origin) to face -Y,
+        Z up, as its bones said (``retarget.facing``); 0 for characters that already did.
 
     ``skeleton`` reflects the armature object's transform when it was built; after moving the
     object, refresh it with ``skeleton_of(character.rig)`` before retargeting.
@@ -57,6 +60,7 @@ class Character:
     name: str
     source: str = ""
     materials: list = field(default_factory=list)
+    rest_turn_deg: float = 0.0
 
 
 def build_character(rig: str | Path, *, collection=None, verbose: bool = False) -> Character:
@@ -223,8 +227,29 @@ def _import_character(path: Path, collection, verbose: bool = False) -> Characte
     skeleton = skeleton_of(rig)
     rig_map = load_map("mixamo")
     _check_bones(skeleton, rig_map, path)
+    turned = face_convention(rig, meshes, skeleton, rig_map)
+    if turned:
+        skeleton = skeleton_of(rig)
     return Character(rig=rig, meshes=meshes, skeleton=skeleton, rig_map=rig_map,
-                     height_m=_height(rig, meshes), name=path.stem, source=str(path))
+                     height_m=_height(rig, meshes), name=path.stem, source=str(path), rest_turn_deg=turned)
+
+
+def face_convention(rig, meshes, skeleton: Skeleton, rig_map: RigMap) -> float:
+    """Turn the rig and its meshes about the world origin so the character faces -Y with Z up
+    (``retarget.facing.rest_turn`` reads its axes from the bones); returns the angle in degrees."""
+    turn = facing.rest_turn(skeleton, rig_map)
+    if np.array_equal(turn, np.eye(3)):
+        return 0.0
+    m = Matrix.Identity(4)
+    for r in range(3):
+        for c in range(3):
+            m[r][c] = float(turn[r, c])
+    group = {rig, *meshes}
+    for ob in group:
+        if ob.parent not in group:      # children (meshes parented to the rig) follow their parent
+            ob.matrix_world = m @ ob.matrix_world
+    bpy.context.view_layer.update()
+    return round(facing.turn_degrees(turn), 6)
 
 
 def _pick_armature(armatures, path: Path):

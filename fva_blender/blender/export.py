@@ -128,6 +128,8 @@ class ExportResult:
     n_frames: int
     fps: float
     n_bones: int
+    sidecar: Path | None = None
+    warnings: tuple[str, ...] = ()
 
 
 def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float = 30.0,
@@ -155,6 +157,22 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     character = build_character(rig, verbose=verbose)
     motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place)
     apply_motion(character, motion)
+    from fva_blender.blender import qa
+    facts = {"job": "export", "character": {"name": character.name, "source": character.source}}
+    warnings = tuple(qa.annotate(character, motion, facts))
     path = export_character(character, out, fps, verbose=verbose)
+    sidecar = _write_export_sidecar(path, facts, src)
     return ExportResult(path=path, character=character.name, n_frames=motion.n_frames, fps=float(fps),
-                        n_bones=len(character.skeleton.names))
+                        n_bones=len(character.skeleton.names), sidecar=sidecar, warnings=warnings)
+
+
+def _write_export_sidecar(path: Path, facts: dict, src) -> Path:
+    """``agent.glb`` -> ``agent.json`` beside it: the source's hash and the ``qa`` block."""
+    import json
+
+    from fva_blender.blender.render import sha256_file, sidecar_path
+    from fva_blender.io.atomic import write_text_atomic
+
+    doc = {"export": path.name, "inputs": {"motion": {"path": str(Path(src).resolve()), "sha256": sha256_file(src)}},
+           **facts, "blender_version": bpy.app.version_string}
+    return write_text_atomic(sidecar_path(path), json.dumps(doc, indent=2, default=str) + "\n")

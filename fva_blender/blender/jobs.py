@@ -21,7 +21,7 @@ import bpy
 
 from fva_blender.blender import render as rd
 from fva_blender.blender import scene as stage
-from fva_blender.blender import fastpath, styles
+from fva_blender.blender import fastpath, qa, styles
 from fva_blender.blender.animation import apply_motion
 from fva_blender.blender.character import Character, build_character
 from fva_blender.core.motion import Motion
@@ -194,6 +194,8 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     apply_motion(character, motion)
     if animate is not None:
         animate(character)
+    facts = dict(facts or {})
+    qa_warnings = tuple(qa.annotate(character, motion, facts))     # measured on the rig, before filming
     look = styles.check_style(options.style)
     spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
                            follow=options.follow, eye_m=options.eye_m, background=look.background,
@@ -224,7 +226,8 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     sidecar = rd.write_sidecar(outputs.mp4, doc, inputs)
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
                         png_dir=outputs.png_dir, n_frames=motion.n_frames, fps=options.fps,
-                        resolution=tuple(options.resolution), timings_s=timings, warnings=settings.warnings)
+                        resolution=tuple(options.resolution), timings_s=timings,
+                        warnings=tuple(settings.warnings) + qa_warnings)
 
 
 def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,

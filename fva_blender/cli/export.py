@@ -30,3 +30,6 @@ def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: 
     result = export_bvh(src, rig, out, fps=fps, in_place=in_place, verbose=verbose)
     click.echo(f"exported: {result.path}  ({result.character}, {result.n_bones} bones, "
                f"{result.n_frames} frames at {result.fps:g} fps)")
+    click.echo(f"sidecar: {result.sidecar}")
+    for w in result.warnings:       # failed quality checks, at the end of the job
+        click.echo(f"warning: {w}", err=True)

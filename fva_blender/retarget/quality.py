@@ -8,7 +8,7 @@ arrays here. Conventions as in ``fva_blender.core``: world metres, Z up, a chara
   mapped bone its rest orientation; the angle by which each bone misses it.
 - ``head_pitch_roll_deg``: the face direction is the rig's level forward at rest carried by the
   head bone's rotation from its rest pose; pitch + = looking up, roll + = the head's left side up.
-- ``left_stays_left``: the left shoulder and hip joints stay on the body's left of the right ones.
+- ``left_stays_left``: the left shoulder, hip and elbow stay on the body's left of the right ones.
 - ``width_ratios``: shoulder (arm heads) and hip (up-leg heads) widths over their rest widths.
 - ``mesh_drift_m``: skin vertices weighted mostly to one bone keep their place in its frame.
 """
@@ -28,7 +28,9 @@ WIDTH_TOLERANCE = 0.20          # shoulder/hip widths within 20 % of rest
 MESH_DRIFT_LIMIT_M = 0.03       # skin vertices keep their place in their bone's frame within 3 cm
 HEAD_LEVEL_LIMIT_DEG = 1.0      # standing idle: head pitch and roll within 1 degree of level
 RIGID_PARTS = ("left_hand", "right_hand", "left_forearm", "right_forearm", "head", "left_foot", "right_foot")
-PAIRS = (("left_arm", "right_arm"), ("left_upleg", "right_upleg"))
+PAIRS = (("left_arm", "right_arm"), ("left_upleg", "right_upleg"))       # shoulder and hip joints
+# Joints that stay on their own side whatever the gesture (hands may cross: folded arms).
+SIDE_PAIRS = PAIRS + (("left_forearm", "right_forearm"),)                   # + elbows
 
 
 def canonical_tpose(n_frames: int = 1, fps: float = 30.0) -> CanonicalMotion:
@@ -76,7 +78,7 @@ def angles_to_targets_deg(directions: np.ndarray, origins: np.ndarray, targets: 
 
 def left_stays_left(positions: np.ndarray, hips_world: np.ndarray, skeleton: Skeleton,
                     found: dict[str, int]) -> dict:
-    """Frames where a left shoulder/hip joint is not on the body's left of its right partner.
+    """Frames where a left shoulder, hip or elbow is not on the body's left of its right partner.
 
     positions : (F, J, 3) world joint positions; hips_world : (F, 4) the hips' world frames. The
     body's left is the rest left (left minus right hip joints at rest) carried by the hips.
@@ -87,7 +89,7 @@ def left_stays_left(positions: np.ndarray, hips_world: np.ndarray, skeleton: Ske
     hips = found["hips"]
     left_axis = rot.rotate(rot.mul(hips_world, rot.conj(rest_q[hips])[None]), lat)
     bad = np.zeros(positions.shape[0], bool)
-    for a, b in PAIRS:
+    for a, b in SIDE_PAIRS:
         side = np.sum((positions[:, found[a]] - positions[:, found[b]]) * left_axis, axis=-1)
         bad |= side <= 0.0
     return {"ok": not bool(bad.any()), "frames_failed": int(bad.sum())}

@@ -192,17 +192,18 @@ def test_eye_contact_measured_on_the_rig(variants, name):
         assert abs(err[k] - facts["per_frame"]["error_deg"][k]) < 1.0
 
 
+@pytest.mark.parametrize("walk", ["02_01_mb", "02_02_daz"])
 @pytest.mark.parametrize("name", ["default", "default-b", "xbot"])
-def test_walk_head_pitch_follows_the_source(variants, name):
-    src = resample(read_bvh(WALK), 30.0)
+def test_walk_head_pitch_follows_the_source(variants, name, walk):
+    src = resample(read_bvh(CMU_DIR / f"{walk}.bvh"), 30.0)
     fk = world_fk(src)
     h = fk.found["head"]
-    src_pitch, _ = head_pitch_roll_deg(fk.orientations[:FRAMES, h], fk.rest_orientations[h])
+    src_pitch, _ = head_pitch_roll_deg(fk.orientations[:, h], fk.rest_orientations[h])
     ch = _character(variants, name)
-    motion = retarget(src, ch.skeleton, target_map=ch.rig_map).slice(0, FRAMES)
+    motion = retarget(src, ch.skeleton, target_map=ch.rig_map)
     apply_motion(ch, motion)
     head = "mixamorig:Head"
-    _, quats = sample_world_pose(ch, np.arange(1, FRAMES + 1), [head])
+    _, quats = sample_world_pose(ch, np.arange(1, motion.n_frames + 1), [head])
     pitch, _ = head_pitch_roll_deg(quats[:, 0], ch.skeleton.rest_world()[1][ch.skeleton.index(head)])
     assert np.abs(pitch - src_pitch).max() < 1.0, np.abs(pitch - src_pitch).max()
     assert np.ptp(src_pitch) > 1.0          # the source's head does move: the comparison can fail
@@ -232,3 +233,27 @@ def test_mesh_check_fails_when_the_skin_stays_behind(tmp_path):
         ob.modifiers["Armature"].show_viewport = False      # the body no longer follows the bones
     bad = qa.mesh_follows_bones(ch, FRAMES)
     assert not bad["ok"] and bad["max_drift_m"] > 0.1
+
+
+def test_a_rig_that_disagrees_with_the_canonical_gaze_is_a_warning():
+    session.reset()
+    ch = build_character("default")
+    eye = np.array(EYES["issue"])
+    motion, facts = gaze_motion(ch.skeleton, ch.rig_map, eye, heading_deg=-35.0, duration_s=2.0)
+    apply_motion(ch, motion)
+    assert qa._gaze_facts(ch, motion.n_frames, json.loads(json.dumps(facts)), motion.fps) == []
+    facts["per_frame"]["error_deg"] = [e + 3.0 for e in facts["per_frame"]["error_deg"]]
+    warnings = qa._gaze_facts(ch, motion.n_frames, facts, motion.fps)
+    assert len(warnings) == 1 and "differs from the canonical gaze by 3.00 deg" in warnings[0]
+
+
+def test_export_writes_a_sidecar_with_the_qa_block(tmp_path):
+    out = tmp_path / "agent.glb"
+    res = CliRunner().invoke(main, ["export", str(WALK), "--rig", "default", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "agent.json").read_text())
+    assert doc["export"] == "agent.glb" and len(doc["inputs"]["motion"]["sha256"]) == 64
+    q = doc["qa"]
+    assert q["left_stays_left"]["ok"] and q["widths"]["ok"] and q["mesh_follows_bones"]["ok"]
+    assert q["standing_head"]["ok"] and q["rest_pose"]["rest_frame_joints_max_deg"] < 0.1
+    assert "warning" not in res.output and f"sidecar: {tmp_path / 'agent.json'}" in res.output

@@ -167,12 +167,13 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
 
 
 def _write_export_sidecar(path: Path, facts: dict, src) -> Path:
-    """``agent.glb`` -> ``agent.json`` beside it: the source's hash and the ``qa`` block."""
+    """``agent.glb`` -> ``agent.glb.json`` beside it (a .glb and an .fbx of one agent may share a
+    folder): the source's hash and the ``qa`` block."""
     import json
 
-    from fva_blender.blender.render import sha256_file, sidecar_path
+    from fva_blender.blender.render import sha256_file
     from fva_blender.io.atomic import write_text_atomic
 
     doc = {"export": path.name, "inputs": {"motion": {"path": str(Path(src).resolve()), "sha256": sha256_file(src)}},
            **facts, "blender_version": bpy.app.version_string}
-    return write_text_atomic(sidecar_path(path), json.dumps(doc, indent=2, default=str) + "\n")
+    return write_text_atomic(path.with_name(path.name + ".json"), json.dumps(doc, indent=2, default=str) + "\n")

@@ -251,9 +251,9 @@ def test_export_writes_a_sidecar_with_the_qa_block(tmp_path):
     out = tmp_path / "agent.glb"
     res = CliRunner().invoke(main, ["export", str(WALK), "--rig", "default", "-o", str(out)])
     assert res.exit_code == 0, res.output
-    doc = json.loads((tmp_path / "agent.json").read_text())
+    doc = json.loads((tmp_path / "agent.glb.json").read_text())
     assert doc["export"] == "agent.glb" and len(doc["inputs"]["motion"]["sha256"]) == 64
     q = doc["qa"]
     assert q["left_stays_left"]["ok"] and q["widths"]["ok"] and q["mesh_follows_bones"]["ok"]
     assert q["standing_head"]["ok"] and q["rest_pose"]["rest_frame_joints_max_deg"] < 0.1
-    assert "warning" not in res.output and f"sidecar: {tmp_path / 'agent.json'}" in res.output
+    assert "warning" not in res.output and f"sidecar: {tmp_path / 'agent.glb.json'}" in res.output

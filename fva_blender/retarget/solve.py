@@ -190,13 +190,14 @@ def foot_clearance(motion: Motion, found: dict[str, int], positions: np.ndarray 
 
 
 def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap, *,
-                   in_place: bool = False, floor: bool = True) -> Motion:
+                   in_place: bool = False, floor: bool = True, feet: str = "off", sole=None) -> Motion:
     """Bone rotations of ``target`` (world metres, Z-up, facing -Y) that reproduce ``canon``.
 
     Returns a Motion whose rotations are Blender basis quaternions and whose root_positions are the
     root head in world metres. The clip starts with the hips above the rest hips' ground point;
     ``in_place`` removes all horizontal travel; ``floor`` puts the lowest foot contact of the clip
-    on z = 0.
+    on z = 0. ``feet`` (``off|floor|lock``) runs the footskate cleanup (``footskate.clean_feet``)
+    with the character's ``sole`` (a ``soles.SoleModel``; default: measured from the joints).
     """
     found = target_map.resolve(target)
     if target.parents[found["hips"]] != -1:
@@ -213,21 +214,34 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
     hips[:, :2] += rest_pos[found["hips"], :2]
     motion = Motion(target, basis, hips, canon.fps, meta=dict(canon.meta, target_map=target_map.name,
                                                                  in_place=in_place))
+    positions = None
     if floor:
-        lift = -float(foot_clearance(motion, found, _positions_from_world(target, world, hips)).min())
-        motion = Motion(target, basis, hips + np.array([0.0, 0.0, lift]), canon.fps, meta=motion.meta)
+        positions = _positions_from_world(target, world, hips)
+        lift = np.array([0.0, 0.0, -float(foot_clearance(motion, found, positions).min())])
+        positions += lift
+        motion = Motion(target, basis, hips + lift, canon.fps, meta=motion.meta)
+    if feet != "off":
+        from fva_blender.retarget.footskate import clean_feet
+        from fva_blender.retarget.soles import sole_from_joints
+
+        if positions is None:
+            positions = _positions_from_world(target, world, motion.root_positions)
+        # Walking on the spot slides the feet backwards by design: they go to the floor, unpinned.
+        mode = "floor" if in_place and feet == "lock" else feet
+        motion = clean_feet(motion, found, sole or sole_from_joints(target, found), mode, world=world,
+                            positions=positions)
     return motion
 
 
 def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = None,
              target_map: RigMap | None = None, fps: float | None = None, in_place: bool = False,
-             floor: bool = True) -> Motion:
+             floor: bool = True, feet: str = "off", sole=None) -> Motion:
     """Source motion (any mapped convention) -> bone rotations of ``target``; see ``from_canonical``."""
     if fps is not None and abs(fps - source.fps) > 1e-9:
         source = resample(source, fps)
     canon = to_canonical(source, source_map)
     target_map = target_map or detect_map(target)
-    return from_canonical(canon, target, target_map, in_place=in_place, floor=floor)
+    return from_canonical(canon, target, target_map, in_place=in_place, floor=floor, feet=feet, sole=sole)
 
 
 def load_rig_skeleton(name_or_path: str | Path) -> tuple[Skeleton, RigMap]:

@@ -1,0 +1,63 @@
+"""A character's sole geometry (``retarget.soles.SoleModel``), measured from its mesh at rest.
+
+Built-in characters are measured from their definition: the numpy mannequin body that
+``character.py`` skins (``mannequin.build_body``), so no Blender state is read. Imported rigs
+are measured in Blender: the rest-pose mesh vertices weighted to the foot and toe bones.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.blender import mannequin
+from fva_blender.core.skeleton import Skeleton
+from fva_blender.retarget.soles import SIDES, SoleModel, sole_from_joints, sole_from_vertices
+
+
+def definition_sole(rig: str | Path, skeleton: Skeleton, found: dict[str, int]) -> SoleModel:
+    """The sole of a built-in character (``default``, ``default-b`` or a character TOML)."""
+    body = mannequin.build_body(mannequin.load_definition(rig))
+    weights = {b: body.weights[:, k] for k, b in enumerate(body.bones)}
+    return sole_from_vertices(skeleton, found, body.vertices, weights, source="definition")
+
+
+def _foot_bones(skeleton: Skeleton, found: dict[str, int]) -> list[str]:
+    return [skeleton.names[found[f"{s}_{p}"]] for s in SIDES for p in ("foot", "toe") if f"{s}_{p}" in found]
+
+
+def mesh_sole(character) -> SoleModel:
+    """The sole of an imported character: its meshes' rest vertices (world metres) weighted to the
+    foot and toe bones; the joints' floor when no mesh is skinned to them."""
+    import bpy  # noqa: F401  (only this function needs Blender)
+
+    found = character.rig_map.resolve(character.skeleton)
+    wanted = set(_foot_bones(character.skeleton, found))
+    verts, weights = [], {b: [] for b in wanted}
+    for ob in character.meshes:
+        me = ob.data
+        co = np.empty(3 * len(me.vertices), np.float32)
+        me.vertices.foreach_get("co", co)
+        mw = np.array(ob.matrix_world)
+        verts.append(co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3])
+        groups = {vg.index: vg.name for vg in ob.vertex_groups if vg.name in wanted}
+        cols = {b: np.zeros(len(me.vertices)) for b in wanted}
+        for v in me.vertices:
+            for g in v.groups:
+                if g.group in groups:
+                    cols[groups[g.group]][v.index] = g.weight
+        for b in wanted:
+            weights[b].append(cols[b])
+    if not verts or not any(np.concatenate(w).any() for w in weights.values()):
+        return sole_from_joints(character.skeleton, found)
+    return sole_from_vertices(character.skeleton, found, np.concatenate(verts),
+                              {b: np.concatenate(w) for b, w in weights.items()})
+
+
+def character_sole(character) -> SoleModel:
+    """The sole of any ``character.Character``: from its definition or from its mesh."""
+    source = Path(character.source) if character.source else None
+    if source is not None and source.suffix.lower() == ".toml":
+        found = character.rig_map.resolve(character.skeleton)
+        return definition_sole(source, character.skeleton, found)
+    return mesh_sole(character)

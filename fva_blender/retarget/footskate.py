@@ -1,0 +1,369 @@
+"""Footskate cleanup of a retargeted motion: feet that meet the floor and stay where they land.
+
+``clean_feet(motion, found, sole, mode)`` works on a motion already on the target skeleton
+(world metres, Z up, as ``solve.from_canonical`` returns it) and changes only the legs and the
+hips' height:
+
+1. **Floor level.** Sole heights come from the character's :class:`~soles.SoleModel` (the lowest
+   shoe point carried by the foot bone = heel, by the toe bone = toe). Captures stand on floors that
+   are not quite level (CMU 02_01's rises 4 cm): a running 5th percentile (1.5 s) of the lower foot,
+   smoothed, is taken off the hips' height, so the floor is z = 0 throughout.
+2. **Contacts** (``detect_contacts``): heel and toe of each foot touch when their sole height and
+   horizontal speed are small in units of the leg length (enter below ``HEIGHT_ON``/``SPEED_ON``,
+   leave above ``HEIGHT_OFF``/``SPEED_OFF``: hysteresis). A foot is in stance while heel or toe
+   touches; gaps shorter than ``MAX_GAP_S`` are closed, stances shorter than ``MIN_STANCE_S`` dropped.
+3. **Targets.** In stance the foot's lowest sole point is put on z = 0 (``floor`` and ``lock``).
+   ``lock`` also pins it: the foot keeps the yaw it had when the contact began, and the pivot (the
+   sole under the ankle while the heel touches, under the ball once only the toe does) stays where
+   it landed; at a pivot change the new pivot is pinned where it is then, so nothing jumps.
+   Targets blend in over ``BLEND_S`` before a stance and out after it (smoothstep). On every frame
+   the foot is kept out of the floor.
+4. **Legs.** Hips are lowered (smoothly) where a leg could not reach its target without straightening
+   past ``legik.MIN_KNEE_DEG``; then each leg is solved with analytic two-bone IK, the knee bending in
+   the plane the source knee bends in. Thigh and shin turn by the shortest arc from their source
+   directions (twist kept); foot and toe take their target orientations.
+
+Every bone outside the legs keeps its source rotation, so mapped segments outside the legs keep
+their source directions exactly; ``mode="off"`` returns the motion unchanged.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
+
+from fva_blender.core import rotations as rot
+from fva_blender.core.motion import Motion
+from fva_blender.errors import RigError
+from fva_blender.retarget.contacts import SIDES, _runs
+from fva_blender.retarget import legik
+from fva_blender.retarget.soles import SoleModel
+
+MODES = ("off", "floor", "lock")
+# Contact thresholds, in leg lengths (thigh + shin) and leg lengths per second.
+HEIGHT_ON, HEIGHT_OFF = 0.05, 0.08
+SPEED_ON, SPEED_OFF = 0.6, 1.0
+MIN_STANCE_S = 0.1
+MAX_GAP_S = 0.05
+BLEND_S = 0.1
+SMOOTH_S = 0.1
+FLOOR_WINDOW_S = 1.5
+FLOOR_PERCENTILE = 50
+HIPS_SMOOTH_S = 0.25
+LEG_PARTS = ("upleg", "leg", "foot", "toe")
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """touching : {side: (F, 2) bool} heel, toe. stance : {side: (F,) bool}. fps : frames per second."""
+
+    touching: dict[str, np.ndarray]
+    stance: dict[str, np.ndarray]
+    fps: float
+
+    def stances(self, side: str) -> list[tuple[int, int]]:
+        """[(first frame, stop frame)) of each stance of ``side``."""
+        return [(int(a), int(b)) for a, b in _runs(self.stance[side])]
+
+    def as_dict(self) -> dict:
+        return {side: [list(r) for r in self.stances(side)] for side in SIDES}
+
+
+def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """(F, ...) bool: on from a frame where ``enter`` holds until ``stay`` first fails."""
+    stay = stay | enter
+    n = len(stay)
+    idx = np.arange(n).reshape((n,) + (1,) * (stay.ndim - 1))
+    starts = stay & ~np.concatenate([np.zeros_like(stay[:1]), stay[:-1]])
+    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=0)
+    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=0)
+    return stay & (last_enter >= run_start)
+
+
+def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
+    mask = mask.copy()
+    off = _runs(~mask)
+    for a, b in off:
+        if 0 < a and b < len(mask) and b - a <= max_gap:
+            mask[a:b] = True
+    for a, b in _runs(mask):
+        if b - a < min_len:
+            mask[a:b] = False
+    return mask
+
+
+def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.ndarray], fps: float,
+                    leg_m: float) -> Contacts:
+    """Stances from sole heights ``{side: (F, 2)}`` (heel, toe above the floor) and the horizontal
+    paths ``{side: (F, 2, 3)}`` of the same points (see the module doc for the thresholds)."""
+    size = max(1, int(round(SMOOTH_S * fps)) | 1)
+    touching, stance = {}, {}
+    for side in SIDES:
+        pts = uniform_filter1d(points_m[side][..., :2], size=size, axis=0, mode="nearest")
+        h = uniform_filter1d(heights_m[side], size=size, axis=0, mode="nearest")
+        step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
+        speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * fps / leg_m
+        touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON),
+                           (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
+        foot = _close_gaps(touch.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+        touching[side] = touch & foot[:, None]
+        stance[side] = foot
+    return Contacts(touching, stance, float(fps))
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """Joint indices of one leg and its sole geometry in the foot's and toe's local frames."""
+
+    upleg: int
+    leg: int
+    foot: int
+    toe: int | None
+    foot_local: np.ndarray      # (N, 3) sole points, foot frame
+    toe_local: np.ndarray       # (M, 3) sole points, toe frame
+    pivots_local: np.ndarray    # (2, 3) heel and ball pivots, foot frame
+    toe_offset: np.ndarray      # (3,) toe joint in the foot frame
+    thigh_front: np.ndarray     # (3,) the body's forward (-Y) at rest, thigh frame
+    thigh_m: float
+    shin_m: float
+
+
+def _legs(motion: Motion, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
+    sk = motion.skeleton
+    rest_pos, rest_q = sk.rest_world()
+    legs = {}
+    for side in SIDES:
+        j = {p: found.get(f"{side}_{p}") for p in LEG_PARTS}
+        chain = [j["upleg"], j["leg"], j["foot"]] + ([j["toe"]] if j["toe"] is not None else [])
+        if any(sk.parents[c] != p for p, c in zip(chain, chain[1:])):
+            raise RigError(f"the {side} leg's bones must be parent and child (thigh, shin, foot, toe) for "
+                           "the feet cleanup", path=motion.meta.get("path"))
+        qf = rot.conj(rest_q[j["foot"]])
+        depth = sole.heights_m()[side]
+        if j["toe"] is not None:
+            toe_rel = rest_pos[j["toe"]] - rest_pos[j["foot"]]
+            ball = toe_rel + [0.0, 0.0, -(depth["toe"] if np.isfinite(depth["toe"]) else depth["ankle"] + toe_rel[2])]
+            toe_local = rot.rotate(rot.conj(rest_q[j["toe"]]), sole.toe_points[side])
+        else:
+            toe_rel = np.zeros(3)
+            front = sole.foot_points[side][np.argmin(sole.foot_points[side][:, 1])]
+            ball = np.array([front[0], front[1], -depth["ankle"]])
+            toe_local = np.zeros((0, 3))
+        pivots = np.stack([[0.0, 0.0, -depth["ankle"]], ball])
+        legs[side] = _Leg(j["upleg"], j["leg"], j["foot"], j["toe"], rot.rotate(qf, sole.foot_points[side]),
+                          toe_local, rot.rotate(qf, pivots), rot.rotate(qf, toe_rel),
+                          rot.rotate(rot.conj(rest_q[j["upleg"]]), np.array([0.0, -1.0, 0.0])),
+                          float(np.linalg.norm(sk.offsets[j["leg"]])), float(np.linalg.norm(sk.offsets[j["foot"]])))
+    return legs
+
+
+def _z_row(q: np.ndarray) -> np.ndarray:
+    """(F, 3) bottom row of the rotation matrices of ``q (F, 4)``: ``z of rotate(q, v) = row . v``."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+
+
+def _sole_rel(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) heights of the heel's and the toe's lowest sole points relative to the ankle joint.
+
+    Turning a foot about the vertical changes neither, so a yaw lock keeps them.
+    """
+    zf = _z_row(q_foot)
+    heel = (zf @ leg.foot_local.T).min(axis=1)
+    if q_toe is None or len(leg.toe_local) == 0:
+        return heel, heel
+    return heel, zf @ leg.toe_offset + (_z_row(q_toe) @ leg.toe_local.T).min(axis=1)
+
+
+def _yaw_angle(q: np.ndarray) -> np.ndarray:
+    """(F,) angle in radians of the turn about world Z in ``q (F, 4)`` (swing-twist decomposition)."""
+    return 2.0 * np.arctan2(q[:, 3], q[:, 0])
+
+
+def _turned(theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``Rz(theta) * q`` for angles ``(F,)`` and rotations ``(F, 4)``, written out."""
+    c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
+
+
+def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blend weight ``(F,)`` and, per frame, the first and last frame of the stance that owns it.
+
+    A stance owns its frames and ``k`` frames either side, weighted by a smoothstep ramp (1 inside);
+    where two ramps overlap the larger weight wins. Frames of no stance get weight 0.
+    """
+    w, first, last = np.zeros(n), np.zeros(n, int), np.zeros(n, int)
+    f = np.arange(n)
+    for a, b in stances:
+        lo, hi = max(0, a - k), min(n, b + k)
+        t = np.clip(np.minimum((f[lo:hi] - (a - k) + 1) / (k + 1), (b + k - f[lo:hi]) / (k + 1)), 0.0, 1.0)
+        ws = t * t * (3 - 2 * t)
+        take = ws > w[lo:hi]
+        w[lo:hi][take] = ws[take]
+        first[lo:hi][take], last[lo:hi][take] = a, b - 1
+    return w, first, last
+
+
+def _pinned_ankle_xy(ankle_xy: np.ndarray, offsets: np.ndarray, pivot_of: np.ndarray, first: np.ndarray,
+                     owned: np.ndarray) -> np.ndarray:
+    """(F, 2) ankle positions that keep each pivot still while it carries the foot.
+
+    offsets : (F, 2, 2) heel and ball pivots' horizontal offsets from the ankle. pivot_of : (F,)
+    0 heel, 1 ball. first : (F,) the owning stance's first frame, where its first pivot is pinned.
+    A new pivot is pinned where it is when it takes over, so the ankle path is continuous.
+    """
+    out = ankle_xy.copy()
+    idx = np.flatnonzero(owned)
+    if len(idx) == 0:
+        return out
+    change = np.flatnonzero((np.diff(idx) != 1) | (np.diff(first[idx]) != 0) | (np.diff(pivot_of[idx]) != 0)) + 1
+    bounds = [0, *change, len(idx)]
+    for s, e in zip(bounds[:-1], bounds[1:]):
+        fs, p = idx[s:e], pivot_of[idx[s]]
+        new_stance = s == 0 or first[idx[s]] != first[idx[s - 1]] or idx[s] != idx[s - 1] + 1
+        a = first[idx[s]]
+        pin = (ankle_xy[a] + offsets[a, p]) if new_stance else (out[idx[s - 1]] + offsets[idx[s - 1], p])
+        out[fs] = pin - offsets[fs, p]
+    return out
+
+
+def _foot_targets(contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
+                  ankle: np.ndarray, pivots: np.ndarray, mode: str):
+    """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
+
+    pivots : (F, 2, 3) the heel and ball pivots' offsets from the ankle in the source pose.
+    Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
+    began (``w`` the blend weight), which is the slerp between the source and the locked foot.
+    """
+    n = len(ankle)
+    w, first, last = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
+    if mode != "lock":
+        return ankle[:, :2], q_foot, q_toe, w
+    yaw = _yaw_angle(q_foot)
+    theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
+    qf = _turned(theta, q_foot)
+    qt = None if q_toe is None else _turned(theta, q_toe)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    offsets = np.stack([c * pivots[..., 0] - s * pivots[..., 1], s * pivots[..., 0] + c * pivots[..., 1]], axis=-1)
+    heel_on = contacts.touching[side][:, 0]
+    pivot_of = np.where(heel_on[np.clip(np.arange(n), first, last)], 0, 1)
+    pinned = _pinned_ankle_xy(ankle[:, :2], offsets, pivot_of, first, w > 0)
+    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
+
+
+def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
+    """(F,) smooth floor height under a walk from the lower foot's sole height per frame."""
+    window = max(3, int(round(FLOOR_WINDOW_S * fps)))
+    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, mode="nearest")
+    return uniform_filter1d(level, size=window, mode="nearest")
+
+
+def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
+    """A smooth curve at or above ``drop (F,)`` (max filter, then a box average of the same width)."""
+    size = max(1, int(round(HIPS_SMOOTH_S * fps)) | 1)
+    return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths, never opposite here)."""
+    lengths = np.sqrt(np.sum(u * u, axis=-1) * np.sum(v * v, axis=-1))
+    return rot.normalize(np.concatenate([(lengths + np.sum(u * v, axis=-1))[:, None], np.cross(u, v)], axis=-1))
+
+
+def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
+    """Thigh and shin world rotations ``q[:, 0:2]`` (in place) that put the ankles on ``target``.
+
+    The legs are stacked along the first axis (F frames each): q : (L*F, 2+, 4) world rotations of
+    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
+    """
+    n = len(p) // len(legs)
+    thigh_m, shin_m = (np.repeat([getattr(g, k) for g in legs], n) for k in ("thigh_m", "shin_m"))
+    hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
+    reach, thigh = ankle_src - hip, knee_src - hip
+    perp = thigh - np.sum(thigh * reach, axis=-1, keepdims=True) * reach / np.maximum(
+        np.sum(reach * reach, axis=-1, keepdims=True), 1e-12)
+    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
+    forward_bend = np.sum(perp * front, axis=-1, keepdims=True) > 0
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
+    knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
+    q[:, 0] = rot.mul(_arc(thigh, knee - hip), q[:, 0])
+    q[:, 1] = rot.mul(_arc(ankle_src - knee_src, ankle - knee), q[:, 1])
+
+
+def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,
+                 sole: SoleModel) -> dict:
+    return {"mode": mode, "contacts": contacts.as_dict(), "leg_length_m": round(leg_m, 4),
+            "floor_level_m": [round(float(floor.min()), 4), round(float(floor.max()), 4)],
+            "hips_lowered_max_m": round(float(drop.max()), 4), "sole": sole.as_dict()}
+
+
+def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str = "lock", *,
+               world: np.ndarray | None = None, positions: np.ndarray | None = None) -> Motion:
+    """``motion`` with its feet on the floor (``floor``) and planted (``lock``); see the module doc.
+
+    motion : on the target skeleton, basis rotations, root in world metres (Z up).
+    world, positions : its FK world rotations ``(F, J, 4)`` and positions ``(F, J, 3)``, when known.
+    The result's ``meta["feet"]`` records the mode, the detected stances (frame ranges), the floor
+    level taken off and how far the hips were lowered.
+    """
+    if mode not in MODES:
+        raise RigError(f"unknown feet mode '{mode}'; expected one of {', '.join(MODES)}")
+    if mode == "off":
+        return replace(motion, meta=dict(motion.meta, feet={"mode": "off"}))
+    if world is None or positions is None:
+        positions, world = motion.fk()
+    sk = motion.skeleton
+    legs = _legs(motion, found, sole)
+    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
+    joints = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
+    q = {s: world[:, js] for s, js in joints.items()}            # fancy indexing: copies
+    p = {s: positions[:, js[:3]] for s, js in joints.items()}
+    q_toe = {s: q[s][:, 3] if len(joints[s]) > 3 else None for s in legs}
+    rel = {s: np.stack(_sole_rel(g, q[s][:, 2], q_toe[s]), axis=1) for s, g in legs.items()}
+    heights = {s: p[s][:, 2, 2:3] + rel[s] for s in legs}
+    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), motion.fps)
+    pivots, points = {}, {}
+    for s, g in legs.items():
+        p[s][..., 2] -= floor[:, None]
+        pivots[s] = rot.rotate(q[s][:, 2, None], g.pivots_local[None])
+        points[s] = p[s][:, 2, None] + pivots[s]
+    contacts = detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, motion.fps, leg_m)
+    targets, drop = {}, np.zeros(motion.n_frames)
+    for s, g in legs.items():
+        xy, qf, qt, w = _foot_targets(contacts, s, q[s][:, 2], q_toe[s], p[s][:, 2], pivots[s], mode)
+        lock_z = -rel[s].min(axis=1)             # the yaw lock leaves these heights as they were
+        targets[s] = (xy, qf, qt, w, lock_z)
+        planted = np.c_[xy, p[s][:, 2, 2] + w * (lock_z - p[s][:, 2, 2])]
+        need = legik.hips_drop_m(p[s][:, 0], planted, legik.max_reach(g.thigh_m, g.shin_m))
+        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
+    drop = _smooth_drop(drop, motion.fps)
+    sides = list(legs)
+    for s, g in legs.items():
+        p[s][..., 2] -= drop[:, None]
+        xy, qf, qt, w, lock_z = targets[s]
+        q[s][:, 2] = qf
+        if qt is not None:
+            q[s][:, 3] = qt
+    ik_target = np.concatenate([np.c_[targets[s][0], np.maximum(
+        p[s][:, 2, 2] + targets[s][3] * (targets[s][4] - p[s][:, 2, 2]), targets[s][4])] for s in sides])
+    same = len({len(joints[s]) for s in sides}) == 1
+    groups = [sides] if same else [[s] for s in sides]
+    for group in groups:
+        q_all = np.concatenate([q[s] for s in group])
+        rows = np.concatenate([np.arange(len(xy)) + sides.index(s) * len(xy) for s in group])
+        _solve_legs([legs[s] for s in group], q_all, np.concatenate([p[s] for s in group]), ik_target[rows])
+        for k, s in enumerate(group):
+            q[s] = q_all[k * len(xy):(k + 1) * len(xy)]
+    js = [j for s in sides for j in joints[s]]
+    world_new = np.concatenate([q[s] for s in sides], axis=1)
+    parent_q = np.concatenate([np.concatenate([world[:, sk.parents[joints[s][0]], None], q[s][:, :-1]], axis=1)
+                               for s in sides], axis=1)
+    basis = motion.rotations.copy()
+    basis[:, js] = rot.make_continuous(
+        rot.mul(rot.conj(sk.rest_rotations[js])[None], rot.mul(rot.conj(parent_q), world_new)))
+    root = motion.root_positions.copy()
+    root[:, 2] -= floor + drop
+    feet = _feet_report(mode, contacts, leg_m, floor, drop, sole)
+    return replace(motion, rotations=basis, root_positions=root, meta=dict(motion.meta, feet=feet))

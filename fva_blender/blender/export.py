@@ -131,13 +131,15 @@ class ExportResult:
 
 
 def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float = 30.0,
-               in_place: bool = False, verbose: bool = False) -> ExportResult:
+               in_place: bool = False, verbose: bool = False, feet: str = "lock") -> ExportResult:
     """The whole ``fva export`` job: read ``src`` (BVH), retarget onto ``rig`` (``default``,
     ``default-b`` or a Mixamo file), write the animated character to ``out`` (.glb/.fbx).
 
     Bad input fails before Blender does any work: unknown output extension, unwritable folder,
-    unreadable BVH (``FVAError`` subclasses).
+    unreadable BVH (``FVAError`` subclasses). ``feet`` : footskate cleanup ``off|floor|lock``.
     """
+    from fva_blender.blender.soles import character_sole
+    from fva_blender.retarget.footskate import check_mode
     from fva_blender.blender.animation import apply_motion
     from fva_blender.blender.character import build_character
     from fva_blender.io.atomic import check_writable_dir
@@ -150,10 +152,13 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     if fps <= 0:
         raise FVAError(f"--fps must be positive, got {fps:g}")
     check_writable_dir(out)
+    check_mode(feet)
     source = read_bvh(src)
     session.reset()
     character = build_character(rig, verbose=verbose)
-    motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place)
+    sole = character_sole(character) if feet != "off" else None
+    motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place,
+                      feet=feet, sole=sole)
     apply_motion(character, motion)
     path = export_character(character, out, fps, verbose=verbose)
     return ExportResult(path=path, character=character.name, n_frames=motion.n_frames, fps=float(fps),

@@ -140,30 +140,37 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
                 camera: str = "side", out_mp4: str | Path, blend: str | Path | None = None,
                 png_dir: str | Path | None = None, seed: int = 0, in_place: bool = False,
                 verbose: bool = False, follow: bool = True, max_frames: int | None = None,
-                eye_m: tuple[float, float, float] | None = None) -> RenderResult:
+                eye_m: tuple[float, float, float] | None = None, feet: str = "lock") -> RenderResult:
     """Render the walk in ``src_bvh`` on character ``rig`` (``default``, ``default-b`` or a file).
 
     ``camera="viewer"`` films from ``eye_m`` (world metres; the walk starts at the origin facing -Y).
+    ``feet`` : footskate cleanup ``off|floor|lock`` (``retarget.footskate``), with the character's
+    soles measured from its mesh; the detected stances go into the sidecar.
     """
+    from fva_blender.blender.soles import character_sole
+    from fva_blender.retarget.footskate import check_mode
     from fva_blender.retarget.solve import retarget
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
                             fps=float(fps), camera=camera, follow=follow, eye_m=eye_m, seed=seed,
                             max_frames=max_frames, verbose=verbose)
     outputs = check_job(options, Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir))
+    check_mode(feet)
     t0 = time.perf_counter()
     source = load_bvh(src_bvh)
     session.reset()
     character = build_character(rig)
+    sole = character_sole(character) if feet != "off" else None
     t1 = time.perf_counter()
     motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=options.fps,
-                      in_place=in_place)
+                      in_place=in_place, feet=feet, sole=sole)
     if options.max_frames is not None:
         motion = motion.slice(0, options.max_frames)
     inputs = {"motion": Path(src_bvh)}
     facts = {"job": "gait", "rig": str(rig), "in_place": in_place,
              "source": {"frames": source.n_frames, "fps": source.fps,
-                        "tpose_dropped": source.meta.get("tpose_dropped")}}
+                        "tpose_dropped": source.meta.get("tpose_dropped")},
+             "feet": motion.meta.get("feet", {"mode": "off"})}
     timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
     return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
 

@@ -26,13 +26,24 @@ def _foot_bones(skeleton: Skeleton, found: dict[str, int]) -> list[str]:
     return [skeleton.names[found[f"{s}_{p}"]] for s in SIDES for p in ("foot", "toe") if f"{s}_{p}" in found]
 
 
+def group_weights(ob, bones: list[str]) -> dict[str, np.ndarray]:
+    """{bone: (V,) weight of ``ob``'s vertex group of that name} (zeros when it has none)."""
+    index = {vg.index: vg.name for vg in ob.vertex_groups if vg.name in bones}
+    cols = {b: np.zeros(len(ob.data.vertices)) for b in bones}
+    for v in ob.data.vertices:
+        for g in v.groups:
+            if g.group in index:
+                cols[index[g.group]][v.index] = g.weight
+    return cols
+
+
 def mesh_sole(character) -> SoleModel:
     """The sole of an imported character: its meshes' rest vertices (world metres) weighted to the
     foot and toe bones; the joints' floor when no mesh is skinned to them."""
     import bpy  # noqa: F401  (only this function needs Blender)
 
     found = character.rig_map.resolve(character.skeleton)
-    wanted = set(_foot_bones(character.skeleton, found))
+    wanted = _foot_bones(character.skeleton, found)
     verts, weights = [], {b: [] for b in wanted}
     for ob in character.meshes:
         me = ob.data
@@ -40,14 +51,8 @@ def mesh_sole(character) -> SoleModel:
         me.vertices.foreach_get("co", co)
         mw = np.array(ob.matrix_world)
         verts.append(co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3])
-        groups = {vg.index: vg.name for vg in ob.vertex_groups if vg.name in wanted}
-        cols = {b: np.zeros(len(me.vertices)) for b in wanted}
-        for v in me.vertices:
-            for g in v.groups:
-                if g.group in groups:
-                    cols[groups[g.group]][v.index] = g.weight
-        for b in wanted:
-            weights[b].append(cols[b])
+        for b, col in group_weights(ob, wanted).items():
+            weights[b].append(col)
     if not verts or not any(np.concatenate(w).any() for w in weights.values()):
         return sole_from_joints(character.skeleton, found)
     return sole_from_vertices(character.skeleton, found, np.concatenate(verts),

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.render import FEET_HELP, FEET_MODES
+
 
 @click.command()
 @click.argument("src", type=click.Path(dir_okay=False, path_type=Path))
@@ -18,8 +20,9 @@ import click
               metavar="agent.glb|agent.fbx", help="Output file; the extension picks the format.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate of the exported clip.")
 @click.option("--in-place", is_flag=True, help="Remove the root's horizontal travel (walk on the spot).")
+@click.option("--feet", type=click.Choice(FEET_MODES), default="lock", show_default=True, help=FEET_HELP)
 @click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
-def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: bool) -> None:
+def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, feet: str, verbose: bool) -> None:
     """Retarget the BVH motion SRC onto a character and export it for Unity/Unreal/AR runtimes.
 
     The file holds the armature (Mixamo bone names), the skinned mesh and one clip baked at
@@ -27,6 +30,6 @@ def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: 
     """
     from fva_blender.blender.export import export_bvh
 
-    result = export_bvh(src, rig, out, fps=fps, in_place=in_place, verbose=verbose)
+    result = export_bvh(src, rig, out, fps=fps, in_place=in_place, verbose=verbose, feet=feet)
     click.echo(f"exported: {result.path}  ({result.character}, {result.n_bones} bones, "
                f"{result.n_frames} frames at {result.fps:g} fps)")

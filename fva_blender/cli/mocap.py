@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.render import FEET_HELP, FEET_MODES
+
 
 @click.group()
 def mocap() -> None:
@@ -44,9 +46,12 @@ def info(files: tuple[Path, ...], as_json: bool, keep_tpose: bool) -> None:
 @click.option("--fps", type=float, default=None, help="Resample to this frame rate (CMU is 120; studies use 30).")
 @click.option("--in-place", is_flag=True, help="Remove the root's horizontal travel (walk on the spot).")
 @click.option("--keep-tpose", is_flag=True, help="Keep a detected calibration frame 0.")
+@click.option("--feet", type=click.Choice(FEET_MODES), default="lock", show_default=True,
+              help=FEET_HELP + " A rig without a mesh stands on the floor under its joints.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Output BVH (rig joint names, metres, Y-up).")
-def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose: bool, output: Path) -> None:
+def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose: bool, feet: str,
+             output: Path) -> None:
     """Retarget the BVH SRC onto a Mixamo-style skeleton and write it as BVH.
 
     Every mapped limb keeps the source's world direction; the root travel is scaled by the
@@ -58,7 +63,7 @@ def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose:
 
     source = read_bvh(src, keep_tpose=keep_tpose)
     target, target_map = load_rig_skeleton(rig)
-    out = solve(source, target, target_map=target_map, fps=fps, in_place=in_place)
+    out = solve(source, target, target_map=target_map, fps=fps, in_place=in_place, feet=feet)
     write_retargeted_bvh(out, output)
     lead = source.meta.get("lead_in_frames_dropped", 0)
     note = f" (calibration T-pose: {lead} lead-in frame{'s' if lead > 1 else ''} dropped)" if lead else ""

@@ -15,6 +15,10 @@ STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
 QUALITIES = ("preview", "final")
 CAMERAS = ("side", "front", "three-quarter")
+FEET_MODES = ("off", "floor", "lock")    # retarget.footskate.MODES, kept here so --help stays fast
+FEET_HELP = ("Footskate cleanup: off = the retargeted joints exactly; floor = soles on the floor in "
+             "every detected stance; lock = also pin each planted foot (position and yaw) where it landed "
+             "(legs re-solved by IK, hips lowered where a leg cannot reach). Stances go in the sidecar.")
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
@@ -97,8 +101,10 @@ def render() -> None:
 @click.argument("src", type=click.Path(dir_okay=False), metavar="SRC.bvh")
 @render_options
 @click.option("--in-place", is_flag=True, help="Remove the walk's horizontal travel (treadmill).")
+@click.option("--feet", type=click.Choice(FEET_MODES), default="lock", show_default=True,
+              help=FEET_HELP)
 def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out, blend, png_dir, frames,
-         seed, verbose, in_place) -> None:
+         seed, verbose, in_place, feet) -> None:
     """Render the walk in SRC.bvh on a character.
 
     \b
@@ -119,5 +125,5 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
     result = render_gait(src, rig=rig, style=style, engine=engine, quality=quality,
                          resolution=parse_resolution(resolution), fps=fps, camera=camera, out_mp4=out,
                          blend=blend, png_dir=png_dir, seed=seed, in_place=in_place, verbose=verbose,
-                         follow=not fixed_camera, max_frames=frames)
+                         follow=not fixed_camera, max_frames=frames, feet=feet)
     report(result, shown)

@@ -35,7 +35,7 @@ from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
-from fva_blender.errors import RigError
+from fva_blender.errors import FVAError, RigError
 from fva_blender.retarget.contacts import SIDES, _runs
 from fva_blender.retarget import legik
 from fva_blender.retarget.soles import SoleModel
@@ -52,6 +52,13 @@ FLOOR_WINDOW_S = 1.5
 FLOOR_PERCENTILE = 50
 HIPS_SMOOTH_S = 0.25
 LEG_PARTS = ("upleg", "leg", "foot", "toe")
+
+
+def check_mode(mode: str) -> str:
+    """``mode`` if it is one of ``MODES``, else ``FVAError`` naming the choices."""
+    if mode not in MODES:
+        raise FVAError(f"unknown feet mode '{mode}'; expected one of {', '.join(MODES)}")
+    return mode
 
 
 @dataclass(frozen=True)
@@ -164,16 +171,23 @@ def _z_row(q: np.ndarray) -> np.ndarray:
     return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
 
 
-def _sole_rel(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(F,) heights of the heel's and the toe's lowest sole points relative to the ankle joint.
+def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarray:
+    """(F, N + M) heights of the sole points (foot's, then toe's) relative to the ankle joint.
 
-    Turning a foot about the vertical changes neither, so a yaw lock keeps them.
+    Turning a foot about the vertical changes none of them, so a yaw lock keeps them.
     """
     zf = _z_row(q_foot)
-    heel = (zf @ leg.foot_local.T).min(axis=1)
+    heel = zf @ leg.foot_local.T
     if q_toe is None or len(leg.toe_local) == 0:
-        return heel, heel
-    return heel, zf @ leg.toe_offset + (_z_row(q_toe) @ leg.toe_local.T).min(axis=1)
+        return heel
+    return np.concatenate([heel, (zf @ leg.toe_offset)[:, None] + _z_row(q_toe) @ leg.toe_local.T], axis=1)
+
+
+def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
+    """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
+    n = len(leg.foot_local)
+    heel = z[:, :n].min(axis=1)
+    return np.stack([heel, z[:, n:].min(axis=1) if z.shape[1] > n else heel], axis=1)
 
 
 def _yaw_angle(q: np.ndarray) -> np.ndarray:
@@ -188,13 +202,13 @@ def _turned(theta: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
 
 
-def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Blend weight ``(F,)`` and, per frame, the first and last frame of the stance that owns it.
+def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Blend weight ``(F,)`` and, per frame, the first frame of the stance that owns it.
 
     A stance owns its frames and ``k`` frames either side, weighted by a smoothstep ramp (1 inside);
     where two ramps overlap the larger weight wins. Frames of no stance get weight 0.
     """
-    w, first, last = np.zeros(n), np.zeros(n, int), np.zeros(n, int)
+    w, first = np.zeros(n), np.zeros(n, int)
     f = np.arange(n)
     for a, b in stances:
         lo, hi = max(0, a - k), min(n, b + k)
@@ -202,54 +216,68 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
         ws = t * t * (3 - 2 * t)
         take = ws > w[lo:hi]
         w[lo:hi][take] = ws[take]
-        first[lo:hi][take], last[lo:hi][take] = a, b - 1
-    return w, first, last
+        first[lo:hi][take] = a
+    return w, first
 
 
-def _pinned_ankle_xy(ankle_xy: np.ndarray, offsets: np.ndarray, pivot_of: np.ndarray, first: np.ndarray,
-                     owned: np.ndarray) -> np.ndarray:
-    """(F, 2) ankle positions that keep each pivot still while it carries the foot.
-
-    offsets : (F, 2, 2) heel and ball pivots' horizontal offsets from the ankle. pivot_of : (F,)
-    0 heel, 1 ball. first : (F,) the owning stance's first frame, where its first pivot is pinned.
-    A new pivot is pinned where it is when it takes over, so the ankle path is continuous.
-    """
-    out = ankle_xy.copy()
-    idx = np.flatnonzero(owned)
-    if len(idx) == 0:
-        return out
-    change = np.flatnonzero((np.diff(idx) != 1) | (np.diff(first[idx]) != 0) | (np.diff(pivot_of[idx]) != 0)) + 1
-    bounds = [0, *change, len(idx)]
-    for s, e in zip(bounds[:-1], bounds[1:]):
-        fs, p = idx[s:e], pivot_of[idx[s]]
-        new_stance = s == 0 or first[idx[s]] != first[idx[s - 1]] or idx[s] != idx[s - 1] + 1
-        a = first[idx[s]]
-        pin = (ankle_xy[a] + offsets[a, p]) if new_stance else (out[idx[s - 1]] + offsets[idx[s - 1], p])
-        out[fs] = pin - offsets[fs, p]
+def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
+                       idx: np.ndarray) -> np.ndarray:
+    """(n, 3) offsets from the ankle of sole points ``idx`` (foot points, then toe points) at ``frames``."""
+    n_foot = len(leg.foot_local)
+    on_toe = idx >= n_foot
+    local = np.where(on_toe[:, None], leg.toe_offset, leg.foot_local[np.minimum(idx, n_foot - 1)])
+    out = rot.rotate(q_foot[frames], local)
+    if on_toe.any():
+        out[on_toe] += rot.rotate(q_toe[frames[on_toe]], leg.toe_local[idx[on_toe] - n_foot])
     return out
 
 
-def _foot_targets(contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
-                  ankle: np.ndarray, pivots: np.ndarray, mode: str):
+def _turn_xy(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
+
+
+def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, theta: np.ndarray,
+                     ankle_xy: np.ndarray, first: np.ndarray, owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+    """(F, 2) ankle positions with the foot rolling on the floor without slipping.
+
+    pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
+    one frame to the next the foot turns about that point, which stays where it is, so the ankle
+    moves by the change of the pivot's offset. A stance starts from the source ankle on its first
+    frame and accumulates these moves both ways (its ramps included). ``theta`` : (F,) the yaw turn
+    applied to the foot.
+    """
+    out = ankle_xy.copy()
+    f = np.flatnonzero(owned)
+    if len(f) == 0:
+        return out
+    g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
+    inc = np.zeros((len(ankle_xy), 2))
+    k = pivot[g]
+    inc[g] = (_turn_xy(theta[g - 1], _candidate_offsets(leg, q_foot, q_toe, g - 1, k))
+              - _turn_xy(theta[g], _candidate_offsets(leg, q_foot, q_toe, g, k)))
+    total = np.cumsum(inc, axis=0)
+    a = first[f]
+    out[f] = ankle_xy[a] + total[f] - total[a]
+    return out
+
+
+def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
+                  ankle: np.ndarray, pivot: np.ndarray, mode: str):
     """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
 
-    pivots : (F, 2, 3) the heel and ball pivots' offsets from the ankle in the source pose.
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
     n = len(ankle)
-    w, first, last = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
+    w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
     if mode != "lock":
         return ankle[:, :2], q_foot, q_toe, w
     yaw = _yaw_angle(q_foot)
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     qf = _turned(theta, q_foot)
     qt = None if q_toe is None else _turned(theta, q_toe)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    offsets = np.stack([c * pivots[..., 0] - s * pivots[..., 1], s * pivots[..., 0] + c * pivots[..., 1]], axis=-1)
-    heel_on = contacts.touching[side][:, 0]
-    pivot_of = np.where(heel_on[np.clip(np.arange(n), first, last)], 0, 1)
-    pinned = _pinned_ankle_xy(ankle[:, :2], offsets, pivot_of, first, w > 0)
+    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, theta, ankle[:, :2], first, w > 0, pivot)
     return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
 
 
@@ -308,8 +336,7 @@ def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str
     The result's ``meta["feet"]`` records the mode, the detected stances (frame ranges), the floor
     level taken off and how far the hips were lowered.
     """
-    if mode not in MODES:
-        raise RigError(f"unknown feet mode '{mode}'; expected one of {', '.join(MODES)}")
+    check_mode(mode)
     if mode == "off":
         return replace(motion, meta=dict(motion.meta, feet={"mode": "off"}))
     if world is None or positions is None:
@@ -321,19 +348,19 @@ def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str
     q = {s: world[:, js] for s, js in joints.items()}            # fancy indexing: copies
     p = {s: positions[:, js[:3]] for s, js in joints.items()}
     q_toe = {s: q[s][:, 3] if len(joints[s]) > 3 else None for s in legs}
-    rel = {s: np.stack(_sole_rel(g, q[s][:, 2], q_toe[s]), axis=1) for s, g in legs.items()}
-    heights = {s: p[s][:, 2, 2:3] + rel[s] for s in legs}
+    sole_z = {s: _sole_z(g, q[s][:, 2], q_toe[s]) for s, g in legs.items()}
+    heights = {s: p[s][:, 2, 2:3] + _heel_toe(g, sole_z[s]) for s, g in legs.items()}
     floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), motion.fps)
-    pivots, points = {}, {}
+    points = {}
     for s, g in legs.items():
         p[s][..., 2] -= floor[:, None]
-        pivots[s] = rot.rotate(q[s][:, 2, None], g.pivots_local[None])
-        points[s] = p[s][:, 2, None] + pivots[s]
+        points[s] = p[s][:, 2, None] + rot.rotate(q[s][:, 2, None], g.pivots_local[None])
     contacts = detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, motion.fps, leg_m)
     targets, drop = {}, np.zeros(motion.n_frames)
     for s, g in legs.items():
-        xy, qf, qt, w = _foot_targets(contacts, s, q[s][:, 2], q_toe[s], p[s][:, 2], pivots[s], mode)
-        lock_z = -rel[s].min(axis=1)             # the yaw lock leaves these heights as they were
+        pivot = np.argmin(sole_z[s], axis=1)     # the yaw lock leaves these heights as they were
+        xy, qf, qt, w = _foot_targets(g, contacts, s, q[s][:, 2], q_toe[s], p[s][:, 2], pivot, mode)
+        lock_z = -sole_z[s][np.arange(len(pivot)), pivot]
         targets[s] = (xy, qf, qt, w, lock_z)
         planted = np.c_[xy, p[s][:, 2, 2] + w * (lock_z - p[s][:, 2, 2])]
         need = legik.hips_drop_m(p[s][:, 0], planted, legik.max_reach(g.thigh_m, g.shin_m))

@@ -213,7 +213,7 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
         hips[:, :2] = 0.0
     hips[:, :2] += rest_pos[found["hips"], :2]
     motion = Motion(target, basis, hips, canon.fps, meta=dict(canon.meta, target_map=target_map.name,
-                                                                 in_place=in_place))
+                                                                 in_place=in_place, up_axis="z"))
     positions = None
     if floor:
         positions = _positions_from_world(target, world, hips)

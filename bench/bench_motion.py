@@ -6,6 +6,8 @@
    Blender's constraint-and-bake approach (Copy Rotation/Location onto helper bones, then
    ``bpy.ops.nla.bake``) on the same clip and target (target: >= 20x faster). The bake's result
    is checked against ours (bone-tail disagreement) so the two do the same work.
+3. The footskate cleanup (issue 13): the same retarget with ``feet="off"`` and ``feet="lock"``
+   side by side (target: the cleanup adds <= 20 %).
 
 Run:  .venv/bin/python bench/bench_motion.py [--repeat 5]
 Uses ../shared/fixtures/cmu/05_20_mb.bvh (1095 frames, tiled to 2000) when present, else the
@@ -181,11 +183,12 @@ def main() -> None:
         source = read_bvh(clip, keep_tpose=False)
         target, tmap = load_rig_skeleton("mixamo")
         ours = retarget(source, target, target_map=tmap, floor=False)
-        t_rt = t_rt_floor = float("inf")
+        t_rt = t_rt_floor = t_rt_lock = float("inf")
         runs = []
         for _ in range(args.repeat):          # interleaved with the bake, as above
             t_rt = min(t_rt, timed(lambda: retarget(source, target, target_map=tmap, floor=False), 1))
             t_rt_floor = min(t_rt_floor, timed(lambda: retarget(source, target, target_map=tmap), 1))
+            t_rt_lock = min(t_rt_lock, timed(lambda: retarget(source, target, target_map=tmap, feet="lock"), 1))
             with quiet():
                 runs.append(blender_bake(bpy, clip, read_bvh(clip, keep_tpose=True), target, tmap))
         setup, bake = min((r[0], r[1]) for r in runs)
@@ -198,6 +201,8 @@ def main() -> None:
               f"{t_b * 1e3:8.1f} ms (setup {setup * 1e3:.0f} + bake {bake * 1e3:.0f}) | ratio "
               f"{t_b / t_rt:6.1f}x (target >= 20x)")
         print(f"{'  with feet-on-floor pass':44s} fva {t_rt_floor * 1e3:8.1f} ms | ratio {t_b / t_rt_floor:6.1f}x")
+        print(f"{'  footskate cleanup: feet=off vs feet=lock':44s} off {t_rt_floor * 1e3:8.1f} ms | lock "
+              f"{t_rt_lock * 1e3:8.1f} ms | cleanup adds {100 * (t_rt_lock / t_rt_floor - 1):5.1f} % (target <= 20 %)")
         print(f"{'  bake vs fva bone directions':44s} largest disagreement {dis:.4f} deg over sampled frames")
 
 

@@ -17,7 +17,7 @@ from fva_blender.retarget import legik
 from fva_blender.retarget.features import gait_features
 from fva_blender.retarget.soles import sole_from_joints, sole_from_vertices
 from fva_blender.retarget.solve import load_rig_skeleton, retarget
-from tests.conftest import CMU_DIR, cmu_files
+from conftest import CMU_DIR, cmu_files
 
 WALKS = [f for f in cmu_files() if "05_20" not in f.stem]      # 05_20 is a dance
 WALK_PARAMS = [pytest.param(f, id=f.stem) for f in WALKS] or [
@@ -190,3 +190,22 @@ def test_nothing_pops_at_contact_changes(model_a, cmu_dir):
         ankles = pos[:, [found["left_foot"], found["right_foot"]]]
         speeds.append(np.linalg.norm(np.diff(ankles, axis=0), axis=-1).max())
     assert speeds[1] <= 1.5 * speeds[0]
+
+
+def test_cli_feet_option(cmu_dir, tmp_path):
+    from click.testing import CliRunner
+
+    from fva_blender.cli import main
+
+    def run(*args):
+        return CliRunner().invoke(main, [str(a) for a in args])
+
+    outs = {}
+    for mode in ("off", "lock"):
+        outs[mode] = tmp_path / f"{mode}.bvh"
+        r = run("mocap", "retarget", cmu_dir / "02_01_mb.bvh", "--fps", "30", "--feet", mode, "-o", outs[mode])
+        assert r.exit_code == 0, r.output
+    off, lock = (read_bvh(outs[m]).fk()[0] for m in ("off", "lock"))
+    assert off.shape == lock.shape and not np.allclose(off, lock)
+    r = run("mocap", "retarget", cmu_dir / "02_01_mb.bvh", "--feet", "skate", "-o", tmp_path / "x.bvh")
+    assert r.exit_code == 2 and "skate" in r.output and not (tmp_path / "x.bvh").exists()

@@ -11,7 +11,9 @@ hips' height:
 2. **Contacts** (``detect_contacts``): heel and toe of each foot touch when their sole height and
    horizontal speed are small in units of the leg length (enter below ``HEIGHT_ON``/``SPEED_ON``,
    leave above ``HEIGHT_OFF``/``SPEED_OFF``: hysteresis). A foot is in stance while heel or toe
-   touches; gaps shorter than ``MAX_GAP_S`` are closed, stances shorter than ``MIN_STANCE_S`` dropped.
+   touches; gaps shorter than ``MAX_GAP_S`` are closed, stances shorter than ``MIN_STANCE_S`` dropped
+   (unless the clip cuts them), and a walk's moments with neither foot down (``MAX_FLIGHT_S`` at
+   most: detection misses the first frames of a heel strike) join the next foot's stance.
 3. **Targets.** In stance the foot's lowest sole point is put on z = 0 (``floor`` and ``lock``).
    ``lock`` also pins it: the foot keeps the yaw it had when the contact began, and the pivot (the
    sole under the ankle while the heel touches, under the ball once only the toe does) stays where
@@ -46,6 +48,7 @@ HEIGHT_ON, HEIGHT_OFF = 0.05, 0.08
 SPEED_ON, SPEED_OFF = 0.6, 1.0
 MIN_STANCE_S = 0.1
 MAX_GAP_S = 0.05
+MAX_FLIGHT_S = 0.15
 BLEND_S = 0.1
 SMOOTH_S = 0.1
 FLOOR_WINDOW_S = 1.5
@@ -95,9 +98,21 @@ def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
         if 0 < a and b < len(mask) and b - a <= max_gap:
             mask[a:b] = True
     for a, b in _runs(mask):
-        if b - a < min_len:
+        if b - a < min_len and 0 < a and b < len(mask):     # a clip may cut a stance short
             mask[a:b] = False
     return mask
+
+
+def _close_flights(stance: dict[str, np.ndarray], max_gap: int) -> None:
+    """A walk always has a foot down: frames where neither foot is in stance, for at most ``max_gap``
+    frames, join the stance of the foot that lands next (in place)."""
+    left, right = stance["left"], stance["right"]
+    n = len(left)
+    for a, b in _runs(~(left | right)):
+        if 0 < a and b < n and b - a <= max_gap:
+            for mask in (left, right):
+                if mask[b]:
+                    mask[a:b] = True
 
 
 def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.ndarray], fps: float,
@@ -114,8 +129,10 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
         touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON),
                            (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
         foot = _close_gaps(touch.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
-        touching[side] = touch & foot[:, None]
+        touching[side] = touch
         stance[side] = foot
+    _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
+    touching = {s: t & stance[s][:, None] for s, t in touching.items()}
     return Contacts(touching, stance, float(fps))
 
 
@@ -132,6 +149,7 @@ class _Leg:
     pivots_local: np.ndarray    # (2, 3) heel and ball pivots, foot frame
     toe_offset: np.ndarray      # (3,) toe joint in the foot frame
     thigh_front: np.ndarray     # (3,) the body's forward (-Y) at rest, thigh frame
+    foot_rest: np.ndarray       # (4,) the foot's rest world rotation
     thigh_m: float
     shin_m: float
 
@@ -160,7 +178,7 @@ def _legs(motion: Motion, found: dict[str, int], sole: SoleModel) -> dict[str, _
         pivots = np.stack([[0.0, 0.0, -depth["ankle"]], ball])
         legs[side] = _Leg(j["upleg"], j["leg"], j["foot"], j["toe"], rot.rotate(qf, sole.foot_points[side]),
                           toe_local, rot.rotate(qf, pivots), rot.rotate(qf, toe_rel),
-                          rot.rotate(rot.conj(rest_q[j["upleg"]]), np.array([0.0, -1.0, 0.0])),
+                          rot.rotate(rot.conj(rest_q[j["upleg"]]), np.array([0.0, -1.0, 0.0])), rest_q[j["foot"]],
                           float(np.linalg.norm(sk.offsets[j["leg"]])), float(np.linalg.norm(sk.offsets[j["foot"]])))
     return legs
 
@@ -190,9 +208,12 @@ def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     return np.stack([heel, z[:, n:].min(axis=1) if z.shape[1] > n else heel], axis=1)
 
 
-def _yaw_angle(q: np.ndarray) -> np.ndarray:
-    """(F,) angle in radians of the turn about world Z in ``q (F, 4)`` (swing-twist decomposition)."""
-    return 2.0 * np.arctan2(q[:, 3], q[:, 0])
+def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(F,) heading in radians of a bone turned by ``q (F, 4)`` from its ``rest (4,)`` world rotation:
+    the twist about world Z of the change from rest (swing-twist decomposition). Taken on the change,
+    not on ``q`` itself, so a bone whose rest frame lies on its side is not near the singularity."""
+    d = rot.mul(q, rot.conj(rest)[None])
+    return 2.0 * np.arctan2(d[:, 3], d[:, 0])
 
 
 def _turned(theta: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -252,10 +273,15 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, th
     if len(f) == 0:
         return out
     g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
+    current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
+    current[f] = _turn_xy(theta[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
+    previous = current[g - 1]                        # ... on the frame before, where the pivot changed
+    moved = pivot[g] != pivot[g - 1]
+    if moved.any():
+        h = g[moved]
+        previous[moved] = _turn_xy(theta[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h]))
     inc = np.zeros((len(ankle_xy), 2))
-    k = pivot[g]
-    inc[g] = (_turn_xy(theta[g - 1], _candidate_offsets(leg, q_foot, q_toe, g - 1, k))
-              - _turn_xy(theta[g], _candidate_offsets(leg, q_foot, q_toe, g, k)))
+    inc[g] = previous - current[g]
     total = np.cumsum(inc, axis=0)
     a = first[f]
     out[f] = ankle_xy[a] + total[f] - total[a]
@@ -273,7 +299,7 @@ def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, 
     w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
     if mode != "lock":
         return ankle[:, :2], q_foot, q_toe, w
-    yaw = _yaw_angle(q_foot)
+    yaw = _yaw_angle(q_foot, leg.foot_rest)
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     qf = _turned(theta, q_foot)
     qt = None if q_toe is None else _turned(theta, q_toe)

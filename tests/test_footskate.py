@@ -127,7 +127,7 @@ def model_a():
 def _soles_and_knees(motion, found, sole):
     """Lowest sole point (F,), per stance the slip of the pivot (m), the smallest knee angle."""
     pos, q = motion.fk()
-    legs = fs._legs(motion, found, sole)
+    legs = fs._legs(motion.skeleton, found, sole)
     lowest, slips, knees = [], [], []
     for side, g in legs.items():
         z = fs._sole_z(g, q[:, g.foot], q[:, g.toe])

@@ -37,6 +37,7 @@ from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
+from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import FVAError, RigError
 from fva_blender.retarget.contacts import SIDES, _runs
 from fva_blender.retarget import legik
@@ -74,7 +75,10 @@ class Contacts:
 
     def stances(self, side: str) -> list[tuple[int, int]]:
         """[(first frame, stop frame)) of each stance of ``side``."""
-        return [(int(a), int(b)) for a, b in _runs(self.stance[side])]
+        cache = self.__dict__.setdefault("_runs", {})
+        if side not in cache:
+            cache[side] = [(int(a), int(b)) for a, b in _runs(self.stance[side])]
+        return cache[side]
 
     def as_dict(self) -> dict:
         return {side: [list(r) for r in self.stances(side)] for side in SIDES}
@@ -120,17 +124,17 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     """Stances from sole heights ``{side: (F, 2)}`` (heel, toe above the floor) and the horizontal
     paths ``{side: (F, 2, 3)}`` of the same points (see the module doc for the thresholds)."""
     size = max(1, int(round(SMOOTH_S * fps)) | 1)
-    touching, stance = {}, {}
-    for side in SIDES:
-        pts = uniform_filter1d(points_m[side][..., :2], size=size, axis=0, mode="nearest")
-        h = uniform_filter1d(heights_m[side], size=size, axis=0, mode="nearest")
-        step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
-        speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * fps / leg_m
-        touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON),
-                           (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
-        foot = _close_gaps(touch.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
-        touching[side] = touch
-        stance[side] = foot
+    # Both feet at once: (F, sides x points) columns.
+    pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
+                           mode="nearest")
+    h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
+    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
+    touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
+    n_pts = heights_m[SIDES[0]].shape[1]
+    touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
+    stance = {s: _close_gaps(t.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+              for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
     return Contacts(touching, stance, float(fps))
@@ -154,8 +158,7 @@ class _Leg:
     shin_m: float
 
 
-def _legs(motion: Motion, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
-    sk = motion.skeleton
+def _legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
     rest_pos, rest_q = sk.rest_world()
     legs = {}
     for side in SIDES:
@@ -163,7 +166,7 @@ def _legs(motion: Motion, found: dict[str, int], sole: SoleModel) -> dict[str, _
         chain = [j["upleg"], j["leg"], j["foot"]] + ([j["toe"]] if j["toe"] is not None else [])
         if any(sk.parents[c] != p for p, c in zip(chain, chain[1:])):
             raise RigError(f"the {side} leg's bones must be parent and child (thigh, shin, foot, toe) for "
-                           "the feet cleanup", path=motion.meta.get("path"))
+                           "the feet cleanup")
         qf = rot.conj(rest_q[j["foot"]])
         depth = sole.heights_m()[side]
         if j["toe"] is not None:
@@ -353,70 +356,109 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
             "hips_lowered_max_m": round(float(drop.max()), 4), "sole": sole.as_dict()}
 
 
-def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str = "lock", *,
-               world: np.ndarray | None = None, positions: np.ndarray | None = None) -> Motion:
-    """``motion`` with its feet on the floor (``floor``) and planted (``lock``); see the module doc.
+@dataclass
+class _Side:
+    """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
+    positions ``p (F, 3, 3)`` of hip, knee, ankle, and the sole points' heights ``sole_z (F, N+M)``."""
 
-    motion : on the target skeleton, basis rotations, root in world metres (Z up).
-    world, positions : its FK world rotations ``(F, J, 4)`` and positions ``(F, J, 3)``, when known.
-    The result's ``meta["feet"]`` records the mode, the detected stances (frame ranges), the floor
-    level taken off and how far the hips were lowered.
+    leg: _Leg
+    joints: list[int]
+    q: np.ndarray
+    p: np.ndarray
+    sole_z: np.ndarray
+
+    @property
+    def q_toe(self) -> np.ndarray | None:
+        return self.q[:, 3] if len(self.joints) > 3 else None
+
+
+def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tuple[np.ndarray, Contacts]:
+    """Take the floor level off the legs' heights (in place); the floor level ``(F,)`` and the contacts."""
+    heights = {s: d.p[:, 2, 2:3] + _heel_toe(d.leg, d.sole_z) for s, d in sides.items()}
+    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), fps)
+    points = {}
+    for s, d in sides.items():
+        d.p[..., 2] -= floor[:, None]
+        points[s] = d.p[:, 2, None] + rot.rotate(d.q[:, 2, None], d.leg.pivots_local[None])
+    return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
+
+
+def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
+    """Per side the ankle target ``(F, 3)`` (before the hips come down) and foot/toe rotations (set
+    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
+    targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
+    for s, d in sides.items():
+        pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
+        xy, qf, qt, w = _foot_targets(d.leg, contacts, s, d.q[:, 2], d.q_toe, d.p[:, 2], pivot, mode)
+        lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
+        targets[s] = (xy, w, lock_z)
+        d.q[:, 2] = qf
+        if qt is not None:
+            d.q[:, 3] = qt
+        planted = np.c_[xy, d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2])]
+        need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
+        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
+    return targets, _smooth_drop(drop, fps)
+
+
+def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
+    """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
+    ik_target = {}
+    for s, d in sides.items():
+        xy, w, lock_z = targets[s]
+        d.p[..., 2] -= drop[:, None]
+        z = d.p[:, 2, 2]
+        ik_target[s] = np.c_[xy, np.maximum(z + w * (lock_z - z), lock_z)]
+    order = list(sides)
+    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
+    for group in groups:        # both legs in one batch when they have the same bones
+        q_all = np.concatenate([sides[s].q for s in group])
+        _solve_legs([sides[s].leg for s in group], q_all, np.concatenate([sides[s].p for s in group]),
+                    np.concatenate([ik_target[s] for s in group]))
+        for k, s in enumerate(group):
+            n = len(drop)
+            sides[s].q = q_all[k * n:(k + 1) * n]
+
+
+def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
+                found: dict[str, int], sole: SoleModel, mode: str = "lock") -> tuple[np.ndarray, np.ndarray, dict]:
+    """The cleanup on FK arrays: world rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` (metres,
+    Z up) of a motion on ``skeleton`` and its root path ``(F, 3)``.
+
+    Returns new world rotations (only the legs' joints differ), the new root path and the report
+    (mode, stances as frame ranges, floor level taken off, hips lowered, sole facts).
     """
+    check_mode(mode)
+    legs = _legs(skeleton, found, sole)
+    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
+    sides = {}
+    for s, g in legs.items():
+        js = [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None]
+        q = world[:, js]                                             # fancy indexing: copies
+        sides[s] = _Side(g, js, q, positions[:, js[:3]], _sole_z(g, q[:, 2], q[:, 3] if len(js) > 3 else None))
+    floor, contacts = _level_and_detect(sides, fps, leg_m)
+    targets, drop = _plan(sides, contacts, mode, fps)
+    _solve(sides, targets, drop)
+    out = world.copy()
+    for d in sides.values():
+        out[:, d.joints] = d.q
+    root = root.copy()
+    root[:, 2] -= floor + drop
+    return out, root, _feet_report(mode, contacts, leg_m, floor, drop, sole)
+
+
+def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str = "lock") -> Motion:
+    """``motion`` (target skeleton, basis rotations, root in world metres, Z up) with its feet on the
+    floor (``floor``) and planted (``lock``); see the module doc. ``meta["feet"]`` holds the report."""
     check_mode(mode)
     if mode == "off":
         return replace(motion, meta=dict(motion.meta, feet={"mode": "off"}))
-    if world is None or positions is None:
-        positions, world = motion.fk()
+    positions, world = motion.fk()
+    world_new, root, feet = clean_world(motion.skeleton, world, positions, motion.root_positions, motion.fps,
+                                        found, sole, mode)
     sk = motion.skeleton
-    legs = _legs(motion, found, sole)
-    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
-    joints = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
-    q = {s: world[:, js] for s, js in joints.items()}            # fancy indexing: copies
-    p = {s: positions[:, js[:3]] for s, js in joints.items()}
-    q_toe = {s: q[s][:, 3] if len(joints[s]) > 3 else None for s in legs}
-    sole_z = {s: _sole_z(g, q[s][:, 2], q_toe[s]) for s, g in legs.items()}
-    heights = {s: p[s][:, 2, 2:3] + _heel_toe(g, sole_z[s]) for s, g in legs.items()}
-    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), motion.fps)
-    points = {}
-    for s, g in legs.items():
-        p[s][..., 2] -= floor[:, None]
-        points[s] = p[s][:, 2, None] + rot.rotate(q[s][:, 2, None], g.pivots_local[None])
-    contacts = detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, motion.fps, leg_m)
-    targets, drop = {}, np.zeros(motion.n_frames)
-    for s, g in legs.items():
-        pivot = np.argmin(sole_z[s], axis=1)     # the yaw lock leaves these heights as they were
-        xy, qf, qt, w = _foot_targets(g, contacts, s, q[s][:, 2], q_toe[s], p[s][:, 2], pivot, mode)
-        lock_z = -sole_z[s][np.arange(len(pivot)), pivot]
-        targets[s] = (xy, qf, qt, w, lock_z)
-        planted = np.c_[xy, p[s][:, 2, 2] + w * (lock_z - p[s][:, 2, 2])]
-        need = legik.hips_drop_m(p[s][:, 0], planted, legik.max_reach(g.thigh_m, g.shin_m))
-        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
-    drop = _smooth_drop(drop, motion.fps)
-    sides = list(legs)
-    for s, g in legs.items():
-        p[s][..., 2] -= drop[:, None]
-        xy, qf, qt, w, lock_z = targets[s]
-        q[s][:, 2] = qf
-        if qt is not None:
-            q[s][:, 3] = qt
-    ik_target = np.concatenate([np.c_[targets[s][0], np.maximum(
-        p[s][:, 2, 2] + targets[s][3] * (targets[s][4] - p[s][:, 2, 2]), targets[s][4])] for s in sides])
-    same = len({len(joints[s]) for s in sides}) == 1
-    groups = [sides] if same else [[s] for s in sides]
-    for group in groups:
-        q_all = np.concatenate([q[s] for s in group])
-        rows = np.concatenate([np.arange(len(xy)) + sides.index(s) * len(xy) for s in group])
-        _solve_legs([legs[s] for s in group], q_all, np.concatenate([p[s] for s in group]), ik_target[rows])
-        for k, s in enumerate(group):
-            q[s] = q_all[k * len(xy):(k + 1) * len(xy)]
-    js = [j for s in sides for j in joints[s]]
-    world_new = np.concatenate([q[s] for s in sides], axis=1)
-    parent_q = np.concatenate([np.concatenate([world[:, sk.parents[joints[s][0]], None], q[s][:, :-1]], axis=1)
-                               for s in sides], axis=1)
+    js = [j for s in SIDES for j in (found[f"{s}_{p}"] for p in LEG_PARTS if f"{s}_{p}" in found)]
+    local = rot.mul(rot.conj(world_new[:, sk.parents[js]]), world_new[:, js])
     basis = motion.rotations.copy()
-    basis[:, js] = rot.make_continuous(
-        rot.mul(rot.conj(sk.rest_rotations[js])[None], rot.mul(rot.conj(parent_q), world_new)))
-    root = motion.root_positions.copy()
-    root[:, 2] -= floor + drop
-    feet = _feet_report(mode, contacts, leg_m, floor, drop, sole)
+    basis[:, js] = rot.make_continuous(rot.mul(rot.conj(sk.rest_rotations[js])[None], local))
     return replace(motion, rotations=basis, root_positions=root, meta=dict(motion.meta, feet=feet))

@@ -205,32 +205,27 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
     rest_pos, rest_q = target.rest_world()
     dirs = segment_directions(target, target_map, found, rest_pos, rest_q)
     world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map.tips)
-    basis = _basis_from_world(target, world)
     hips = canon.hips_positions * leg_length(target, found, rest_pos)
     hips = hips.copy()
     hips[:, :2] -= hips[:1, :2]
     if in_place:
         hips[:, :2] = 0.0
     hips[:, :2] += rest_pos[found["hips"], :2]
-    motion = Motion(target, basis, hips, canon.fps, meta=dict(canon.meta, target_map=target_map.name,
-                                                                 in_place=in_place, up_axis="z"))
-    positions = None
-    if floor:
-        positions = _positions_from_world(target, world, hips)
-        lift = np.array([0.0, 0.0, -float(foot_clearance(motion, found, positions).min())])
-        positions += lift
-        motion = Motion(target, basis, hips + lift, canon.fps, meta=motion.meta)
+    meta = dict(canon.meta, target_map=target_map.name, in_place=in_place, up_axis="z")
+    positions = _positions_from_world(target, world, hips) if floor or feet != "off" else None
+    if floor:    # (foot_clearance reads only the skeleton of the motion when given the positions)
+        lift = np.array([0.0, 0.0, -float(foot_clearance(Motion(target, world, hips, canon.fps), found,
+                                                         positions).min())])
+        hips, positions = hips + lift, positions + lift
     if feet != "off":
-        from fva_blender.retarget.footskate import clean_feet
+        from fva_blender.retarget.footskate import clean_world
         from fva_blender.retarget.soles import sole_from_joints
 
-        if positions is None:
-            positions = _positions_from_world(target, world, motion.root_positions)
         # Walking on the spot slides the feet backwards by design: they go to the floor, unpinned.
         mode = "floor" if in_place and feet == "lock" else feet
-        motion = clean_feet(motion, found, sole or sole_from_joints(target, found), mode, world=world,
-                            positions=positions)
-    return motion
+        world, hips, meta["feet"] = clean_world(target, world, positions, hips, canon.fps, found,
+                                                sole or sole_from_joints(target, found), mode)
+    return Motion(target, _basis_from_world(target, world), hips, canon.fps, meta=meta)
 
 
 def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = None,

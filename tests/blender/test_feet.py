@@ -34,11 +34,10 @@ pytestmark = pytest.mark.blender
 
 FPS = 30.0
 N_FRAMES = 90
-# A Daz walk, a MotionBuilder walk and the Xia "old" walk (short steps); model B gets two others.
-WALKS = {"default": ("02_01_mb", "07_01_daz", "xia_old_13_000"),
-         "default-b": ("08_05_daz", "05_01_daz"),
-         "xbot": ("02_01_mb", "08_04_daz", "xia_neutral_01_000"),
-         "xbot-fbx": ("07_01_daz", "06_01_daz")}
+# Every walk of the fixtures (05_20 is a dance) on every character: ~1 s each.
+WALKS = ("02_01_mb", "02_02_daz", "05_01_daz", "06_01_daz", "07_01_daz", "08_04_daz", "08_05_daz",
+         "xia_neutral_01_000", "xia_old_13_000")
+CHARACTERS = ("default", "default-b", "xbot", "xbot-fbx")
 # Mapped segments outside the legs, as (joint, the joint its direction points to).
 UPPER_SEGMENTS = (("spine", "spine1"), ("spine2", "neck"), ("neck", "head"), ("left_arm", "left_forearm"),
                   ("left_forearm", "left_hand"), ("right_arm", "right_forearm"), ("right_forearm", "right_hand"))
@@ -94,7 +93,7 @@ def _check_walk(ch: Character, sole, walk: str, cmu_dir) -> dict:
             "slide": float(np.mean(slides)), "n_stances": len(slides), "knee": float(knees), "angle": float(angle)}
 
 
-@pytest.mark.parametrize("name", list(WALKS))
+@pytest.mark.parametrize("name", CHARACTERS)
 def test_feet_meet_the_floor_on_the_skinned_mesh(name, cmu_dir, request, tmp_path_factory):
     xbot_path = request.getfixturevalue("xbot_path") if name.startswith("xbot") else None
     rig = _rig_path(name, xbot_path, tmp_path_factory.mktemp("rig"))
@@ -102,7 +101,7 @@ def test_feet_meet_the_floor_on_the_skinned_mesh(name, cmu_dir, request, tmp_pat
     ch = build_character(rig)
     sole = character_sole(ch)
     assert sole.source == ("definition" if name.startswith("default") else "mesh")
-    for walk in WALKS[name]:
+    for walk in WALKS:
         r = _check_walk(ch, sole, walk, cmu_dir)
         where = f"{name} / {walk}: {r}"
         assert r["within"] >= 0.95 and r["lowest"] >= -0.02, where

@@ -209,3 +209,16 @@ def test_cli_feet_option(cmu_dir, tmp_path):
     assert off.shape == lock.shape and not np.allclose(off, lock)
     r = run("mocap", "retarget", cmu_dir / "02_01_mb.bvh", "--feet", "skate", "-o", tmp_path / "x.bvh")
     assert r.exit_code == 2 and "skate" in r.output and not (tmp_path / "x.bvh").exists()
+
+
+def test_floor_mode_keeps_the_path_and_in_place_does_not_pin(model_a, cmu_dir):
+    sk, rig_map, found, sole = model_a
+    src = read_bvh(cmu_dir / "02_01_mb.bvh")
+    ankles = [found["left_foot"], found["right_foot"]]
+    off, floor = (retarget(src, sk, target_map=rig_map, fps=30, feet=m, sole=sole) for m in ("off", "floor"))
+    lowest, _, _ = _soles_and_knees(floor, found, sole)
+    assert np.mean(np.abs(lowest) <= 0.015) >= 0.95
+    xy_off, xy_floor = off.fk()[0][:, ankles, :2], floor.fk()[0][:, ankles, :2]
+    assert np.abs(xy_floor - xy_off).max() < 0.02          # only heights change (IK keeps the knee's plane)
+    treadmill = retarget(src, sk, target_map=rig_map, fps=30, feet="lock", sole=sole, in_place=True)
+    assert treadmill.meta["feet"]["mode"] == "floor"

@@ -55,7 +55,8 @@ def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose:
     """Retarget the BVH SRC onto a Mixamo-style skeleton and write it as BVH.
 
     Every mapped limb keeps the source's world direction; the root travel is scaled by the
-    leg-length ratio and the lowest foot of the clip touches the floor.
+    leg-length ratio and the lowest foot of the clip touches the floor. With --feet lock (the
+    default) the legs are then re-solved so planted feet stand still on the floor.
     """
     from fva_blender.io.bvh import read_bvh
     from fva_blender.retarget.export_bvh import write_retargeted_bvh

@@ -102,7 +102,7 @@ def render() -> None:
 @render_options
 @click.option("--in-place", is_flag=True, help="Remove the walk's horizontal travel (treadmill).")
 @click.option("--feet", type=click.Choice(FEET_MODES), default="lock", show_default=True,
-              help=FEET_HELP)
+              help=FEET_HELP + " The detected stances go in the sidecar.")
 def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out, blend, png_dir, frames,
          seed, verbose, in_place, feet) -> None:
     """Render the walk in SRC.bvh on a character.

@@ -158,7 +158,25 @@ class _Leg:
     shin_m: float
 
 
+_LEGS_CACHE: dict = {}
+
+
+def _cached_legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
+    """``_legs``, remembered for the last few (skeleton, sole) pairs: a batch of jobs retargets many
+    clips onto one character. Entries hold their objects, so an id is never reused while cached."""
+    key = (id(sk), id(sole), tuple(sorted(found.items())))
+    hit = _LEGS_CACHE.get(key)
+    if hit is not None and hit[0] is sk and hit[1] is sole:
+        return hit[2]
+    if len(_LEGS_CACHE) >= 8:
+        _LEGS_CACHE.pop(next(iter(_LEGS_CACHE)))
+    legs = _legs(sk, found, sole)
+    _LEGS_CACHE[key] = (sk, sole, legs)
+    return legs
+
+
 def _legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
+    """Each leg's joints, segment lengths and sole geometry in its bones' frames."""
     rest_pos, rest_q = sk.rest_world()
     legs = {}
     for side in SIDES:
@@ -429,7 +447,7 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     (mode, stances as frame ranges, floor level taken off, hips lowered, sole facts).
     """
     check_mode(mode)
-    legs = _legs(skeleton, found, sole)
+    legs = _cached_legs(skeleton, found, sole)
     leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
     sides = {}
     for s, g in legs.items():

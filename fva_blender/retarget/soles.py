@@ -100,8 +100,26 @@ def sole_from_vertices(skeleton: Skeleton, found: dict[str, int], vertices_m: np
     return SoleModel(feet, toes, source)
 
 
+_JOINT_SOLES: dict = {}
+
+
 def sole_from_joints(skeleton: Skeleton, found: dict[str, int]) -> SoleModel:
-    """Sole points of a rig without a mesh: the rest floor under ankle, toe joint and toe tip."""
+    """Sole points of a rig without a mesh: the rest floor under ankle, toe joint and toe tip.
+
+    Remembered per skeleton (the last few), so retargeting many clips onto one rig builds it once.
+    """
+    key = (id(skeleton), tuple(sorted(found.items())))
+    hit = _JOINT_SOLES.get(key)
+    if hit is not None and hit[0] is skeleton:
+        return hit[1]
+    if len(_JOINT_SOLES) >= 8:
+        _JOINT_SOLES.pop(next(iter(_JOINT_SOLES)))
+    sole = _joint_sole(skeleton, found)
+    _JOINT_SOLES[key] = (skeleton, sole)
+    return sole
+
+
+def _joint_sole(skeleton: Skeleton, found: dict[str, int]) -> SoleModel:
     rest_pos, rest_q = skeleton.rest_world()
     floor_z = min(0.0, float(rest_pos[:, 2].min()))
     feet, toes = {}, {}

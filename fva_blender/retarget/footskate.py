@@ -237,9 +237,8 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(d[:, 3], d[:, 0])
 
 
-def _turned(theta: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``Rz(theta) * q`` for angles ``(F,)`` and rotations ``(F, 4)``, written out."""
-    c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
+def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, 4)``."""
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
 
@@ -274,20 +273,21 @@ def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, 
     return out
 
 
-def _turn_xy(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
+def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Horizontal parts of ``v (n, 3)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
+    c, s = cs[:, 0], cs[:, 1]
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
 
 
-def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, theta: np.ndarray,
+def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, turn: np.ndarray,
                      ankle_xy: np.ndarray, first: np.ndarray, owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(F, 2) ankle positions with the foot rolling on the floor without slipping.
 
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
-    frame and accumulates these moves both ways (its ramps included). ``theta`` : (F,) the yaw turn
-    applied to the foot.
+    frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
+    sine of the yaw turn applied to the foot.
     """
     out = ankle_xy.copy()
     f = np.flatnonzero(owned)
@@ -295,12 +295,12 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, th
         return out
     g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
     current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
-    current[f] = _turn_xy(theta[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
+    current[f] = _turn_xy(turn[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
     previous = current[g - 1]                        # ... on the frame before, where the pivot changed
     moved = pivot[g] != pivot[g - 1]
     if moved.any():
         h = g[moved]
-        previous[moved] = _turn_xy(theta[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h]))
+        previous[moved] = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h]))
     inc = np.zeros((len(ankle_xy), 2))
     inc[g] = previous - current[g]
     total = np.cumsum(inc, axis=0)
@@ -322,9 +322,11 @@ def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, 
         return ankle[:, :2], q_foot, q_toe, w
     yaw = _yaw_angle(q_foot, leg.foot_rest)
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
-    qf = _turned(theta, q_foot)
-    qt = None if q_toe is None else _turned(theta, q_toe)
-    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, theta, ankle[:, :2], first, w > 0, pivot)
+    c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
+    qf = _turned(c, s, q_foot)
+    qt = None if q_toe is None else _turned(c, s, q_toe)
+    turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
+    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, turn, ankle[:, :2], first, w > 0, pivot)
     return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
 
 
@@ -413,7 +415,7 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
         d.q[:, 2] = qf
         if qt is not None:
             d.q[:, 3] = qt
-        planted = np.c_[xy, d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2])]
+        planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
         need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
         drop = np.maximum(drop, np.where(w > 0, need, 0.0))
     return targets, _smooth_drop(drop, fps)
@@ -426,7 +428,7 @@ def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
         xy, w, lock_z = targets[s]
         d.p[..., 2] -= drop[:, None]
         z = d.p[:, 2, 2]
-        ik_target[s] = np.c_[xy, np.maximum(z + w * (lock_z - z), lock_z)]
+        ik_target[s] = np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1)
     order = list(sides)
     groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
     for group in groups:        # both legs in one batch when they have the same bones

@@ -222,3 +222,10 @@ def test_floor_mode_keeps_the_path_and_in_place_does_not_pin(model_a, cmu_dir):
     assert np.abs(xy_floor - xy_off).max() < 0.02          # only heights change (IK keeps the knee's plane)
     treadmill = retarget(src, sk, target_map=rig_map, fps=30, feet="lock", sole=sole, in_place=True)
     assert treadmill.meta["feet"]["mode"] == "floor"
+
+
+def test_report_cut_to_the_rendered_frames():
+    report = {"mode": "lock", "contacts": {"left": [[0, 10], [20, 40]], "right": [[8, 25], [35, 50]]}}
+    cut = fs.report_for_frames(report, 30)
+    assert cut["contacts"] == {"left": [[0, 10], [20, 30]], "right": [[8, 25]]}
+    assert fs.report_for_frames({"mode": "off"}, 30) == {"mode": "off"}

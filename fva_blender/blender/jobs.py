@@ -148,7 +148,7 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     soles measured from its mesh; the detected stances go into the sidecar.
     """
     from fva_blender.blender.soles import character_sole
-    from fva_blender.retarget.footskate import check_mode
+    from fva_blender.retarget.footskate import check_mode, report_for_frames
     from fva_blender.retarget.solve import retarget
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
@@ -170,7 +170,7 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     facts = {"job": "gait", "rig": str(rig), "in_place": in_place,
              "source": {"frames": source.n_frames, "fps": source.fps,
                         "tpose_dropped": source.meta.get("tpose_dropped")},
-             "feet": motion.meta.get("feet", {"mode": "off"})}
+             "feet": report_for_frames(motion.meta.get("feet", {"mode": "off"}), motion.n_frames)}
     timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
     return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
 

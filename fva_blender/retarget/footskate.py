@@ -440,6 +440,14 @@ def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
             sides[s].q = q_all[k * n:(k + 1) * n]
 
 
+def report_for_frames(report: dict, n_frames: int) -> dict:
+    """``report`` (``meta["feet"]``) with its stances cut to the first ``n_frames`` frames."""
+    if "contacts" not in report:
+        return report
+    cut = {s: [[a, min(b, n_frames)] for a, b in runs if a < n_frames] for s, runs in report["contacts"].items()}
+    return dict(report, contacts=cut)
+
+
 def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
                 found: dict[str, int], sole: SoleModel, mode: str = "lock") -> tuple[np.ndarray, np.ndarray, dict]:
     """The cleanup on FK arrays: world rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` (metres,

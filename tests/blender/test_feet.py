@@ -120,6 +120,7 @@ def test_render_gait_records_feet_and_the_saved_scene_stands(cmu_dir, tmp_path):
     feet = doc["feet"]
     assert feet["mode"] == "lock" and feet["sole"]["source"] == "definition"
     assert feet["contacts"]["left"] and feet["contacts"]["right"]
+    assert all(0 <= a < b <= result.n_frames for runs in feet["contacts"].values() for a, b in runs)
     bpy.ops.wm.open_mainfile(filepath=str(result.blend))
     rig = next(o for o in bpy.data.objects if o.type == "ARMATURE")
     meshes = [o for o in bpy.data.objects if o.type == "MESH" and any(m.type == "ARMATURE" for m in o.modifiers)]

@@ -207,13 +207,14 @@ def foot_clearance(motion: Motion, found: dict[str, int], positions: np.ndarray 
 
 
 def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap, *,
-                   in_place: bool = False, floor: bool = True) -> Motion:
+                   in_place: bool = False, floor: bool = True, feet: str = "off", sole=None) -> Motion:
     """Bone rotations of ``target`` (world metres, Z-up, facing -Y) that reproduce ``canon``.
 
     Returns a Motion whose rotations are Blender basis quaternions and whose root_positions are the
     root head in world metres. The clip starts with the hips above the rest hips' ground point;
     ``in_place`` removes all horizontal travel; ``floor`` puts the lowest foot contact of the clip
-    on z = 0.
+    on z = 0. ``feet`` (``off|floor|lock``) runs the footskate cleanup (``footskate.clean_feet``)
+    with the character's ``sole`` (a ``soles.SoleModel``; default: measured from the joints).
     """
     found = target_map.resolve(target)
     if target.parents[found["hips"]] != -1:
@@ -221,30 +222,38 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
     rest_pos, rest_q = target.rest_world()
     dirs = segment_directions(target, target_map, found, rest_pos, rest_q)
     world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map)
-    basis = _basis_from_world(target, world)
     hips = canon.hips_positions * leg_length(target, found, rest_pos)
     hips = hips.copy()
     hips[:, :2] -= hips[:1, :2]
     if in_place:
         hips[:, :2] = 0.0
     hips[:, :2] += rest_pos[found["hips"], :2]
-    motion = Motion(target, basis, hips, canon.fps, meta=dict(canon.meta, target_map=target_map.name,
-                                                                 in_place=in_place))
-    if floor:
-        lift = -float(foot_clearance(motion, found, _positions_from_world(target, world, hips)).min())
-        motion = Motion(target, basis, hips + np.array([0.0, 0.0, lift]), canon.fps, meta=motion.meta)
-    return motion
+    meta = dict(canon.meta, target_map=target_map.name, in_place=in_place, up_axis="z")
+    positions = _positions_from_world(target, world, hips) if floor or feet != "off" else None
+    if floor:    # (foot_clearance reads only the skeleton of the motion when given the positions)
+        lift = np.array([0.0, 0.0, -float(foot_clearance(Motion(target, world, hips, canon.fps), found,
+                                                         positions).min())])
+        hips, positions = hips + lift, positions + lift
+    if feet != "off":
+        from fva_blender.retarget.footskate import clean_world
+        from fva_blender.retarget.soles import sole_from_joints
+
+        # Walking on the spot slides the feet backwards by design: they go to the floor, unpinned.
+        mode = "floor" if in_place and feet == "lock" else feet
+        world, hips, meta["feet"] = clean_world(target, world, positions, hips, canon.fps, found,
+                                                sole or sole_from_joints(target, found), mode)
+    return Motion(target, _basis_from_world(target, world), hips, canon.fps, meta=meta)
 
 
 def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = None,
              target_map: RigMap | None = None, fps: float | None = None, in_place: bool = False,
-             floor: bool = True) -> Motion:
+             floor: bool = True, feet: str = "off", sole=None) -> Motion:
     """Source motion (any mapped convention) -> bone rotations of ``target``; see ``from_canonical``."""
     if fps is not None and abs(fps - source.fps) > 1e-9:
         source = resample(source, fps)
     canon = to_canonical(source, source_map)
     target_map = target_map or detect_map(target)
-    return from_canonical(canon, target, target_map, in_place=in_place, floor=floor)
+    return from_canonical(canon, target, target_map, in_place=in_place, floor=floor, feet=feet, sole=sole)
 
 
 def load_rig_skeleton(name_or_path: str | Path) -> tuple[Skeleton, RigMap]:

@@ -1,0 +1,492 @@
+"""Footskate cleanup of a retargeted motion: feet that meet the floor and stay where they land.
+
+``clean_feet(motion, found, sole, mode)`` works on a motion already on the target skeleton
+(world metres, Z up, as ``solve.from_canonical`` returns it) and changes only the legs and the
+hips' height:
+
+1. **Floor level.** Sole heights come from the character's :class:`~soles.SoleModel` (the lowest
+   shoe point carried by the foot bone = heel, by the toe bone = toe). Captures stand on floors that
+   are not quite level (CMU 02_01's rises 4 cm): a running 5th percentile (1.5 s) of the lower foot,
+   smoothed, is taken off the hips' height, so the floor is z = 0 throughout.
+2. **Contacts** (``detect_contacts``): heel and toe of each foot touch when their sole height and
+   horizontal speed are small in units of the leg length (enter below ``HEIGHT_ON``/``SPEED_ON``,
+   leave above ``HEIGHT_OFF``/``SPEED_OFF``: hysteresis). A foot is in stance while heel or toe
+   touches; gaps shorter than ``MAX_GAP_S`` are closed, stances shorter than ``MIN_STANCE_S`` dropped
+   (unless the clip cuts them), and a walk's moments with neither foot down (``MAX_FLIGHT_S`` at
+   most: detection misses the first frames of a heel strike) join the next foot's stance.
+3. **Targets.** In stance the foot's lowest sole point is put on z = 0 (``floor`` and ``lock``).
+   ``lock`` also pins it: the foot keeps the yaw it had when the contact began, and the pivot (the
+   sole under the ankle while the heel touches, under the ball once only the toe does) stays where
+   it landed; at a pivot change the new pivot is pinned where it is then, so nothing jumps.
+   Targets blend in over ``BLEND_S`` before a stance and out after it (smoothstep). On every frame
+   the foot is kept out of the floor.
+4. **Legs.** Hips are lowered (smoothly) where a leg could not reach its target without straightening
+   past ``legik.MIN_KNEE_DEG``; then each leg is solved with analytic two-bone IK, the knee bending in
+   the plane the source knee bends in. Thigh and shin turn by the shortest arc from their source
+   directions (twist kept); foot and toe take their target orientations.
+
+Every bone outside the legs keeps its source rotation, so mapped segments outside the legs keep
+their source directions exactly; ``mode="off"`` returns the motion unchanged.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
+
+from fva_blender.core import rotations as rot
+from fva_blender.core.motion import Motion
+from fva_blender.core.skeleton import Skeleton
+from fva_blender.errors import FVAError, RigError
+from fva_blender.retarget.contacts import SIDES, _runs
+from fva_blender.retarget import legik
+from fva_blender.retarget.soles import SoleModel
+
+MODES = ("off", "floor", "lock")
+# Contact thresholds, in leg lengths (thigh + shin) and leg lengths per second.
+HEIGHT_ON, HEIGHT_OFF = 0.05, 0.08
+SPEED_ON, SPEED_OFF = 0.6, 1.0
+MIN_STANCE_S = 0.1
+MAX_GAP_S = 0.05
+MAX_FLIGHT_S = 0.15
+BLEND_S = 0.1
+SMOOTH_S = 0.1
+FLOOR_WINDOW_S = 1.5
+FLOOR_PERCENTILE = 50
+HIPS_SMOOTH_S = 0.25
+LEG_PARTS = ("upleg", "leg", "foot", "toe")
+
+
+def check_mode(mode: str) -> str:
+    """``mode`` if it is one of ``MODES``, else ``FVAError`` naming the choices."""
+    if mode not in MODES:
+        raise FVAError(f"unknown feet mode '{mode}'; expected one of {', '.join(MODES)}")
+    return mode
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """touching : {side: (F, 2) bool} heel, toe. stance : {side: (F,) bool}. fps : frames per second."""
+
+    touching: dict[str, np.ndarray]
+    stance: dict[str, np.ndarray]
+    fps: float
+
+    def stances(self, side: str) -> list[tuple[int, int]]:
+        """[(first frame, stop frame)) of each stance of ``side``."""
+        cache = self.__dict__.setdefault("_runs", {})
+        if side not in cache:
+            cache[side] = [(int(a), int(b)) for a, b in _runs(self.stance[side])]
+        return cache[side]
+
+    def as_dict(self) -> dict:
+        return {side: [list(r) for r in self.stances(side)] for side in SIDES}
+
+
+def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """(F, ...) bool: on from a frame where ``enter`` holds until ``stay`` first fails."""
+    stay = stay | enter
+    n = len(stay)
+    idx = np.arange(n).reshape((n,) + (1,) * (stay.ndim - 1))
+    starts = stay & ~np.concatenate([np.zeros_like(stay[:1]), stay[:-1]])
+    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=0)
+    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=0)
+    return stay & (last_enter >= run_start)
+
+
+def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
+    mask = mask.copy()
+    off = _runs(~mask)
+    for a, b in off:
+        if 0 < a and b < len(mask) and b - a <= max_gap:
+            mask[a:b] = True
+    for a, b in _runs(mask):
+        if b - a < min_len and 0 < a and b < len(mask):     # a clip may cut a stance short
+            mask[a:b] = False
+    return mask
+
+
+def _close_flights(stance: dict[str, np.ndarray], max_gap: int) -> None:
+    """A walk always has a foot down: frames where neither foot is in stance, for at most ``max_gap``
+    frames, join the stance of the foot that lands next (in place)."""
+    left, right = stance["left"], stance["right"]
+    n = len(left)
+    for a, b in _runs(~(left | right)):
+        if 0 < a and b < n and b - a <= max_gap:
+            for mask in (left, right):
+                if mask[b]:
+                    mask[a:b] = True
+
+
+def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.ndarray], fps: float,
+                    leg_m: float) -> Contacts:
+    """Stances from sole heights ``{side: (F, 2)}`` (heel, toe above the floor) and the horizontal
+    paths ``{side: (F, 2, 3)}`` of the same points (see the module doc for the thresholds)."""
+    size = max(1, int(round(SMOOTH_S * fps)) | 1)
+    # Both feet at once: (F, sides x points) columns.
+    pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
+                           mode="nearest")
+    h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
+    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
+    touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
+    n_pts = heights_m[SIDES[0]].shape[1]
+    touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
+    stance = {s: _close_gaps(t.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+              for s, t in touching.items()}
+    _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
+    touching = {s: t & stance[s][:, None] for s, t in touching.items()}
+    return Contacts(touching, stance, float(fps))
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """Joint indices of one leg and its sole geometry in the foot's and toe's local frames."""
+
+    upleg: int
+    leg: int
+    foot: int
+    toe: int | None
+    foot_local: np.ndarray      # (N, 3) sole points, foot frame
+    toe_local: np.ndarray       # (M, 3) sole points, toe frame
+    pivots_local: np.ndarray    # (2, 3) heel and ball pivots, foot frame
+    toe_offset: np.ndarray      # (3,) toe joint in the foot frame
+    thigh_front: np.ndarray     # (3,) the body's forward (-Y) at rest, thigh frame
+    foot_rest: np.ndarray       # (4,) the foot's rest world rotation
+    thigh_m: float
+    shin_m: float
+
+
+_LEGS_CACHE: dict = {}
+
+
+def _cached_legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
+    """``_legs``, remembered for the last few (skeleton, sole) pairs: a batch of jobs retargets many
+    clips onto one character. Entries hold their objects, so an id is never reused while cached."""
+    key = (id(sk), id(sole), tuple(sorted(found.items())))
+    hit = _LEGS_CACHE.get(key)
+    if hit is not None and hit[0] is sk and hit[1] is sole:
+        return hit[2]
+    if len(_LEGS_CACHE) >= 8:
+        _LEGS_CACHE.pop(next(iter(_LEGS_CACHE)))
+    legs = _legs(sk, found, sole)
+    _LEGS_CACHE[key] = (sk, sole, legs)
+    return legs
+
+
+def _legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Leg]:
+    """Each leg's joints, segment lengths and sole geometry in its bones' frames."""
+    rest_pos, rest_q = sk.rest_world()
+    legs = {}
+    for side in SIDES:
+        j = {p: found.get(f"{side}_{p}") for p in LEG_PARTS}
+        chain = [j["upleg"], j["leg"], j["foot"]] + ([j["toe"]] if j["toe"] is not None else [])
+        if any(sk.parents[c] != p for p, c in zip(chain, chain[1:])):
+            raise RigError(f"the {side} leg's bones must be parent and child (thigh, shin, foot, toe) for "
+                           "the feet cleanup")
+        qf = rot.conj(rest_q[j["foot"]])
+        depth = sole.heights_m()[side]
+        if j["toe"] is not None:
+            toe_rel = rest_pos[j["toe"]] - rest_pos[j["foot"]]
+            ball = toe_rel + [0.0, 0.0, -(depth["toe"] if np.isfinite(depth["toe"]) else depth["ankle"] + toe_rel[2])]
+            toe_local = rot.rotate(rot.conj(rest_q[j["toe"]]), sole.toe_points[side])
+        else:
+            toe_rel = np.zeros(3)
+            front = sole.foot_points[side][np.argmin(sole.foot_points[side][:, 1])]
+            ball = np.array([front[0], front[1], -depth["ankle"]])
+            toe_local = np.zeros((0, 3))
+        pivots = np.stack([[0.0, 0.0, -depth["ankle"]], ball])
+        legs[side] = _Leg(j["upleg"], j["leg"], j["foot"], j["toe"], rot.rotate(qf, sole.foot_points[side]),
+                          toe_local, rot.rotate(qf, pivots), rot.rotate(qf, toe_rel),
+                          rot.rotate(rot.conj(rest_q[j["upleg"]]), np.array([0.0, -1.0, 0.0])), rest_q[j["foot"]],
+                          float(np.linalg.norm(sk.offsets[j["leg"]])), float(np.linalg.norm(sk.offsets[j["foot"]])))
+    return legs
+
+
+def _z_row(q: np.ndarray) -> np.ndarray:
+    """(F, 3) bottom row of the rotation matrices of ``q (F, 4)``: ``z of rotate(q, v) = row . v``."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+
+
+def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarray:
+    """(F, N + M) heights of the sole points (foot's, then toe's) relative to the ankle joint.
+
+    Turning a foot about the vertical changes none of them, so a yaw lock keeps them.
+    """
+    zf = _z_row(q_foot)
+    heel = zf @ leg.foot_local.T
+    if q_toe is None or len(leg.toe_local) == 0:
+        return heel
+    return np.concatenate([heel, (zf @ leg.toe_offset)[:, None] + _z_row(q_toe) @ leg.toe_local.T], axis=1)
+
+
+def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
+    """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
+    n = len(leg.foot_local)
+    heel = z[:, :n].min(axis=1)
+    return np.stack([heel, z[:, n:].min(axis=1) if z.shape[1] > n else heel], axis=1)
+
+
+def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(F,) heading in radians of a bone turned by ``q (F, 4)`` from its ``rest (4,)`` world rotation:
+    the twist about world Z of the change from rest (swing-twist decomposition). Taken on the change,
+    not on ``q`` itself, so a bone whose rest frame lies on its side is not near the singularity."""
+    d = rot.mul(q, rot.conj(rest)[None])
+    return 2.0 * np.arctan2(d[:, 3], d[:, 0])
+
+
+def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, 4)``."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
+
+
+def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Blend weight ``(F,)`` and, per frame, the first frame of the stance that owns it.
+
+    A stance owns its frames and ``k`` frames either side, weighted by a smoothstep ramp (1 inside);
+    where two ramps overlap the larger weight wins. Frames of no stance get weight 0.
+    """
+    w, first = np.zeros(n), np.zeros(n, int)
+    f = np.arange(n)
+    for a, b in stances:
+        lo, hi = max(0, a - k), min(n, b + k)
+        t = np.clip(np.minimum((f[lo:hi] - (a - k) + 1) / (k + 1), (b + k - f[lo:hi]) / (k + 1)), 0.0, 1.0)
+        ws = t * t * (3 - 2 * t)
+        take = ws > w[lo:hi]
+        w[lo:hi][take] = ws[take]
+        first[lo:hi][take] = a
+    return w, first
+
+
+def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
+                       idx: np.ndarray) -> np.ndarray:
+    """(n, 3) offsets from the ankle of sole points ``idx`` (foot points, then toe points) at ``frames``."""
+    n_foot = len(leg.foot_local)
+    on_toe = idx >= n_foot
+    local = np.where(on_toe[:, None], leg.toe_offset, leg.foot_local[np.minimum(idx, n_foot - 1)])
+    out = rot.rotate(q_foot[frames], local)
+    if on_toe.any():
+        out[on_toe] += rot.rotate(q_toe[frames[on_toe]], leg.toe_local[idx[on_toe] - n_foot])
+    return out
+
+
+def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Horizontal parts of ``v (n, 3)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
+    c, s = cs[:, 0], cs[:, 1]
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
+
+
+def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, turn: np.ndarray,
+                     ankle_xy: np.ndarray, first: np.ndarray, owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+    """(F, 2) ankle positions with the foot rolling on the floor without slipping.
+
+    pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
+    one frame to the next the foot turns about that point, which stays where it is, so the ankle
+    moves by the change of the pivot's offset. A stance starts from the source ankle on its first
+    frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
+    sine of the yaw turn applied to the foot.
+    """
+    out = ankle_xy.copy()
+    f = np.flatnonzero(owned)
+    if len(f) == 0:
+        return out
+    g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
+    current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
+    current[f] = _turn_xy(turn[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
+    previous = current[g - 1]                        # ... on the frame before, where the pivot changed
+    moved = pivot[g] != pivot[g - 1]
+    if moved.any():
+        h = g[moved]
+        previous[moved] = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h]))
+    inc = np.zeros((len(ankle_xy), 2))
+    inc[g] = previous - current[g]
+    total = np.cumsum(inc, axis=0)
+    a = first[f]
+    out[f] = ankle_xy[a] + total[f] - total[a]
+    return out
+
+
+def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
+                  ankle: np.ndarray, pivot: np.ndarray, mode: str):
+    """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
+
+    Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
+    began (``w`` the blend weight), which is the slerp between the source and the locked foot.
+    """
+    n = len(ankle)
+    w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
+    if mode != "lock":
+        return ankle[:, :2], q_foot, q_toe, w
+    yaw = _yaw_angle(q_foot, leg.foot_rest)
+    theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
+    c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
+    qf = _turned(c, s, q_foot)
+    qt = None if q_toe is None else _turned(c, s, q_toe)
+    turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
+    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, turn, ankle[:, :2], first, w > 0, pivot)
+    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
+
+
+def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
+    """(F,) smooth floor height under a walk from the lower foot's sole height per frame."""
+    window = max(3, int(round(FLOOR_WINDOW_S * fps)))
+    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, mode="nearest")
+    return uniform_filter1d(level, size=window, mode="nearest")
+
+
+def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
+    """A smooth curve at or above ``drop (F,)`` (max filter, then a box average of the same width)."""
+    size = max(1, int(round(HIPS_SMOOTH_S * fps)) | 1)
+    return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths, never opposite here)."""
+    lengths = np.sqrt(np.sum(u * u, axis=-1) * np.sum(v * v, axis=-1))
+    return rot.normalize(np.concatenate([(lengths + np.sum(u * v, axis=-1))[:, None], np.cross(u, v)], axis=-1))
+
+
+def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
+    """Thigh and shin world rotations ``q[:, 0:2]`` (in place) that put the ankles on ``target``.
+
+    The legs are stacked along the first axis (F frames each): q : (L*F, 2+, 4) world rotations of
+    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
+    """
+    n = len(p) // len(legs)
+    thigh_m, shin_m = (np.repeat([getattr(g, k) for g in legs], n) for k in ("thigh_m", "shin_m"))
+    hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
+    reach, thigh = ankle_src - hip, knee_src - hip
+    perp = thigh - np.sum(thigh * reach, axis=-1, keepdims=True) * reach / np.maximum(
+        np.sum(reach * reach, axis=-1, keepdims=True), 1e-12)
+    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
+    forward_bend = np.sum(perp * front, axis=-1, keepdims=True) > 0
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
+    knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
+    q[:, 0] = rot.mul(_arc(thigh, knee - hip), q[:, 0])
+    q[:, 1] = rot.mul(_arc(ankle_src - knee_src, ankle - knee), q[:, 1])
+
+
+def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,
+                 sole: SoleModel) -> dict:
+    return {"mode": mode, "contacts": contacts.as_dict(), "leg_length_m": round(leg_m, 4),
+            "floor_level_m": [round(float(floor.min()), 4), round(float(floor.max()), 4)],
+            "hips_lowered_max_m": round(float(drop.max()), 4), "sole": sole.as_dict()}
+
+
+@dataclass
+class _Side:
+    """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
+    positions ``p (F, 3, 3)`` of hip, knee, ankle, and the sole points' heights ``sole_z (F, N+M)``."""
+
+    leg: _Leg
+    joints: list[int]
+    q: np.ndarray
+    p: np.ndarray
+    sole_z: np.ndarray
+
+    @property
+    def q_toe(self) -> np.ndarray | None:
+        return self.q[:, 3] if len(self.joints) > 3 else None
+
+
+def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tuple[np.ndarray, Contacts]:
+    """Take the floor level off the legs' heights (in place); the floor level ``(F,)`` and the contacts."""
+    heights = {s: d.p[:, 2, 2:3] + _heel_toe(d.leg, d.sole_z) for s, d in sides.items()}
+    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), fps)
+    points = {}
+    for s, d in sides.items():
+        d.p[..., 2] -= floor[:, None]
+        points[s] = d.p[:, 2, None] + rot.rotate(d.q[:, 2, None], d.leg.pivots_local[None])
+    return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
+
+
+def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
+    """Per side the ankle target ``(F, 3)`` (before the hips come down) and foot/toe rotations (set
+    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
+    targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
+    for s, d in sides.items():
+        pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
+        xy, qf, qt, w = _foot_targets(d.leg, contacts, s, d.q[:, 2], d.q_toe, d.p[:, 2], pivot, mode)
+        lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
+        targets[s] = (xy, w, lock_z)
+        d.q[:, 2] = qf
+        if qt is not None:
+            d.q[:, 3] = qt
+        planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
+        need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
+        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
+    return targets, _smooth_drop(drop, fps)
+
+
+def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
+    """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
+    ik_target = {}
+    for s, d in sides.items():
+        xy, w, lock_z = targets[s]
+        d.p[..., 2] -= drop[:, None]
+        z = d.p[:, 2, 2]
+        ik_target[s] = np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1)
+    order = list(sides)
+    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
+    for group in groups:        # both legs in one batch when they have the same bones
+        q_all = np.concatenate([sides[s].q for s in group])
+        _solve_legs([sides[s].leg for s in group], q_all, np.concatenate([sides[s].p for s in group]),
+                    np.concatenate([ik_target[s] for s in group]))
+        for k, s in enumerate(group):
+            n = len(drop)
+            sides[s].q = q_all[k * n:(k + 1) * n]
+
+
+def report_for_frames(report: dict, n_frames: int) -> dict:
+    """``report`` (``meta["feet"]``) with its stances cut to the first ``n_frames`` frames."""
+    if "contacts" not in report:
+        return report
+    cut = {s: [[a, min(b, n_frames)] for a, b in runs if a < n_frames] for s, runs in report["contacts"].items()}
+    return dict(report, contacts=cut)
+
+
+def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
+                found: dict[str, int], sole: SoleModel, mode: str = "lock") -> tuple[np.ndarray, np.ndarray, dict]:
+    """The cleanup on FK arrays: world rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` (metres,
+    Z up) of a motion on ``skeleton`` and its root path ``(F, 3)``.
+
+    Returns new world rotations (only the legs' joints differ), the new root path and the report
+    (mode, stances as frame ranges, floor level taken off, hips lowered, sole facts).
+    """
+    check_mode(mode)
+    legs = _cached_legs(skeleton, found, sole)
+    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
+    sides = {}
+    for s, g in legs.items():
+        js = [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None]
+        q = world[:, js]                                             # fancy indexing: copies
+        sides[s] = _Side(g, js, q, positions[:, js[:3]], _sole_z(g, q[:, 2], q[:, 3] if len(js) > 3 else None))
+    floor, contacts = _level_and_detect(sides, fps, leg_m)
+    targets, drop = _plan(sides, contacts, mode, fps)
+    _solve(sides, targets, drop)
+    out = world.copy()
+    for d in sides.values():
+        out[:, d.joints] = d.q
+    root = root.copy()
+    root[:, 2] -= floor + drop
+    return out, root, _feet_report(mode, contacts, leg_m, floor, drop, sole)
+
+
+def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str = "lock") -> Motion:
+    """``motion`` (target skeleton, basis rotations, root in world metres, Z up) with its feet on the
+    floor (``floor``) and planted (``lock``); see the module doc. ``meta["feet"]`` holds the report."""
+    check_mode(mode)
+    if mode == "off":
+        return replace(motion, meta=dict(motion.meta, feet={"mode": "off"}))
+    positions, world = motion.fk()
+    world_new, root, feet = clean_world(motion.skeleton, world, positions, motion.root_positions, motion.fps,
+                                        found, sole, mode)
+    sk = motion.skeleton
+    js = [j for s in SIDES for j in (found[f"{s}_{p}"] for p in LEG_PARTS if f"{s}_{p}" in found)]
+    local = rot.mul(rot.conj(world_new[:, sk.parents[js]]), world_new[:, js])
+    basis = motion.rotations.copy()
+    basis[:, js] = rot.make_continuous(rot.mul(rot.conj(sk.rest_rotations[js])[None], local))
+    return replace(motion, rotations=basis, root_positions=root, meta=dict(motion.meta, feet=feet))

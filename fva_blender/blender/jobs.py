@@ -195,35 +195,53 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     if animate is not None:
         animate(character)
     look = styles.check_style(options.style)
-    spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
-                           follow=options.follow, eye_m=options.eye_m, background=look.background,
-                           floor=look.floor)
+    spec = stage_spec(options, look)
     stage.setup_stage(scene, spec, motion.fk()[0], character.height_m)
     figure = styles.apply_style(character, options.style)
+    doc = dict(facts or {})
+    doc["character"] = {"name": character.name, "source": character.source, "height_m": character.height_m}
+    inputs = dict(inputs)
+    if "rig" not in inputs and character.source and Path(character.source).is_file():
+        inputs["rig"] = Path(character.source)       # a built-in's definition (rigs/model_a.toml)
+    return film_and_record(scene, figure, look, options, outputs, n_frames=motion.n_frames, doc=doc,
+                           inputs=inputs, timings=timings, t0=t0)
+
+
+def stage_spec(options: RenderOptions, look: styles.Look) -> stage.StageSpec:
+    """The stage a job's options and style ask for."""
+    return stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
+                           follow=options.follow, eye_m=options.eye_m, background=look.background,
+                           floor=look.floor)
+
+
+def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs, *,
+                    n_frames: int, doc: dict, inputs: dict[str, Path], timings: dict, t0: float) -> RenderResult:
+    """Render the staged ``scene`` and write the optional ``.blend``, the contact sheet and the sidecar.
+
+    The back half every job shares (one character or a group). ``doc`` holds the job's own facts
+    (job kind, characters, agents...); the options, engine, frames, outputs and timings are added
+    after them. ``t0`` is when the job started building the scene (for ``timings["scene_s"]``).
+    """
     settings = _film(scene, figure, look, options, outputs, timings, t0)
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
-    sheet = video.contact_sheet(outputs.mp4, n_frames=motion.n_frames)
+    sheet = video.contact_sheet(outputs.mp4, n_frames=n_frames)
     timings["outputs_s"] = time.perf_counter() - t1
-    doc = dict(facts or {})
+    doc = dict(doc)
     doc.update({
-        "character": {"name": character.name, "source": character.source, "height_m": character.height_m},
         "options": {k: v for k, v in asdict(options).items() if k != "verbose"},
         "engine": asdict(settings),
-        "frames": {"count": motion.n_frames, "start": scene.frame_start, "end": scene.frame_end, "fps": options.fps},
+        "frames": {"count": n_frames, "start": scene.frame_start, "end": scene.frame_end, "fps": options.fps},
         "resolution": list(options.resolution),
         "seed": options.seed,
         "outputs": {"mp4": outputs.mp4.name, "contact_sheet": sheet.name,
                     "blend": outputs.blend and outputs.blend.name, "png_dir": outputs.png_dir and str(outputs.png_dir)},
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     })
-    inputs = dict(inputs)
-    if "rig" not in inputs and character.source and Path(character.source).is_file():
-        inputs["rig"] = Path(character.source)       # a built-in's definition (rigs/model_a.toml)
     sidecar = rd.write_sidecar(outputs.mp4, doc, inputs)
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
-                        png_dir=outputs.png_dir, n_frames=motion.n_frames, fps=options.fps,
+                        png_dir=outputs.png_dir, n_frames=n_frames, fps=options.fps,
                         resolution=tuple(options.resolution), timings_s=timings, warnings=settings.warnings)
 
 

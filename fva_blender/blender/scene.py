@@ -294,11 +294,13 @@ def studio_world(background) -> bpy.types.World:
 
 
 def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, height_m: float,
-                frame_start: int = 1) -> bpy.types.Object:
+                frame_start: int = 1, camera_m: tuple[np.ndarray, np.ndarray] | None = None) -> bpy.types.Object:
     """World, floor, lights, camera, resolution, fps and frame range for a clip; returns the camera.
 
     joints : ``(F, J, 3)`` world joint positions over the clip (joint 0 = hips), metres.
     height_m : the character's standing height, sets the framing.
+    camera_m : camera positions and look-at points ``(F, 3)`` each, when the caller framed the shot
+        itself (a group of agents, ``framing.group_camera``); default ``camera_path``.
     """
     w, h = check_resolution(spec.resolution)
     if spec.camera not in CAMERA_PRESETS:
@@ -317,7 +319,7 @@ def setup_stage(scene: bpy.types.Scene, spec: StageSpec, joints: np.ndarray, hei
     if spec.floor:
         add_floor(scene, spec, joints[:, 0, :2].mean(axis=0))
     add_lights(scene, walk_heading(joints[:, 0, :2]))
-    eye, target = camera_path(spec, joints, height_m)
+    eye, target = camera_path(spec, joints, height_m) if camera_m is None else camera_m
     return add_camera(scene, spec, eye, target, frame_start)
 
 

@@ -75,7 +75,7 @@ def test_mannequin_body_is_closed_skinned_and_standing(model):
     mirrored = body.vertices * np.array([-1.0, 1.0, 1.0])
     dist, _ = cKDTree(body.vertices).query(mirrored)
     assert dist.max() < 1e-6
-    assert set(body.material_index.tolist()) == {0, 1, 2, 3}
+    assert set(body.material_index.tolist()) == set(range(len(mannequin.COLOR_PARTS)))
     assert 10_000 < len(body.vertices) < 60_000
 
 

@@ -35,11 +35,11 @@ def group_facing(facings_xy) -> np.ndarray:
     return mean / n if n > 1e-6 else np.array([0.0, -1.0])
 
 
-def group_camera(spec: stage.StageSpec, joints: list[np.ndarray], height_m: float, facing_xy, *,
+def group_camera(spec: stage.StageSpec, joints: list[np.ndarray], height: float, facing_xy, *,
                  framing: str = "full", cut_z_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Camera positions and look-at points ``(F, 3)`` (static) framing every agent.
 
-    joints : per agent ``(F, J_k, 3)`` world joint positions (same F). height_m : the tallest
+    joints : per agent ``(F, J_k, 3)`` world joint positions (same F). height : metres, the tallest
     agent's standing height. facing_xy : (2,) the group's facing (``group_facing``).
     cut_z_m : for ``upper``, the lowest height to show (mid-thigh); joints that never rise above
     it are left out of the fit.
@@ -51,11 +51,11 @@ def group_camera(spec: stage.StageSpec, joints: list[np.ndarray], height_m: floa
         if cut_z_m is None:
             raise RenderError("framing 'upper' needs the mid-thigh height (cut_z_m)")
         pts = pts[:, pts[..., 2].max(axis=0) >= cut_z_m]
-        margin = UPPER_MARGIN * height_m
+        margin = UPPER_MARGIN * height
         lo, hi = float(cut_z_m), float(pts[..., 2].max()) + margin
     else:
-        margin = stage.MARGIN * height_m
-        lo, hi = stage._vertical_window(pts, height_m)
+        margin = stage.MARGIN * height
+        lo, hi = stage._vertical_window(pts, height)
     z_eye = 0.5 * (lo + hi)
     heading = np.asarray(facing_xy, float)
     view = (stage.view_direction(spec.camera, heading) if spec.camera != "viewer"
@@ -67,10 +67,22 @@ def group_camera(spec: stage.StageSpec, joints: list[np.ndarray], height_m: floa
     if spec.camera == "viewer":
         return np.broadcast_to(np.asarray(spec.eye_m, float), (n, 3)).copy(), target
     t_h, t_v = stage.tan_half_fov(spec)
-    # fit_distance's margin is MARGIN * its height argument: pass the height that gives ours.
-    d = stage.fit_distance(pts, np.broadcast_to(centre, (n, 2)), view, z_eye, 0.5 * (hi - lo) - margin,
-                           margin / stage.MARGIN, t_h, t_v)
+    rel = pts[..., :2] - centre
+    if framing == "upper":
+        d = _fit_upper(rel @ view, rel @ right, pts[..., 2], z_eye, 0.5 * (hi - lo), margin, t_h, t_v)
+    else:
+        d = stage.fit_distance(pts, np.broadcast_to(centre, (n, 2)), view, z_eye, 0.5 * (hi - lo) - margin,
+                               height, t_h, t_v)
     return np.broadcast_to(np.r_[centre - d * view, z_eye], (n, 3)).copy(), target
+
+
+def _fit_upper(along, lateral, z, z_eye: float, half_window: float, margin: float, t_h: float, t_v: float) -> float:
+    """Camera distance for an upper-body shot: the window's half height at the group's centre, and
+    every joint (at its own depth) inside the sides and below the top with ``margin``. The bottom
+    edge is a cut (mid-thigh), so joints near it need no margin."""
+    need_top = np.where(z > z_eye, (z - z_eye + margin) / t_v - along, -np.inf)
+    need_side = (np.abs(lateral) + margin) / t_h - along
+    return float(max(half_window / t_v, need_top.max(), need_side.max()))
 
 
 def _viewer_direction(spec: stage.StageSpec, pts: np.ndarray) -> np.ndarray:

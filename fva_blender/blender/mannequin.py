@@ -112,7 +112,7 @@ def load_definition(name_or_path: str | Path) -> CharacterDef:
         raise RigError(f"[body] lacks {', '.join(missing)}", path=path)
     colors = {}
     for part in COLOR_PARTS:
-        value = data.get("colors", {}).get(part)
+        value = data.get("colors", {}).get(part, DEFAULT_COLORS.get(part))
         rgb = np.asarray(value, float) if isinstance(value, list) else None
         if rgb is None or rgb.shape != (3,) or np.any((rgb < 0) | (rgb > 1)):
             raise RigError(f"[colors] {part} must be [r, g, b] in 0..1, found {value!r}", path=path)
@@ -122,7 +122,9 @@ def load_definition(name_or_path: str | Path) -> CharacterDef:
                         path=str(path), description=rig.get("description", ""))
 
 
-COLOR_PARTS = ("skin", "top", "bottom", "shoes")
+COLOR_PARTS = ("skin", "top", "bottom", "shoes", "eye_white", "iris")
+# Colours a character file may leave out (files written before the built-ins had eyes).
+DEFAULT_COLORS = {"eye_white": [0.80, 0.78, 0.74], "iris": [0.035, 0.022, 0.014]}
 BODY_KEYS = ("head_radii", "neck_radius", "torso", "arm_radii", "hand", "leg_radii", "foot")
 
 
@@ -399,10 +401,37 @@ def _head(defn: CharacterDef, body: dict) -> list[_Part]:
     return parts
 
 
+EYE_RADIUS = 0.20          # eyeball radius, in head half-widths (a little larger than life: reads at 640x480)
+IRIS_RADIUS = 0.55         # iris radius, in eyeball radii
+_FORWARD = np.array([0.0, -1.0, 0.0])
+
+
+def _eyes(defn: CharacterDef, body: dict) -> list[_Part]:
+    """An eyeball and an iris per eye bone, centred on the bone's head so that turning the bone
+    turns the eye in place; the iris sits on the eyeball's front (the rest facing, -Y).
+
+    The eye bones' heads (``rigs/model_*.toml``) sit half an eyeball radius behind the face, so the
+    front of each eyeball shows. Rigs without eye bones get no eyes.
+    """
+    r = EYE_RADIUS * body["head_radii"][0]
+    ri = IRIS_RADIUS * r
+    parts = []
+    for side in ("Left", "Right"):
+        try:
+            eye = defn.bone(f"mixamorig:{side}Eye")
+        except KeyError:
+            continue
+        ev, ef = _ellipsoid(eye.head, (r, r, r), subdivisions=3)
+        parts.append(_part(f"{side.lower()}_eye", ev, ef, {eye.name: np.ones(len(ev))}, "eye_white"))
+        iv, if_ = _ellipsoid(eye.head + (r - 0.6 * ri) * _FORWARD, (ri, ri, ri), subdivisions=2)
+        parts.append(_part(f"{side.lower()}_iris", iv, if_, {eye.name: np.ones(len(iv))}, "iris"))
+    return parts
+
+
 def build_body(defn: CharacterDef) -> Body:
-    """The mannequin of ``defn`` in its rest pose: torso, neck, head, arms, hands, legs, feet."""
+    """The mannequin of ``defn`` in its rest pose: torso, neck, head with eyes, arms, hands, legs, feet."""
     body, h = defn.body, defn.heads()
-    parts = [_torso(defn, body), *_head(defn, body)]
+    parts = [_torso(defn, body), *_head(defn, body), *_eyes(defn, body)]
     for side in ("Left", "Right"):
         arm = [f"mixamorig:{side}{b}" for b in ("Arm", "ForeArm", "Hand")]
         parts.append(_limb(f"{side}_arm", np.array([h[b] for b in arm]), arm[:2], body["arm_radii"],

@@ -75,7 +75,7 @@ def test_builtin_characters_differ_and_are_skinned():
         (mesh_ob,) = ch.meshes
         assert any(m.type == "ARMATURE" and m.object == ch.rig for m in mesh_ob.modifiers)
         me = mesh_ob.data
-        assert len(me.vertices) > 10_000 and len(me.materials) == 4
+        assert len(me.vertices) > 10_000 and len(me.materials) == len(mannequin.COLOR_PARTS)
         totals = np.zeros(len(me.vertices))
         for v in me.vertices:
             totals[v.index] = sum(g.weight for g in v.groups)

@@ -124,7 +124,7 @@ def load_definition(name_or_path: str | Path) -> CharacterDef:
 
 COLOR_PARTS = ("skin", "top", "bottom", "shoes", "eye_white", "iris")
 # Colours a character file may leave out (files written before the built-ins had eyes).
-DEFAULT_COLORS = {"eye_white": [0.80, 0.78, 0.74], "iris": [0.035, 0.022, 0.014]}
+DEFAULT_COLORS = {"eye_white": [0.95, 0.94, 0.92], "iris": [0.035, 0.022, 0.014]}
 BODY_KEYS = ("head_radii", "neck_radius", "torso", "arm_radii", "hand", "leg_radii", "foot")
 
 
@@ -402,7 +402,7 @@ def _head(defn: CharacterDef, body: dict) -> list[_Part]:
 
 
 EYE_RADIUS = 0.20          # eyeball radius, in head half-widths (a little larger than life: reads at 640x480)
-IRIS_RADIUS = 0.55         # iris radius, in eyeball radii
+IRIS_RADIUS = 0.45         # iris radius, in eyeball radii
 _FORWARD = np.array([0.0, -1.0, 0.0])
 
 
@@ -410,8 +410,8 @@ def _eyes(defn: CharacterDef, body: dict) -> list[_Part]:
     """An eyeball and an iris per eye bone, centred on the bone's head so that turning the bone
     turns the eye in place; the iris sits on the eyeball's front (the rest facing, -Y).
 
-    The eye bones' heads (``rigs/model_*.toml``) sit half an eyeball radius behind the face, so the
-    front of each eyeball shows. Rigs without eye bones get no eyes.
+    The eye bones' heads (``rigs/model_*.toml``) sit a third of an eyeball radius behind the face,
+    so most of each eyeball shows. Rigs without eye bones get no eyes.
     """
     r = EYE_RADIUS * body["head_radii"][0]
     ri = IRIS_RADIUS * r

@@ -60,6 +60,8 @@ def _register() -> None:
     main.add_command(render)
     from fva_blender.cli.gesture import gesture
     render.add_command(gesture)
+    from fva_blender.cli.group import group
+    render.add_command(group)
     from fva_blender.cli.export import export
     main.add_command(export)
 

@@ -3,8 +3,8 @@
 An :class:`AgentSpec` is plain, JSON-serialisable data (a scene file's agent table).
 ``agent_motion`` turns one into a ``Motion`` on a character's own skeleton, in world metres, with
 the existing behaviour code: the standing idle (``idle``), gestures over the idle or a walk
-(``stimulus.gesture_motion``), eye contact (``stimulus.gaze_motion``) and the eyes' layer
-(``eyes.aim_eyes``), or a retargeted walk. Pure numpy: ``blender/group.py`` films the result.
+(``stimulus.gesture_motion``), eye contact (``stimulus.gaze_motion``, which turns the eyes too,
+``eyes.aim_eyes``), or a retargeted walk. Pure numpy: ``blender/group.py`` films the result.
 
 Placement: every motion is built at the origin facing -Y (the rest facing, toward a front
 camera), then turned by ``heading_deg`` about +Z and moved so that the hips start above
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fva_blender.behavior import eyes, idle, stimulus
+from fva_blender.behavior import idle, stimulus
 from fva_blender.behavior.gestures import WAVE_LEVELS
 from fva_blender.behavior.timing import check_positive
 from fva_blender.core import rotations as rot
@@ -265,9 +265,7 @@ def agent_motion(agent: AgentSpec, character, fps: float, duration_s: float | No
     motion, facts, natural = _action_motion(agent, sk, rig_map, fps, duration_s, gait, target_local)
     n = n_frames_for(duration_s or natural or DEFAULT_DURATION_S, fps)
     motion = place_motion(fit_frames(motion, n), turn, agent.position_m)
-    if target is not None:
-        active = np.arange(n) / fps >= agent.start_s
-        motion, facts["eyes"] = eyes.aim_eyes(motion, rig_map, target, active)
+    if target is not None:       # the head and (``gaze_motion``) the eyes turned toward it
         facts["target_m"] = np.round(target, 4).tolist()
     doc = {"label": agent.label, "rig": agent.rig, "action": agent.action,
            "position_m": list(agent.position_m), "heading_deg": agent.heading_deg,

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from fva_blender.behavior import gaze, gestures, idle, layering
+from fva_blender.behavior import eyes, gaze, gestures, idle, layering
 from fva_blender.behavior.timing import GestureError, check_positive
 from fva_blender.core.motion import Motion
 from fva_blender.core.skeleton import Skeleton
@@ -110,6 +110,7 @@ def gaze_motion(skeleton: Skeleton, rig_map: RigMap, eye_m=None, *, contact: boo
     canon, trace = gaze.apply_gaze(base, eye, xi, geometry=geometry, hips_world_m=hips, obstacles=obstacles,
                                    start="base")
     motion = from_canonical(canon, skeleton, rig_map, in_place=in_place)
+    motion, eye_facts = eyes.aim_eyes(motion, rig_map, eye, xi)      # rigs with eye bones: the eyes too
     summary = trace.summary(0.8, fps)
     facts = {"job": "gaze", "base": "idle" if gait is None else "gait", "contact": bool(contact),
              "heading_deg": float(heading_deg) if gait is None else None, "contact_from_s": contact_from_s,
@@ -117,5 +118,5 @@ def gaze_motion(skeleton: Skeleton, rig_map: RigMap, eye_m=None, *, contact: boo
              "gaze_error_deg": {k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()},
              "final_error_deg": round(math.degrees(float(trace.error_rad[-1])), 3),
              "max_yaw_deg": round(math.degrees(float(np.abs(trace.yaw_rad).max())), 2),
-             "per_frame": gaze.trace_columns(trace)}
+             "eyes": eye_facts, "per_frame": gaze.trace_columns(trace)}
     return motion, facts

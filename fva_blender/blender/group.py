@@ -89,13 +89,26 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
     stage.setup_stage(scene, spec, stage_joints, max(c.height_m for c in characters), camera_m=camera)
     figures = [styles.apply_style(c, options.style) for c in characters]
     seen = onscreen.measure(scene, characters)
+    warnings = _small_heads(framing, seen, options.resolution[1])
+    framing_facts["warnings"] = list(warnings)
     doc = {"job": "group"}
     doc.update(facts or {})
     doc.update({"framing": framing_facts,
                 "agents": [{**p.facts, **s} for p, s in zip(planned, seen)],
                 "characters": [{"name": c.name, "source": c.source, "height_m": c.height_m} for c in characters]})
     return jobs.film_and_record(scene, figures[0], look, options, outputs, n_frames=motions[0].n_frames, doc=doc,
-                                inputs=_inputs(agents, characters, inputs), timings=timings, t0=t0)
+                                inputs=_inputs(agents, characters, inputs), timings=timings, t0=t0,
+                                warnings=warnings)
+
+
+def _small_heads(framing: str, seen: list[dict], height_px: int) -> tuple[str, ...]:
+    """A warning when an upper-body shot leaves a head below a sixth of the frame height."""
+    small = [f"agent {k} ({s['head_px']:.0f} px)" for k, s in enumerate(seen)
+             if s["head_px"] < frm.MIN_HEAD_FRACTION * height_px]
+    if framing != "upper" or not small:
+        return ()
+    return (f"framing 'upper': the head of {', '.join(small)} spans less than a sixth of the "
+            f"{height_px} px frame height; stand the agents closer together (within about 1 m)",)
 
 
 def _plan(agents, characters, spec, fps, duration_s, framing) -> tuple[list[AgentMotion], tuple, dict]:

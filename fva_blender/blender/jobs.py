@@ -215,12 +215,14 @@ def stage_spec(options: RenderOptions, look: styles.Look) -> stage.StageSpec:
 
 
 def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs, *,
-                    n_frames: int, doc: dict, inputs: dict[str, Path], timings: dict, t0: float) -> RenderResult:
+                    n_frames: int, doc: dict, inputs: dict[str, Path], timings: dict, t0: float,
+                    warnings: tuple[str, ...] = ()) -> RenderResult:
     """Render the staged ``scene`` and write the optional ``.blend``, the contact sheet and the sidecar.
 
     The back half every job shares (one character or a group). ``doc`` holds the job's own facts
     (job kind, characters, agents...); the options, engine, frames, outputs and timings are added
-    after them. ``t0`` is when the job started building the scene (for ``timings["scene_s"]``).
+    after them. ``t0`` is when the job started building the scene (for ``timings["scene_s"]``);
+    ``warnings`` are the job's own, returned after the engine's.
     """
     settings = _film(scene, figure, look, options, outputs, timings, t0)
     t1 = time.perf_counter()
@@ -242,7 +244,8 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
     sidecar = rd.write_sidecar(outputs.mp4, doc, inputs)
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
                         png_dir=outputs.png_dir, n_frames=n_frames, fps=options.fps,
-                        resolution=tuple(options.resolution), timings_s=timings, warnings=settings.warnings)
+                        resolution=tuple(options.resolution), timings_s=timings,
+                        warnings=settings.warnings + tuple(warnings))
 
 
 def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,

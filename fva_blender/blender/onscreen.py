@@ -37,18 +37,35 @@ def _head_bones(character) -> set[str]:
 
 
 def head_vertices(character) -> list[tuple[object, np.ndarray]]:
-    """Per mesh, the indices of vertices whose weights are mostly on the head (or below it)."""
+    """Per mesh, the indices of vertices whose weights are mostly on the head (or below it).
+
+    Only vertices above the neck joint at rest are read one by one (Blender has no bulk access to
+    vertex weights): a third of a built-in body, a tenth of Xbot's.
+    """
     names = _head_bones(character)
+    sk = character.skeleton
+    neck_z = sk.rest_world()[0][character.rig_map.resolve(sk)["neck"], 2]
     out = []
     for ob in character.meshes:
         groups = {vg.index for vg in ob.vertex_groups if vg.name in names}
         if not groups:
             continue
-        idx = [v.index for v in ob.data.vertices
-               if sum(g.weight for g in v.groups if g.group in groups) > 0.5 * max(sum(g.weight for g in v.groups), 1e-9)]
+        verts = ob.data.vertices
+        co = np.empty(3 * len(verts), np.float32)
+        verts.foreach_get("co", co)
+        mw = np.array(ob.matrix_world)
+        z = co.reshape(-1, 3).astype(float) @ mw[2, :3] + mw[2, 3]
+        idx = [int(i) for i in np.flatnonzero(z > neck_z)
+               if _share(verts[int(i)].groups, groups) > 0.5]
         if idx:
             out.append((ob, np.array(idx)))
     return out
+
+
+def _share(vertex_groups, groups: set[int]) -> float:
+    """Fraction of a vertex's weight on ``groups``."""
+    total = sum(g.weight for g in vertex_groups)
+    return sum(g.weight for g in vertex_groups if g.group in groups) / total if total > 0 else 0.0
 
 
 def mesh_points(ob, depsgraph) -> np.ndarray:

@@ -44,7 +44,7 @@ def test_two_agents_upper_framing_nod_reads_and_heads_are_large(tmp_path):
     assert (info.width, info.height) == (640, 480) and info.n_frames == doc["frames"]["count"] == 24
     nodder, still = doc["agents"]
     assert (nodder["label"], nodder["side"], still["side"]) == ("nodder", "left", "right")
-    assert doc["framing"]["kind"] == "upper"
+    assert doc["framing"]["kind"] == "upper" and doc["framing"]["warnings"] == [] and not res.warnings
     for a in (nodder, still):
         assert a["head_px"] >= 80 and a["head_px_from"] == "mesh", a      # a sixth of 480 px
         assert a["in_frame"] and not a["feet_in_frame"]                  # mid-thigh up, sides in shot
@@ -190,3 +190,12 @@ def test_bad_group_inputs_fail_before_rendering(tmp_path):
     with pytest.raises(RenderError, match="fast"):
         render_group([AgentSpec(), AgentSpec()], RenderOptions(style="skeleton", engine="fast"), out)
     assert not any(tmp_path.iterdir())
+
+
+def test_upper_framing_warns_when_a_head_is_small():
+    from fva_blender.blender.group import _small_heads
+
+    seen = [{"head_px": 95.0}, {"head_px": 76.2}]
+    (warning,) = _small_heads("upper", seen, 480)
+    assert "agent 1 (76 px)" in warning and "agent 0" not in warning
+    assert _small_heads("full", seen, 480) == () and _small_heads("upper", seen[:1], 480) == ()

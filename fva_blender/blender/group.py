@@ -88,7 +88,7 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
     stage_joints = np.concatenate([np.mean([j[:, 0] for j in joints], axis=0)[:, None], *joints], axis=1)
     stage.setup_stage(scene, spec, stage_joints, max(c.height_m for c in characters), camera_m=camera)
     figures = [styles.apply_style(c, options.style) for c in characters]
-    seen = onscreen.measure(scene, characters)
+    seen = onscreen.measure(scene, characters, meshes=[f.objects or c.meshes for f, c in zip(figures, characters)])
     warnings = _small_heads(framing, seen, options.resolution[1])
     framing_facts["warnings"] = list(warnings)
     doc = {"job": "group"}

@@ -36,7 +36,7 @@ def _head_bones(character) -> set[str]:
     return {sk.names[j] for j in below}
 
 
-def head_vertices(character) -> list[tuple[object, np.ndarray]]:
+def head_vertices(character, meshes=None) -> list[tuple[object, np.ndarray]]:
     """Per mesh, the indices of vertices whose weights are mostly on the head (or below it).
 
     Only vertices above the neck joint at rest are read one by one (Blender has no bulk access to
@@ -46,7 +46,7 @@ def head_vertices(character) -> list[tuple[object, np.ndarray]]:
     sk = character.skeleton
     neck_z = sk.rest_world()[0][character.rig_map.resolve(sk)["neck"], 2]
     out = []
-    for ob in character.meshes:
+    for ob in character.meshes if meshes is None else meshes:
         groups = {vg.index for vg in ob.vertex_groups if vg.name in names}
         if not groups:
             continue
@@ -89,15 +89,20 @@ def _bone_head_points(character, frame: int) -> np.ndarray:
     return pos[0]
 
 
-def measure(scene, characters, frames: list[int] | None = None) -> list[dict]:
+def measure(scene, characters, frames: list[int] | None = None, meshes: list[list] | None = None) -> list[dict]:
     """Per character: screen side of its hips at the middle frame, head height (px) there, and its
-    on-screen box over the first, middle and last frames (x0, y0, x1, y1; y down)."""
+    on-screen box over the first, middle and last frames (x0, y0, x1, y1; y down).
+
+    meshes : per character, the mesh objects the render shows (a style's figure instead of the
+    character's own meshes); default ``character.meshes``.
+    """
+    meshes = [c.meshes for c in characters] if meshes is None else meshes
     w, h = scene.render.resolution_x, scene.render.resolution_y
     first, last = scene.frame_start, scene.frame_end
     mid = (first + last) // 2
     frames = sorted({first, mid, last}) if frames is None else list(frames)
     mats = dict(zip(frames + [mid], projection_matrices(scene, frames + [mid])))
-    heads = [head_vertices(c) for c in characters]
+    heads = [head_vertices(c, m) for c, m in zip(characters, meshes)]
     keep = scene.frame_current
     out = []
     boxes = [[] for _ in characters]
@@ -106,7 +111,7 @@ def measure(scene, characters, frames: list[int] | None = None) -> list[dict]:
         scene.frame_set(f)
         depsgraph = bpy.context.evaluated_depsgraph_get()
         for k, c in enumerate(characters):
-            pts = np.vstack([mesh_points(ob, depsgraph) for ob in c.meshes]) if c.meshes else None
+            pts = np.vstack([mesh_points(ob, depsgraph) for ob in meshes[k]]) if meshes[k] else None
             if pts is not None:
                 px, _ = project(mats[f], pts, (w, h))
                 boxes[k].append(np.r_[px.min(axis=0), px.max(axis=0)])

@@ -31,6 +31,7 @@ from fva_blender.blender.character import Character, build_character
 from fva_blender.errors import RenderError, SceneError
 
 __all__ = ["AgentSpec", "agent_motion", "render_group", "default_framing", "check_agents"]
+MIN_GAP_M = 0.3            # hips closer than this at the start: two bodies in one place
 
 
 def check_agents(agents) -> tuple[AgentSpec, ...]:
@@ -41,7 +42,14 @@ def check_agents(agents) -> tuple[AgentSpec, ...]:
     for k, a in enumerate(agents):
         if not isinstance(a, AgentSpec):
             raise SceneError(f"agents[{k}]: expected an AgentSpec, got {type(a).__name__}")
-    return tuple(a.check(where=f"agents[{k}]") for k, a in enumerate(agents))
+    agents = tuple(a.check(where=f"agents[{k}]") for k, a in enumerate(agents))
+    for i in range(len(agents)):
+        for j in range(i):
+            gap = float(np.hypot(*np.subtract(agents[i].position_m, agents[j].position_m)))
+            if gap < MIN_GAP_M:
+                raise SceneError(f"agents[{i}].position_m: {gap:.2f} m from agents[{j}]; agents must start at "
+                                 f"least {MIN_GAP_M} m apart (they would stand inside each other)")
+    return agents
 
 
 def default_framing(agents) -> str:

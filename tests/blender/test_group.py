@@ -185,10 +185,12 @@ def test_bad_group_inputs_fail_before_rendering(tmp_path):
         render_group([], RenderOptions(), out)
     with pytest.raises(SceneError, match=r"agents\[1\].action"):
         render_group([AgentSpec(), AgentSpec(action="jump")], RenderOptions(), out)
+    with pytest.raises(SceneError, match=r"agents\[1\].position_m: 0.10 m"):
+        render_group([AgentSpec(), AgentSpec(position_m=(0.1, 0.0))], RenderOptions(), out)
     with pytest.raises(RenderError, match="framing"):
         render_group([AgentSpec()], RenderOptions(), out, framing="close")
     with pytest.raises(RenderError, match="fast"):
-        render_group([AgentSpec(), AgentSpec()], RenderOptions(style="skeleton", engine="fast"), out)
+        render_group([AgentSpec(), AgentSpec(position_m=(1.0, 0.0))], RenderOptions(style="skeleton", engine="fast"), out)
     assert not any(tmp_path.iterdir())
 
 
@@ -199,3 +201,23 @@ def test_upper_framing_warns_when_a_head_is_small():
     (warning,) = _small_heads("upper", seen, 480)
     assert "agent 1 (76 px)" in warning and "agent 0" not in warning
     assert _small_heads("full", seen, 480) == () and _small_heads("upper", seen[:1], 480) == ()
+
+
+def test_group_camera_frames_in_front_closer_for_upper_and_from_the_viewer():
+    from fva_blender.blender.framing import group_camera
+    from fva_blender.blender.scene import StageSpec
+
+    rng = np.random.default_rng(0)
+    body = np.c_[rng.uniform(-0.25, 0.25, 30), rng.uniform(-0.1, 0.1, 30), rng.uniform(0.0, 1.8, 30)]
+    joints = [np.broadcast_to(body + [dx, 0, 0], (5, 30, 3)) for dx in (-0.4, 0.4)]
+    eye_full, at_full = group_camera(StageSpec(camera="front"), joints, 1.8, np.array([0, -1.0]))
+    eye_up, at_up = group_camera(StageSpec(camera="front"), joints, 1.8, np.array([0, -1.0]), framing="upper",
+                                 cut_z_m=0.75)
+    assert np.ptp(eye_full, axis=0).max() == 0 and abs(eye_full[0, 0]) < 0.01      # static, centred
+    assert eye_full[0, 1] < eye_up[0, 1] < -1.0                                  # in front; upper is closer
+    assert eye_up[0, 2] == pytest.approx(0.5 * (0.75 + body[:, 2].max() + 0.05 * 1.8))
+    side, _ = group_camera(StageSpec(camera="side"), joints, 1.8, np.array([0, -1.0]))
+    assert side[0, 0] > 1.0                                                       # at the agents' left (+X)
+    viewer, at = group_camera(StageSpec(camera="viewer", eye_m=(1.0, -3.0, 1.6)), joints, 1.8, np.array([0, -1.0]))
+    np.testing.assert_allclose(viewer[0], (1.0, -3.0, 1.6))
+    assert abs(at[0, 0]) < 0.01

@@ -89,6 +89,11 @@ def test_swapping_positions_swaps_the_recorded_and_rendered_sides(tmp_path):
         assert doc["framing"]["kind"] == "full" and blue["feet_in_frame"] and red["feet_in_frame"]
         sides.append((blue["side"], red["side"]))
     assert sides == [("left", "right"), ("right", "left")]
+    again = render_group([AgentSpec(action="idle", rig="default", position_m=(-0.45, 0.0), label="blue"),
+                          AgentSpec(action="idle", rig="default-b", position_m=(0.45, 0.0), label="red")],
+                         RenderOptions(camera="front", resolution=(160, 120), max_frames=2),
+                         Outputs(mp4=tmp_path / "again.mp4"), framing="full")
+    assert again.mp4.read_bytes() == (tmp_path / "order0.mp4").read_bytes()      # reruns are byte-identical
 
 
 def _eye_points(rig):

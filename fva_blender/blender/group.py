@@ -66,7 +66,8 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
 
     framing : ``full``, ``upper`` or ``auto`` (``default_framing``). duration_s : the clip length;
     None = the longest action's own length (walks and gestures), else 4 s. inputs : extra files to
-    hash into the sidecar; facts : extra sidecar facts (stimulus id, cue decisions...).
+    hash into the sidecar; facts : extra sidecar facts (stimulus id, cue decisions...), written
+    after ``job``; the keys ``framing``, ``agents`` and ``characters`` are the driver's own.
     ``options.camera`` is relative to the group's mean facing; the camera is static (``follow``
     does not apply); ``options.eye_m`` with camera ``viewer``.
     """
@@ -99,6 +100,7 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
     seen = onscreen.measure(scene, characters, meshes=[f.objects or c.meshes for f, c in zip(figures, characters)])
     warnings = _small_heads(framing, seen, options.resolution[1])
     framing_facts["warnings"] = list(warnings)
+    framing_facts["left_to_right"] = sorted(range(len(seen)), key=lambda k: seen[k]["hips_px"][0])
     doc = {"job": "group"}
     doc.update(facts or {})
     doc.update({"framing": framing_facts,

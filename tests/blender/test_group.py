@@ -88,6 +88,7 @@ def test_swapping_positions_swaps_the_recorded_and_rendered_sides(tmp_path):
         assert {blue["side"], red["side"]} == {"left", "right"}
         assert doc["framing"]["kind"] == "full" and blue["feet_in_frame"] and red["feet_in_frame"]
         sides.append((blue["side"], red["side"]))
+        assert doc["framing"]["left_to_right"] == ([0, 1] if blue["side"] == "left" else [1, 0])
     assert sides == [("left", "right"), ("right", "left")]
     again = render_group([AgentSpec(action="idle", rig="default", position_m=(-0.45, 0.0), label="blue"),
                           AgentSpec(action="idle", rig="default-b", position_m=(0.45, 0.0), label="red")],

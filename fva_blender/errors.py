@@ -43,3 +43,7 @@ class RatingsError(FVAError):
 
 class RenderError(FVAError):
     """A render job that cannot run as asked (engine, resolution, output folder...)."""
+
+
+class StudyError(FVAError):
+    """A stimulus manifest, study assignment or responses file that is malformed."""

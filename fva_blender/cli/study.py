@@ -1,0 +1,211 @@
+"""``fva study``: web study bundle, balanced assignment, validation table and AR-study analysis."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from fva_blender.errors import StudyError
+
+PATH = click.Path(dir_okay=False, path_type=Path)
+
+
+@click.group()
+def study() -> None:
+    """From a rendered stimulus set to a web study, and from its responses to the paper's tables.
+
+    \b
+      fva study assign renders/set/manifest.json --per-participant 10 --min-responses 10 -o assignment.json
+      fva study bundle renders/set/manifest.json --assignment assignment.json -o study/
+      fva study validate ratings.csv --manifest renders/set/manifest.json --plots plots/
+      fva study analyze ar_responses.csv --plots plots/
+    """
+
+
+def assignment_options(f):
+    for deco in reversed([
+        click.option("--per-participant", "k", type=int, default=10, show_default=True,
+                     help="K: videos each participant sees (the paper: 10); at most the number of videos."),
+        click.option("--min-responses", "m", type=int, default=10, show_default=True,
+                     help="M: responses every video gets at least (the paper: 10)."),
+        click.option("--participants", type=int, help="Listed participant slots p001...; default: the fewest "
+                     "that give every video M responses."),
+        click.option("--pids", type=PATH, help="File with one participant id per line for the listed slots."),
+        click.option("--spare", type=int, help="Extra slots for unknown or missing pids [default: as many as "
+                     "listed, at least 10]."),
+        click.option("--seed", type=int, default=0, show_default=True, help="Seed of the assignment."),
+    ]):
+        f = deco(f)
+    return f
+
+
+def _assignment(stimuli, k, m, participants, pids, spare, seed):
+    from fva_blender.study.assign import assign
+
+    ids = None
+    if pids is not None:
+        try:
+            ids = [ln.strip() for ln in pids.read_text(encoding="utf-8-sig").splitlines() if ln.strip()]
+        except OSError as exc:
+            raise StudyError(f"cannot read participant ids: {exc.strerror}", path=pids) from None
+    return assign(stimuli, per_participant=k, min_responses=m, seed=seed, pids=ids,
+                  participants=participants, spare=spare)
+
+
+@study.command("assign")
+@click.argument("manifest", type=click.Path(path_type=Path))
+@assignment_options
+@click.option("-o", "--output", required=True, type=PATH, help="Assignment JSON to write.")
+def assign_cmd(manifest, k, m, participants, pids, spare, seed, output) -> None:
+    """Balanced, seeded assignment of MANIFEST's videos to participants.
+
+    Each participant sees K videos in a random order; every video gets at least M responses over
+    the listed participants, as evenly as possible (counts differ by at most 1). The L/R renderings
+    of one pair (same group) count as one video; a participant sees one of them, and which agent
+    is rated first alternates. The bundle reads a participant's list from ?pid=.
+    """
+    from fva_blender.io.atomic import write_text_atomic
+    from fva_blender.study.manifest_in import read_stimulus_set
+
+    stimuli = read_stimulus_set(manifest)
+    a = _assignment(stimuli, k, m, participants, pids, spare, seed)
+    write_text_atomic(output, json.dumps(a.to_dict(), indent=1))
+    counts = a.counts()
+    click.echo(f"{a.named} participants x {a.per_participant} videos; responses per video "
+               f"{min(counts.values())}..{max(counts.values())} over {len(counts)} videos; "
+               f"{len(a.slots) - a.named} spare slots; seed {seed}")
+    click.echo(f"wrote {output}")
+
+
+@study.command("bundle")
+@click.argument("manifest", type=click.Path(path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Study folder to write (replaced if it holds an earlier bundle).")
+@click.option("--assignment", "assignment_path", type=PATH,
+              help="Assignment from `fva study assign`; default: made now from the options below.")
+@assignment_options
+@click.option("--title", default="How do these virtual agents come across?", show_default=True)
+@click.option("--consent", type=PATH, help="HTML file with your consent text (replaces the placeholder).")
+@click.option("--texts", type=PATH, help="JSON {key: text} overriding the page's wording (keys in docs/study.md).")
+@click.option("--endpoint", help="URL the page POSTs the results to when hosted over http(s).")
+@click.option("--completion-code", help="Code shown at the end (?cc= overrides it).")
+@click.option("--redirect-url", help="URL opened at the end, {cc}/{pid} replaced (?redirect= overrides it).")
+@click.option("--download", type=click.Choice(["always", "fallback", "never"]), default="always",
+              show_default=True, help="Save the ratings CSV as a download: always, or only if the POST failed.")
+@click.option("--no-attention-check", is_flag=True, help="Leave out the attention-check question.")
+@click.option("--randomize-items", is_flag=True, help="Shuffle the order of the rating items per page.")
+@click.option("--video-width", type=int, help="Display width of the videos in pixels (default: native).")
+@click.option("--jatos", is_flag=True, help="Load jatos.js and submit results to JATOS.")
+@click.option("--web", "web_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Folder with package.json and node_modules (default: the repo's web/).")
+def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spare, seed, title, consent, texts,
+               endpoint, completion_code, redirect_url, download, no_attention_check, randomize_items,
+               video_width, jatos, web_dir) -> None:
+    """Write a self-contained jsPsych 8 study for MANIFEST's videos into a folder.
+
+    Consent, instructions, demographics, then each participant's videos (replayable), each
+    followed by the seven friendliness items and the "unnatural" question per rated agent. The
+    answers download as a ratings CSV that `fva model fit` and `fva study validate` read, and are
+    POSTed to --endpoint when hosted. Runs from file:// and any static host; no network.
+    """
+    from fva_blender.study.assign import read_assignment
+    from fva_blender.study.bundle import build_bundle, find_runtime
+    from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.study.webconfig import BundleOptions, load_texts
+
+    find_runtime(web_dir)                     # the likeliest problem on a new machine: say it first
+    stimuli = read_stimulus_set(manifest)
+    if assignment_path is not None:
+        try:
+            doc = json.loads(assignment_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"cannot read the assignment: {exc}", path=assignment_path) from None
+        a = read_assignment(doc, str(assignment_path))
+    else:
+        a = _assignment(stimuli, min(k, len(stimuli.groups())), m, participants, pids, spare, seed)
+    opts = BundleOptions(title=title, consent_html=_read_text(consent), texts=load_texts(texts) if texts else None,
+                         endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
+                         attention_check=not no_attention_check, download=download, video_width=video_width,
+                         randomize_items=randomize_items, jatos=jatos)
+    res = build_bundle(stimuli, output, a, opts, web_dir)
+    click.echo(f"{res.n_videos} videos, {a.named} listed participants x {a.per_participant} videos "
+               f"(+{res.n_slots - a.named} spare), jsPsych {res.runtime['jspsych']}")
+    click.echo(f"wrote {res.folder}/ (open {res.index} or host the folder; see README.txt)")
+
+
+def _read_text(path: Path | None) -> str | None:
+    if path is None:
+        return None
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"cannot read: {exc}", path=path) from None
+
+
+@study.command("validate")
+@click.argument("ratings", type=PATH)
+@click.option("--manifest", required=True, type=click.Path(path_type=Path),
+              help="The stimulus set's manifest.json: f_pred per rated agent.")
+@click.option("--tolerance", type=float, default=0.1, show_default=True,
+              help="A single-value f_pred holds when |f_obtained - f_pred| <= this.")
+@click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
+@click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
+              help="Write validation.png/.svg and f_distribution.png/.svg into this folder.")
+def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
+    """The validation table: per rated agent, f_obtained (Eq 1-2) against f_pred, as predicted or not.
+
+    Also Cronbach's alpha, the gender t-tests and the mean unnaturalness. RATINGS is the ratings
+    CSV (docs/ratings_format.md) whose stimulus column holds the manifest's rating ids.
+    """
+    from fva_blender.friendliness.ratings import read_ratings
+    from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.study.report import validation_json, validation_table
+    from fva_blender.study.validation import validate
+
+    v = validate(read_ratings(ratings), read_stimulus_set(manifest), tolerance)
+    click.echo(json.dumps(validation_json(v), indent=2) if as_json else validation_table(v))
+    if plots:
+        from fva_blender.study.plots import plot_f_distribution, plot_validation
+
+        written = plot_validation(v, plots / "validation") + plot_f_distribution(v, plots / "f_distribution")
+        click.echo(f"plots: {', '.join(str(p) for p in written)}", err=as_json)
+
+
+@study.command("analyze")
+@click.argument("responses", type=PATH)
+@click.option("--block", default="participant,model", show_default=True,
+              help="Friedman blocks: participant,model or participant.")
+@click.option("--baseline", help="Condition A of the improvement (default: the first in the file).")
+@click.option("--treatment", help="Condition B (default: the next one).")
+@click.option("--scale-min", type=float, default=1.0, show_default=True)
+@click.option("--scale-max", type=float, default=7.0, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON: measure, mean, sd, improvement_pct, chi2, p_value.")
+@click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
+              help="Write measures.png/.svg into this folder.")
+def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_json, plots) -> None:
+    """Compare conditions per measure, as in the paper's AR study (Tables 3-4).
+
+    RESPONSES is long format: participant,model,condition,measure,value (item means on the
+    scale). Per measure: mean and SD per condition, improvement (mean_B - mean_A) / (max - min)
+    in percent, and the Friedman test (tie-corrected; works for two conditions) over blocks.
+    """
+    from fva_blender.study.analysis import analyze
+    from fva_blender.study.report import analysis_table
+    from fva_blender.study.responses import read_responses
+
+    if not scale_max > scale_min:
+        raise StudyError(f"--scale-max {scale_max:g} must be above --scale-min {scale_min:g}")
+    scale = (scale_min, scale_max)
+    results = analyze(read_responses(responses, scale), block=tuple(b.strip() for b in block.split(",") if b.strip()),
+                      baseline=baseline, treatment=treatment, scale=scale)
+    if as_json:
+        click.echo(json.dumps({"file": str(responses), "scale": list(scale), "block": block,
+                               "measures": [m.to_dict() for m in results]}, indent=2))
+    else:
+        click.echo(analysis_table(results, scale))
+    if plots:
+        from fva_blender.study.plots import plot_measures
+
+        written = plot_measures(results, plots / "measures", scale)
+        click.echo(f"plots: {', '.join(str(p) for p in written)}", err=as_json)

@@ -1,0 +1,11 @@
+"""From a rendered stimulus set to a web study and back (paper Sections 4.1, 4.5 and 6).
+
+- ``manifest_in``: read the stimulus-set manifest (``manifest.json`` of ``fva stimuli render``).
+- ``assign``: seeded, balanced assignment of videos to participants (K each, >= M per video).
+- ``webconfig``, ``bundle``, ``exports``: the self-contained jsPsych 8 study folder.
+- ``validation``: f_obtained against f_pred per rated agent (the paper's validation table).
+- ``responses``, ``analysis``: the AR study's comparison (means, SDs, improvement, Friedman test).
+- ``report``: tables for people; ``plots``: matplotlib figures (PNG and SVG).
+
+Nothing here imports bpy.
+"""

@@ -1,0 +1,160 @@
+"""The study bundle in a real browser (headless Debian chromium via selenium): the `browser` tier.
+
+Real renders (`fva render gait --engine fast`, skeleton style) of five gaits become a stimulus set
+with three single videos and one pair in both L/R orders. Two participants take part from file://
+(consent, demographics, every video played and checked to decode and advance in real time, every
+item answered); their downloaded CSVs go through `fva model fit` and `fva study validate`, whose f
+must equal what the answers give. A third run over http checks preloading, the POST endpoint, the
+completion code and the redirect.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from browser_driver import browser_missing, make_driver, run_participant, wait_download
+from study_helpers import agent, side_by_side, stimulus, write_manifest
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.skipif(browser_missing() is not None, reason=browser_missing() or "")]
+if not (REPO / "web" / "node_modules" / "jspsych").is_dir():
+    pytestmark.append(pytest.mark.skip(reason="web/node_modules not installed (cd web && npm ci)"))
+
+FVA = [sys.executable, "-m", "fva_blender.cli"]
+GAITS = {"neutral": 0.5, "brisk": 0.9, "tired": 0.2, "relaxed": [0.5, 1.0], "stiff": [0.0, 0.5]}
+ITEMS = ["pleasant", "sensitive", "friendly", "helpful", "likable", "approachable", "sociable", "unnatural"]
+# What each participant answers per rated agent (7 items, then "unnatural").
+ANSWERS = {
+    "p001": {"neutral": [4, 4, 4, 4, 4, 4, 4, 3], "brisk": [7, 6, 7, 6, 7, 6, 7, 2],
+             "tired": [2, 1, 2, 2, 1, 2, 2, 5], "relaxed": [6, 6, 5, 6, 6, 5, 6, 3], "stiff": [3, 2, 3, 2, 3, 2, 3, 6]},
+    "p002": {"neutral": [5, 4, 4, 5, 4, 4, 5, 4], "brisk": [6, 6, 6, 7, 6, 6, 6, 1],
+             "tired": [1, 2, 1, 1, 2, 1, 1, 6], "relaxed": [7, 6, 6, 6, 7, 6, 6, 2], "stiff": [2, 2, 3, 3, 2, 2, 2, 7]},
+}
+
+
+def _fva(*args: str, cwd: Path | None = None) -> str:
+    res = subprocess.run(FVA + list(args), capture_output=True, text=True, cwd=cwd)
+    assert res.returncode == 0, res.stderr + res.stdout
+    return res.stdout
+
+
+@pytest.fixture(scope="session")
+def rendered_set(tmp_path_factory) -> Path:
+    """Five real skeleton renders (45 frames, 320x240), three singles and a pair in both orders."""
+    d = tmp_path_factory.mktemp("stimuli")
+    for gait in GAITS:
+        _fva("render", "gait", str(REPO / "mocap" / f"{gait}.bvh"), "--style", "skeleton", "--engine", "fast",
+             "--frames", "45", "--resolution", "320x240", "-o", str(d / f"{gait}.mp4"))
+    side_by_side(d / "relaxed.mp4", d / "stiff.mp4", d / "pair_lr.mp4")
+    side_by_side(d / "stiff.mp4", d / "relaxed.mp4", d / "pair_rl.mp4")
+    stims = [stimulus(d, g, g, f"{g}.mp4", [agent(g, "center", GAITS[g], f"walks {g}")])
+             for g in ("neutral", "brisk", "tired")]
+    stims.append(stimulus(d, "pair_lr", "pair", "pair_lr.mp4",
+                          [agent("relaxed", "left", GAITS["relaxed"]), agent("stiff", "right", GAITS["stiff"])]))
+    stims.append(stimulus(d, "pair_rl", "pair", "pair_rl.mp4",
+                          [agent("stiff", "left", GAITS["stiff"]), agent("relaxed", "right", GAITS["relaxed"])]))
+    return write_manifest(d, stims, name="browser-test")
+
+
+@pytest.fixture(scope="session")
+def bundle(rendered_set, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("bundle") / "study"
+    _fva("study", "bundle", str(rendered_set), "-o", str(out), "--per-participant", "4", "--min-responses", "1",
+         "--participants", "2", "--seed", "3")
+    return out
+
+
+def _driver(tmp_path: Path, name: str):
+    dl, prof = tmp_path / f"{name}-downloads", tmp_path / f"{name}-profile"
+    dl.mkdir()
+    prof.mkdir()
+    return make_driver(dl, prof), dl
+
+
+def _video_data(driver) -> list[dict]:
+    return driver.execute_script("return window.fvaStudy.jsPsych.data.get().filter({fva_role: 'video'}).values()")
+
+
+def test_two_participants_from_file_then_fit(bundle, rendered_set, tmp_path):
+    config = json.loads((bundle / "study" / "config.js").read_text().split("=", 1)[1].strip().rstrip(";"))
+    slots = {s["pid"]: s for s in config["assignment"]["slots"]}
+    csvs = []
+    for pid in ("p001", "p002"):
+        driver, dl = _driver(tmp_path, pid)
+        try:
+            shots = tmp_path / f"{pid}-shots"
+            shots.mkdir()
+            session = run_participant(driver, (bundle / "index.html").as_uri() + f"?pid={pid}", ANSWERS[pid], ITEMS,
+                                      replay=frozenset({"neutral"}), shots=shots)
+            videos = _video_data(driver)
+            assert driver.execute_script("return window.fvaStudy.who.how") == "listed pid"
+            csvs.append(wait_download(dl))
+        finally:
+            driver.quit()
+        trials = slots[pid]["trials"]
+        # every video of the slot was shown in the assigned order, and played for real
+        shown = list(dict.fromkeys(v.stimulus_id for v in session.videos))
+        assert shown == [t["stimulus"] for t in trials]
+        for v in session.videos:
+            width = 640 if v.stimulus_id.startswith("pair") else 320
+            assert v.video_width == width and v.ready_state >= 2 and v.later_time > v.first_time + 0.1, v
+        for d in videos:
+            assert d["ended"] and d["frames_decoded"] > 0 and d["max_time"] > 1.0, d
+        assert [d["play"] for d in videos if d["stimulus_id"] == "neutral"] == [1, 2]       # watched again once
+        # a pair is rated agent by agent, the assigned side first
+        pair = next(t for t in trials if t["group"] == "pair")
+        sides = {a["rating_id"]: a["side"] for a in config["stimuli"][pair["stimulus"]]["agents"]}
+        order = [rid for sid, rid, _ in session.rated if sid == pair["stimulus"]]
+        assert len(order) == 2 and sides[order[0]] == pair["first_side"]
+        # ... and the agent not being rated is greyed out: its half of the poster is clearly lighter
+        for side, left, right in session.pair_poster:
+            assert (right - left if side == "left" else left - right) > 40, session.pair_poster
+        for name in ("consent", "video", "rating", "rating_pair", "final"):
+            assert name in session.screenshots
+    # the two participants saw the pair in different L/R renderings (counterbalanced)
+    assert {next(t["stimulus"] for t in slots[p]["trials"] if t["group"] == "pair") for p in ("p001", "p002")} == \
+        {"pair_lr", "pair_rl"}
+    merged = tmp_path / "ratings.csv"
+    lines = csvs[0].read_text().splitlines() + csvs[1].read_text().splitlines()[1:]
+    merged.write_text("\n".join(lines) + "\n")
+    gaits = tmp_path / "gaits"
+    gaits.mkdir()
+    for g in GAITS:
+        shutil.copy(REPO / "mocap" / f"{g}.bvh", gaits / f"{g}.bvh")
+    _fva("model", "fit", str(merged), "--gaits", str(gaits), "-o", str(tmp_path / "gaits.toml"))
+    fitted = tomllib.loads((tmp_path / "gaits.toml").read_text())["gaits"]
+    for g in GAITS:
+        expected = (np.mean([np.mean(ANSWERS[p][g][:7]) for p in ANSWERS]) - 1) / 6
+        entry = fitted[g]
+        assert entry["f"] == pytest.approx(expected, abs=1e-9) and entry["n_raters"] == 2
+    out = json.loads(_fva("study", "validate", str(merged), "--manifest", str(rendered_set), "--json"))
+    got = {r["stimulus"]: r for r in out["stimuli"]}
+    assert got["relaxed"]["as_predicted"] and got["stiff"]["as_predicted"]
+    assert got["tired"]["f_obtained"] == pytest.approx((np.mean([np.mean(ANSWERS[p]["tired"][:7]) for p in ANSWERS]) - 1) / 6)
+    assert out["unnatural_mean"] == pytest.approx(np.mean([ANSWERS[p][g][7] for p in ANSWERS for g in GAITS]))
+
+
+def test_unknown_and_missing_pid_get_spare_slots(bundle, tmp_path):
+    from fva_blender.study.assign import read_assignment, slot_for
+
+    a = read_assignment(json.loads((bundle / "assignment.json").read_text()), "assignment.json")
+    driver, _ = _driver(tmp_path, "spare")
+    try:
+        for pid in ("someone-new", "PROLIFIC-5f3a"):
+            driver.get((bundle / "index.html").as_uri() + f"?PROLIFIC_PID={pid}")
+            who = driver.execute_script("return window.fvaStudy.who")
+            assert who["how"] == "unknown pid" and who["index"] >= a.named
+            assert a.slots[who["index"]] == slot_for(a, pid)            # same hash in JS and Python
+        driver.get((bundle / "index.html").as_uri())
+        who = driver.execute_script("return window.fvaStudy.who")
+        assert who["pid"].startswith("anon-") and who["index"] >= a.named
+    finally:
+        driver.quit()

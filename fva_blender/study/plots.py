@@ -104,6 +104,6 @@ def plot_measures(results, stem: str | Path, scale: tuple[float, float] = (1.0, 
     ax.set_ylim(scale[0], scale[1] + 0.6)
     ax.set_ylabel(f"mean response ({scale[0]:g}-{scale[1]:g}), error bars +-1 SD")
     ax.set_title("per-measure means by condition (Friedman p above)", fontsize=9)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     ax.grid(axis="y", alpha=0.3)
     return _save(plt, fig, Path(stem))

@@ -1,0 +1,133 @@
+"""`fva study bundle` (files, runtime, licences, config, atomic output) and the manifest reader."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import REPO
+from fva_blender.cli import main
+from fva_blender.errors import StudyError
+from fva_blender.study.manifest_in import read_stimulus_set
+from study_helpers import tiny_set
+
+needs_npm = pytest.mark.skipif(not (REPO / "web" / "node_modules" / "jspsych").is_dir(),
+                               reason="web/node_modules not installed (cd web && npm ci)")
+
+
+def _run(*args):
+    return CliRunner().invoke(main, list(args))
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory):
+    return tiny_set(tmp_path_factory.mktemp("set"), n_single=3)
+
+
+def _config(folder):
+    text = (folder / "study" / "config.js").read_text()
+    return json.loads(text.split("window.FVA_STUDY = ", 1)[1].rstrip().rstrip(";"))
+
+
+@needs_npm
+def test_bundle_contents(manifest, tmp_path):
+    out = tmp_path / "study"
+    res = _run("study", "bundle", str(manifest), "-o", str(out), "--per-participant", "2", "--min-responses", "3",
+               "--endpoint", "https://example.org/collect", "--completion-code", "C0DE")
+    assert res.exit_code == 0, res.output
+    html = (out / "index.html").read_text()
+    scripts = re.findall(r'<script src="([^"]+)"', html)
+    assert scripts[0] == "lib/jspsych.js" and scripts[-2:] == ["study/config.js", "study/fva-study.js"]
+    for s in scripts + re.findall(r'href="([^"]+)"', html):
+        assert not s.startswith(("http:", "https:", "//")) and (out / s).is_file()      # nothing from a CDN
+    assert (out / "lib" / "jspsych.js").read_bytes() == \
+        (REPO / "web/node_modules/jspsych/dist/index.browser.min.js").read_bytes()
+    licences = (out / "lib" / "LICENSES.txt").read_text()
+    for pkg in ("jspsych 8.3.0 (MIT)", "@jspsych/plugin-video-button-response 2.1.1", "@jspsych/plugin-survey-likert 2.2.0",
+                "random-words", "seedrandom", "Permission is hereby granted"):
+        assert pkg in licences
+    cfg = _config(out)
+    assert cfg["endpoint"] == "https://example.org/collect" and cfg["completion_code"] == "C0DE"
+    assert [i["name"] for i in cfg["items"]] == ["pleasant", "sensitive", "friendly", "helpful", "likable",
+                                                 "approachable", "sociable", "unnatural"]
+    assert len(cfg["scale_labels"]) == 7 and cfg["csv_columns"][:5] == ["participant", "gender", "stimulus", "item",
+                                                                       "rating"]
+    assert cfg["assignment"]["per_participant"] == 2 and cfg["assignment"]["named"] == 6
+    for sid, page in cfg["stimuli"].items():
+        assert (out / page["video"]).is_file() and (out / page["poster"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cfg["stimuli"]["nodding_rl"]["agents"] == [{"rating_id": "nodding.none", "side": "left"},
+                                                      {"rating_id": "nodding.nod", "side": "right"}]
+    tv = json.loads((out / "timeline_variables.json").read_text())
+    assert tv[0]["stimulus"] == ["videos/g0.mp4"]                  # the video plugins want an array
+    rows = list(csv.DictReader(io.StringIO((out / "psychopy_conditions.csv").read_text())))
+    assert len(rows) == 5 and rows[3]["rating_id_2"] == "nodding.none" and rows[0]["rating_id_2"] == ""
+    readme = (out / "README.txt").read_text()
+    assert "?pid=p001" in readme and "https://example.org/collect" in readme
+    meta = json.loads((out / "bundle.json").read_text())
+    assert meta["runtime"]["jspsych"] == "8.3.0" and len(meta["manifest_sha256"]) == 64
+    # a second build replaces the first; a folder that is not a bundle is refused
+    assert _run("study", "bundle", str(manifest), "-o", str(out), "--per-participant", "1").exit_code == 0
+    assert _config(out)["assignment"]["per_participant"] == 1
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "thesis.tex").write_text("keep me")
+    res = _run("study", "bundle", str(manifest), "-o", str(other))
+    assert res.exit_code == 2 and "not a study bundle" in res.output and (other / "thesis.tex").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]            # no temp folders left
+
+
+def test_without_node_modules_says_what_to_install(manifest, tmp_path):
+    web = tmp_path / "web"
+    web.mkdir()
+    res = _run("study", "bundle", str(manifest), "-o", str(tmp_path / "out"), "--web", str(web))
+    assert res.exit_code == 2 and res.output.count("\n") == 1
+    assert "jsPsych is not installed" in res.output and "npm ci" in res.output and "apt-get install npm" in res.output
+    assert not (tmp_path / "out").exists()
+
+
+@needs_npm
+def test_changed_video_is_refused(tmp_path):
+    manifest = tiny_set(tmp_path / "set", n_single=2, pair=False)
+    (tmp_path / "set" / "g1.mp4").write_bytes((tmp_path / "set" / "g0.mp4").read_bytes())
+    res = _run("study", "bundle", str(manifest), "-o", str(tmp_path / "out"), "--per-participant", "1")
+    assert res.exit_code == 2 and "g1.mp4 does not match the sha256" in res.output
+    assert not (tmp_path / "out").exists()
+
+
+def _edit(manifest, fn):
+    doc = json.loads(manifest.read_text())
+    fn(doc)
+    manifest.write_text(json.dumps(doc))
+    return manifest
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(format="other/1"), "format: expected 'fva-stimuli-manifest/1'"),
+    (lambda d: d["stimuli"][0].pop("group"), r"stimuli\[0\].group: missing"),
+    (lambda d: d["stimuli"][1]["agents"][0].update(f_pred=[0.8, 0.2]), r"stimuli\[1\].agents\[0\].f_pred: expected 0 <= lo <= hi <= 1"),
+    (lambda d: d["stimuli"][1]["agents"][0].update(f_pred="high"), r"f_pred: expected a number or \[lo, hi\]"),
+    (lambda d: d["stimuli"][0]["agents"][0].update(side="top"), r"side: expected one of left, right, center"),
+    (lambda d: d["stimuli"][0].update(file="gone.mp4"), r"stimuli\[0\].file: no such video"),
+    (lambda d: d["stimuli"][1]["agents"][0].update(rating_id="g0"), r"'g0' is already rated in stimuli\[0\] of group 'g0'"),
+    (lambda d: d["stimuli"][1].update(id="g0"), r"stimuli\[1\].id: 'g0' repeats stimuli\[0\]"),
+    (lambda d: d["stimuli"][0].update(agents=[]), r"needs at least one rated agent"),
+])
+def test_manifest_errors_name_the_key(tmp_path, change, message):
+    manifest = _edit(tiny_set(tmp_path / "set", n_single=2), change)
+    with pytest.raises(StudyError, match=message) as exc:
+        read_stimulus_set(manifest)
+    assert str(exc.value).startswith(str(manifest))
+
+
+def test_manifest_reads_contract(tmp_path):
+    s = read_stimulus_set(tiny_set(tmp_path / "set", n_single=2).parent)        # a folder works too
+    assert [x.id for x in s.stimuli] == ["g0", "g1", "nodding_lr", "nodding_rl"]
+    assert list(s.groups()) == ["g0", "g1", "nodding"] and s.stimuli[2].is_pair
+    assert s.agents()["nodding.nod"].f_pred == (0.5, 1.0) and s.agents()["g1"].f_pred == (0.9, 0.9)
+    (tmp_path / "bad.json").write_text('{"format": "fva-stimuli-manifest/1",\n "stimuli": [}')
+    with pytest.raises(StudyError, match=r"bad.json:2: column 14: not valid JSON"):
+        read_stimulus_set(tmp_path / "bad.json")

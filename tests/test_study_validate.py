@@ -1,0 +1,83 @@
+"""`fva study validate`: f_obtained vs f_pred per rated agent, study statistics, plots, bad input."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from fva_blender.cli import main
+from fva_blender.errors import RatingsError
+from fva_blender.friendliness.ratings import parse_ratings
+from fva_blender.friendliness.stats import analyse
+from fva_blender.friendliness.synthetic import synthetic_ratings_csv
+from fva_blender.study.manifest_in import read_stimulus_set
+from fva_blender.study.validation import validate
+from study_helpers import tiny_set
+
+TRUE_F = {"g0": 0.1, "g1": 0.3, "g2": 0.5, "g3": 0.7, "g4": 0.9, "nodding.nod": 0.8, "nodding.none": 0.3}
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory):
+    return tiny_set(tmp_path_factory.mktemp("set"), n_single=5)
+
+
+def test_f_matches_eq_1_2_and_verdicts(manifest):
+    ratings = parse_ratings(synthetic_ratings_csv(TRUE_F, n_participants=40, per_participant=5, seed=4), "r.csv")
+    v = validate(ratings, read_stimulus_set(manifest))
+    ref = analyse(ratings).by_stimulus()
+    rows = {r.rating_id: r for r in v.rows}
+    assert list(rows) == ["g0", "g1", "g2", "g3", "g4", "nodding.nod", "nodding.none"]   # manifest order
+    for rid, r in rows.items():
+        assert r.f_obtained == pytest.approx(ref[rid].f, abs=1e-12) and r.n_raters == ref[rid].n_raters
+        assert r.ci95[0] < r.f_obtained < r.ci95[1]
+        scores = (np.array([x.score for x in ratings.responses if x.stimulus == rid]) - 1) / 6
+        half = r.f_obtained - r.ci95[0]
+        assert half == pytest.approx(2.0 * scores.std(ddof=1) / np.sqrt(scores.size), rel=0.05)   # t ~ 2
+        assert r.unnatural_mean == pytest.approx(ref[rid].unnatural_mean)
+    assert rows["nodding.nod"].hit and rows["nodding.none"].hit and rows["nodding.nod"].ci_covers is None
+    assert rows["nodding.nod"].stimuli == ("nodding_lr", "nodding_rl")     # pooled over both L/R orders
+    s = analyse(ratings)
+    assert v.alpha == pytest.approx(s.alpha) and v.unnatural_mean == pytest.approx(s.unnatural_mean)
+    assert v.gender.t == pytest.approx(s.gender_test.t)
+    # a tighter tolerance turns near misses into misses; a range is judged by the range only
+    strict = {r.rating_id: r for r in validate(ratings, read_stimulus_set(manifest), tolerance=0.0).rows}
+    assert not any(strict[g].hit for g in ("g0", "g1", "g2", "g3", "g4")) and strict["nodding.nod"].hit
+
+
+def test_unrated_agent_is_listed_not_judged(manifest):
+    text = synthetic_ratings_csv({"g0": 0.2, "g1": 0.4}, n_participants=6, per_participant=2, seed=1)
+    v = validate(parse_ratings(text), read_stimulus_set(manifest))
+    rows = {r.rating_id: r for r in v.rows}
+    assert rows["g4"].f_obtained is None and rows["g4"].hit is None and rows["g4"].n_raters == 0
+    assert v.n_judged == 2
+
+
+def test_unknown_stimulus_names_the_line(manifest):
+    text = "participant,gender,stimulus,item,rating\n" + "".join(
+        f"p1,female,walk_x,{it},4\n" for it in ("pleasant", "sensitive", "friendly", "helpful", "likable",
+                                                "approachable", "sociable"))
+    with pytest.raises(RatingsError, match=r"r.csv:2: column 'stimulus': 'walk_x' is not a rating_id"):
+        validate(parse_ratings(text, "r.csv"), read_stimulus_set(manifest))
+
+
+def test_cli_table_json_plots(manifest, tmp_path):
+    csv = tmp_path / "ratings.csv"
+    csv.write_text(synthetic_ratings_csv(TRUE_F, n_participants=30, per_participant=5, seed=2))
+    runner = CliRunner()
+    res = runner.invoke(main, ["study", "validate", str(csv), "--manifest", str(manifest),
+                               "--plots", str(tmp_path / "plots")])
+    assert res.exit_code == 0, res.output
+    assert "Cronbach's alpha (7 items) = " in res.output and "as predicted" in res.output
+    assert "nodding.none    f <= 0.50" in res.output
+    for name in ("validation", "f_distribution"):
+        for ext in ("png", "svg"):
+            assert (tmp_path / "plots" / f"{name}.{ext}").stat().st_size > 1000
+    doc = json.loads(runner.invoke(main, ["study", "validate", str(csv), "--manifest", str(manifest), "--json"]).output)
+    assert doc["stimuli"][5]["f_pred"] == [0.5, 1.0] and doc["stimuli"][0]["f_pred"] == 0.1
+    assert doc["judged"] == 7 and 0 <= doc["as_predicted"] <= 7
+    csv.write_text(csv.read_text().replace(",friendly,", ",friendlyy,", 1))
+    res = runner.invoke(main, ["study", "validate", str(csv), "--manifest", str(manifest)])
+    assert res.exit_code == 2 and res.output.count("\n") == 1 and "column 'item': unknown item 'friendlyy'" in res.output

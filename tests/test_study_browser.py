@@ -13,6 +13,7 @@ import json
 import shutil
 import subprocess
 import sys
+import time
 import tomllib
 from pathlib import Path
 
@@ -158,3 +159,69 @@ def test_unknown_and_missing_pid_get_spare_slots(bundle, tmp_path):
         assert who["pid"].startswith("anon-") and who["index"] >= a.named
     finally:
         driver.quit()
+
+
+class _StudyServer:
+    """The bundle on http://127.0.0.1:PORT/ plus a POST endpoint /collect that keeps what it receives."""
+
+    def __init__(self):
+        import http.server
+        import threading
+
+        self.received: list[bytes] = []
+        self.folder: Path | None = None
+        server = self
+
+        class Handler(http.server.SimpleHTTPRequestHandler):
+            def __init__(self, *args, **kwargs):
+                super().__init__(*args, directory=str(server.folder), **kwargs)
+
+            def do_POST(self):
+                body = self.rfile.read(int(self.headers["Content-Length"]))
+                server.received.append(body)
+                self.send_response(200 if self.path == "/collect" else 404)
+                self.end_headers()
+
+            def log_message(self, *args):
+                pass
+
+        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
+        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def test_hosted_preloads_posts_and_redirects(rendered_set, tmp_path):
+    with _StudyServer() as server:
+        server.folder = tmp_path / "hosted"
+        _fva("study", "bundle", str(rendered_set), "-o", str(server.folder), "--per-participant", "1",
+             "--min-responses", "1", "--seed", "1", "--endpoint", f"{server.url}/collect", "--download", "fallback",
+             "--completion-code", "FVA-OK", "--redirect-url", f"{server.url}/README.txt?cc={{cc}}&who={{pid}}")
+        (server.folder / "README.txt").write_text("done")
+        driver, dl = _driver(tmp_path, "hosted")
+        try:
+            session = run_participant(driver, f"{server.url}/index.html?pid=p002", ANSWERS["p001"], ITEMS)
+            assert driver.find_element("id", "fva-code").text == "FVA-OK"
+            preload = driver.execute_script(
+                "return window.fvaStudy.jsPsych.data.get().filter({fva_role: 'preload'}).values()[0]")
+            assert preload["success"] and preload["failed_video"] == []
+            end = time.monotonic() + 15
+            while "README.txt" not in driver.current_url and time.monotonic() < end:
+                time.sleep(0.1)
+            assert driver.current_url.endswith("/README.txt?cc=FVA-OK&who=p002")
+        finally:
+            driver.quit()
+    assert len(server.received) == 1 and not list(dl.iterdir())          # posted, so no fallback download
+    doc = json.loads(server.received[0])
+    assert doc["format"] == "fva-study-result/1" and doc["participant"] == "p002"
+    rows = [r.split(",") for r in doc["ratings_csv"].strip().splitlines()[1:]]
+    (rid,) = {r[2] for r in rows}
+    assert [int(r[4]) for r in rows] == ANSWERS["p001"][rid] and len(session.videos) == 1
+    assert any(d.get("fva_role") == "demographics" for d in doc["jspsych_data"])

@@ -158,12 +158,12 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
     Also Cronbach's alpha, the gender t-tests and the mean unnaturalness. RATINGS is the ratings
     CSV (docs/ratings_format.md) whose stimulus column holds the manifest's rating ids.
     """
-    from fva_blender.friendliness.ratings import read_ratings
     from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.study.ratings_in import read_ratings_fast
     from fva_blender.study.report import validation_json, validation_table
     from fva_blender.study.validation import validate
 
-    v = validate(read_ratings(ratings), read_stimulus_set(manifest), tolerance)
+    v = validate(read_ratings_fast(ratings), read_stimulus_set(manifest), tolerance)
     click.echo(json.dumps(validation_json(v), indent=2) if as_json else validation_table(v))
     if plots:
         from fva_blender.study.plots import plot_f_distribution, plot_validation

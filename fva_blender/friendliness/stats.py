@@ -118,11 +118,13 @@ def stimulus_result(ratings: Ratings, stimulus: str) -> StimulusResult:
 def _scores(ratings: Ratings, gender: str, per: str) -> np.ndarray:
     """Friendliness scores (1..7) of one gender: one per response, or one per participant (mean)."""
     rows = [r for r in ratings.responses if r.gender == gender]
+    # Response.score for all rows at once (one numpy call instead of one per response)
+    scores = np.stack([r.items for r in rows]).mean(axis=1) if rows else np.array([])
     if per == "response":
-        return np.array([r.score for r in rows])
+        return scores
     by_participant: dict[str, list[float]] = {}
-    for r in rows:
-        by_participant.setdefault(r.participant, []).append(r.score)
+    for r, score in zip(rows, scores.tolist()):
+        by_participant.setdefault(r.participant, []).append(score)
     return np.array([np.mean(v) for v in by_participant.values()])
 
 

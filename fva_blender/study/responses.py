@@ -17,14 +17,13 @@ the file, the line and the column; the slow line-by-line scan runs only to locat
 """
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from fva_blender.errors import StudyError
+from fva_blender.study.columns import Table, code, first_repeat, paused_gc, read_table
 
 COLUMNS: tuple[str, ...] = ("participant", "model", "condition", "measure", "value")
 
@@ -50,64 +49,42 @@ class Responses:
         return int(self.value.size)
 
 
-def _code(values: list[str]) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Integer codes and the distinct names in order of first appearance."""
-    arr = np.asarray(values, dtype=object)
-    uniq, first, inverse = np.unique(arr.astype(str), return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")                  # sorted-unique index -> appearance rank
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    return rank[inverse], tuple(str(u) for u in uniq[order])
+TEXT_COLUMNS = ("participant", "model", "condition", "measure")
 
 
-def _line_of(text: str, row_index: int) -> int:
-    """File line of the ``row_index``-th non-blank data row (only used to report an error)."""
-    reader = csv.reader(io.StringIO(text))
-    next(reader, None)
-    i = -1
-    for row in reader:
-        if any(row):
-            i += 1
-            if i == row_index:
-                return reader.line_num
-    return reader.line_num
-
-
-def _split(text: str, path: str) -> tuple[dict[str, int], list[list[str]]]:
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = next(reader)
-        rows = [r for r in reader if any(r)]
-    except StopIteration:
-        raise StudyError("empty file: expected a header row " + ", ".join(COLUMNS), path=path, line=1) from None
-    except csv.Error as exc:
-        raise StudyError(f"malformed CSV: {exc}", path=path, line=reader.line_num) from None
-    names = [h.strip().lower() for h in header]
-    missing = [c for c in COLUMNS if c not in names]
+def _table(text: str, path: str) -> Table:
+    table, error, line = read_table(text)
+    if table is None:
+        raise StudyError(error, path=path, line=line)
+    if not table.names:
+        raise StudyError("empty file: expected a header row " + ", ".join(COLUMNS), path=path, line=1)
+    missing = [c for c in COLUMNS if c not in table.names]
     if missing:
         raise StudyError(f"missing column(s) {', '.join(missing)}: the header must name {', '.join(COLUMNS)} "
-                         f"(found {', '.join(names) or 'nothing'})", path=path, line=1)
-    if not rows:
+                         f"(found {', '.join(table.names) or 'nothing'})", path=path, line=1)
+    if table.n == 0:
         raise StudyError("no responses: the file has a header but no data rows", path=path, line=1)
-    short = next((i for i, r in enumerate(rows) if len(r) < len(names)), None)
+    short = table.short_row()
     if short is not None:
-        raise StudyError(f"row has {len(rows[short])} cells, the header has {len(names)}",
-                         path=path, line=_line_of(text, short))
-    return {c: names.index(c) for c in COLUMNS}, rows
+        raise StudyError(f"row has {table.width(short)} cells, the header has {len(table.names)}",
+                         path=path, line=table.line(short))
+    return table
 
 
-def _values(raw: list[str], text: str, path: str, scale: tuple[float, float]) -> np.ndarray:
+def _values(table: Table, path: str, scale: tuple[float, float]) -> np.ndarray:
+    raw = table.column("value")
     try:
         value = np.array(raw, dtype=float)
     except ValueError:
         bad = next(i for i, v in enumerate(raw) if not _is_float(v))
-        raise StudyError(f"column 'value': {raw[bad]!r} is not a number", path=path,
-                         line=_line_of(text, bad)) from None
+        raise StudyError(f"column 'value': {raw[bad].strip()!r} is not a number", path=path,
+                         line=table.line(bad)) from None
     outside = ~np.isfinite(value) | (value < scale[0]) | (value > scale[1])
     if outside.any():
         bad = int(np.argmax(outside))
-        raise StudyError(f"column 'value': {raw[bad]} is outside the scale {scale[0]:g}..{scale[1]:g} "
-                         f"(set --scale-min/--scale-max for another scale)", path=path, line=_line_of(text, bad))
+        raise StudyError(f"column 'value': {raw[bad].strip()} is outside the scale {scale[0]:g}..{scale[1]:g} "
+                         f"(set --scale-min/--scale-max for another scale)", path=path,
+                         line=table.line(bad))
     return value
 
 
@@ -119,37 +96,52 @@ def _is_float(v: str) -> bool:
     return True
 
 
+def _coded(table: Table) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+    return {c: code(table.column(c)) for c in TEXT_COLUMNS}
+
+
+def _empty_row(coded: dict) -> tuple[str, int] | None:
+    """The first (column, row) whose cell is empty, or None."""
+    hits = [(int(np.argmax(codes == names.index(""))), c) for c, (codes, names) in coded.items()
+            if "" in names]
+    return None if not hits else min(hits)[::-1]
+
+
 def parse_responses(text: str, path: str = "<responses>", scale: tuple[float, float] = (1.0, 7.0)) -> Responses:
     """Parse CSV text (see the module docstring) into checked, coded :class:`Responses`."""
-    index, rows = _split(text, path)
-    cols = {c: [r[i].strip() for r in rows] for c, i in index.items()}
-    for c in ("participant", "model", "condition", "measure"):
-        empty = next((i for i, v in enumerate(cols[c]) if not v), None)
+    with paused_gc():
+        return _parse(text, path, scale)
+
+
+def _parse(text: str, path: str, scale: tuple[float, float]) -> Responses:
+    table = _table(text, path)
+    coded = _coded(table)
+    if _empty_row(coded) is not None:                  # rows of blank cells are skipped, like blank lines
+        table = table.drop_blank()
+        if table.n == 0:
+            raise StudyError("no responses: the file has a header but no data rows", path=path, line=1)
+        coded = _coded(table)
+        empty = _empty_row(coded)
         if empty is not None:
-            raise StudyError(f"column {c!r} is empty", path=path, line=_line_of(text, empty))
-    value = _values(cols["value"], text, path, scale)
-    coded = {c: _code(cols[c]) for c in ("participant", "model", "condition", "measure")}
+            raise StudyError(f"column {empty[0]!r} is empty", path=path, line=table.line(empty[1]))
+    value = _values(table, path, scale)
     names = {c: coded[c][1] for c in coded}
-    _check_unique(coded, names, text, path)
-    return Responses(path=path, value=value, names=names,
-                     **{c: coded[c][0] for c in ("participant", "model", "condition", "measure")})
+    _check_unique(coded, names, table, path)
+    return Responses(path=path, value=value, names=names, **{c: coded[c][0] for c in TEXT_COLUMNS})
 
 
-def _check_unique(coded: dict, names: dict, text: str, path: str) -> None:
+def _check_unique(coded: dict, names: dict, table: Table, path: str) -> None:
     """One value per (participant, model, condition, measure); else an error at the repeat."""
-    keys = np.zeros(coded["participant"][0].size, dtype=np.int64)
-    for c in ("participant", "model", "condition", "measure"):
+    keys = np.zeros(table.n, dtype=np.int64)
+    for c in TEXT_COLUMNS:
         keys = keys * len(names[c]) + coded[c][0]
-    order = np.argsort(keys, kind="stable")
-    repeat = keys[order][1:] == keys[order][:-1]
-    if repeat.any():
-        rows_at = order[1:][repeat]
-        second = int(rows_at.min())
-        first = int(order[np.searchsorted(keys[order], keys[second])])
-        who = ", ".join(f"{c} {names[c][coded[c][0][second]]!r}" for c in ("participant", "model", "condition",
-                                                                             "measure"))
-        raise StudyError(f"duplicate response: {who} already has a value on line {_line_of(text, first)}",
-                         path=path, line=_line_of(text, second))
+    repeat = first_repeat(keys)
+    if repeat is not None:
+        first, second = repeat
+        who = ", ".join(f"{c} {names[c][coded[c][0][second]]!r}" for c in TEXT_COLUMNS)
+        raise StudyError(f"duplicate response: {who} already has a value on line "
+                         f"{table.line(first)}", path=path,
+                         line=table.line(second))
 
 
 def read_responses(path: str | Path, scale: tuple[float, float] = (1.0, 7.0)) -> Responses:

@@ -73,16 +73,19 @@ class Validation:
         return sum(1 for r in self.rows if r.hit is not None)
 
 
-def response_arrays(ratings: Ratings) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], np.ndarray]:
-    """Per-response scores ``(N,)`` (1..7), stimulus codes ``(N,)``, the stimulus names, and the
-    unnaturalness ratings ``(N,)`` (NaN where not asked)."""
-    names = ratings.stimuli
-    index = {s: i for i, s in enumerate(names)}
-    codes = np.fromiter((index[r.stimulus] for r in ratings.responses), np.int64, len(ratings.responses))
-    scores = ratings.item_matrix().mean(axis=1)
-    unnatural = np.fromiter((np.nan if r.unnatural is None else r.unnatural for r in ratings.responses),
-                            float, len(ratings.responses))
-    return scores, codes, names, unnatural
+def response_arrays(ratings: Ratings) -> dict[str, np.ndarray]:
+    """Per response ``(N,)``: ``score`` (mean of the 7 items, 1..7), ``stimulus`` and ``participant``
+    codes (first-appearance order), ``unnatural`` (NaN where not asked); ``items`` ``(N, 7)``."""
+    n = len(ratings.responses)
+    stim = {s: i for i, s in enumerate(ratings.stimuli)}
+    people: dict[str, int] = {}
+    items = ratings.item_matrix()
+    return {"items": items, "score": items.mean(axis=1),
+            "stimulus": np.fromiter((stim[r.stimulus] for r in ratings.responses), np.int64, n),
+            "participant": np.fromiter((people.setdefault(r.participant, len(people)) for r in ratings.responses),
+                                       np.int64, n),
+            "unnatural": np.fromiter((np.nan if r.unnatural is None else r.unnatural for r in ratings.responses),
+                                     float, n)}
 
 
 def _ci(mean: float, sd: float, n: int) -> tuple[float, float] | None:
@@ -111,43 +114,49 @@ def _check_known(ratings: Ratings, stimuli: StimulusSet) -> None:
                                path=ratings.path, line=line)
 
 
+def _per_stimulus(x: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
+    """Counts, mean and SD of the scores, raters and unnaturalness per stimulus code (bincount)."""
+    codes, scores = x["stimulus"], x["score"]
+    n = np.bincount(codes, minlength=k)
+    mean = np.bincount(codes, weights=scores, minlength=k) / np.maximum(n, 1)
+    sd = np.sqrt(np.bincount(codes, weights=(scores - mean[codes]) ** 2, minlength=k) / np.maximum(n - 1, 1))
+    asked = ~np.isnan(x["unnatural"])
+    un_n = np.bincount(codes[asked], minlength=k)
+    un_s = np.bincount(codes[asked], weights=x["unnatural"][asked], minlength=k)
+    pairs = np.unique(x["participant"] * k + codes)
+    return {"n": n, "mean": mean, "sd": sd, "raters": np.bincount(pairs % k, minlength=k),
+            "unnatural": np.divide(un_s, un_n, out=np.full(k, np.nan), where=un_n > 0)}
+
+
+def _row(rid: str, agent, shown_in, st: dict, i: int | None, tolerance: float) -> AgentRow:
+    f = ci = None
+    if i is not None:
+        f = float(normalise(st["mean"][i]))
+        raw = _ci(st["mean"][i], st["sd"][i], int(st["n"][i]))
+        ci = None if raw is None else (float(normalise(raw[0])), float(normalise(raw[1])))
+    hit, covers = _verdict(agent.f_pred, f, ci, tolerance)
+    unnat = None if i is None or np.isnan(st["unnatural"][i]) else float(st["unnatural"][i])
+    return AgentRow(rating_id=rid, stimuli=tuple(s.id for s in shown_in), description=agent.description,
+                    f_pred=agent.f_pred, f_obtained=f, ci95=ci, n_raters=0 if i is None else int(st["raters"][i]),
+                    unnatural_mean=unnat, hit=hit, ci_covers=covers)
+
+
 def validate(ratings: Ratings, stimuli: StimulusSet, tolerance: float = DEFAULT_TOLERANCE) -> Validation:
     """The validation table of ``ratings`` against the predictions in ``stimuli``."""
     _check_known(ratings, stimuli)
-    scores, codes, names, unnatural = response_arrays(ratings)
-    k = len(names)
-    n = np.bincount(codes, minlength=k)
-    mean = np.bincount(codes, weights=scores, minlength=k) / n
-    sd = np.sqrt(np.bincount(codes, weights=(scores - mean[codes]) ** 2, minlength=k) / np.maximum(n - 1, 1))
-    asked = ~np.isnan(unnatural)
-    un_n = np.bincount(codes[asked], minlength=k)
-    un_s = np.bincount(codes[asked], weights=unnatural[asked], minlength=k)
-    pairs = np.unique(np.stack([codes, _participant_codes(ratings)]), axis=1)
-    raters = np.bincount(pairs[0], minlength=k)
+    x = response_arrays(ratings)
+    names = ratings.stimuli
+    st = _per_stimulus(x, len(names))
     index = {s: i for i, s in enumerate(names)}
-    rows, per_agent = [], {}
     shown_in = stimuli.agent_stimuli()
-    for rid, agent in stimuli.agents().items():
-        i = index.get(rid)
-        f = None if i is None else float(normalise(mean[i]))
-        ci = None if i is None else _ci(mean[i], sd[i], int(n[i]))
-        ci = None if ci is None else (float(normalise(ci[0])), float(normalise(ci[1])))
-        hit, covers = _verdict(agent.f_pred, f, ci, tolerance)
-        rows.append(AgentRow(rating_id=rid, stimuli=tuple(s.id for s in shown_in[rid]),
-                             description=agent.description, f_pred=agent.f_pred, f_obtained=f, ci95=ci,
-                             n_raters=0 if i is None else int(raters[i]),
-                             unnatural_mean=None if i is None or un_n[i] == 0 else float(un_s[i] / un_n[i]),
-                             hit=hit, ci_covers=covers))
-        if i is not None:
-            per_agent[rid] = normalise(scores[codes == i])
-    return Validation(path=ratings.path, rows=tuple(rows), n_participants=len({r.participant for r in ratings.responses}),
-                      n_responses=len(ratings.responses), alpha=cronbach_alpha(ratings.item_matrix()),
+    rows = tuple(_row(rid, agent, shown_in[rid], st, index.get(rid), tolerance)
+                 for rid, agent in stimuli.agents().items())
+    order = np.argsort(x["stimulus"], kind="stable")
+    bounds = np.searchsorted(x["stimulus"][order], np.arange(len(names) + 1))
+    scores = {s: normalise(x["score"][order[bounds[i]:bounds[i + 1]]]) for s, i in index.items()}
+    asked = ~np.isnan(x["unnatural"])
+    return Validation(path=ratings.path, rows=rows, n_participants=int(x["participant"].max()) + 1,
+                      n_responses=len(ratings.responses), alpha=cronbach_alpha(x["items"]),
                       gender=gender_test(ratings), gender_participants=gender_test(ratings, per="participant"),
-                      unnatural_mean=float(unnatural[asked].mean()) if asked.any() else None,
-                      tolerance=tolerance, scores=per_agent)
-
-
-def _participant_codes(ratings: Ratings) -> np.ndarray:
-    index: dict[str, int] = {}
-    return np.fromiter((index.setdefault(r.participant, len(index)) for r in ratings.responses), np.int64,
-                       len(ratings.responses))
+                      unnatural_mean=float(x["unnatural"][asked].mean()) if asked.any() else None,
+                      tolerance=tolerance, scores=scores)

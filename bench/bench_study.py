@@ -1,0 +1,199 @@
+"""Benchmark: `fva study validate` and `fva study analyze` on 100,000 response rows (target <= 2 s each).
+
+Both sides run interleaved in one process, on the same files, and the median of ``--repeats`` runs
+is reported:
+
+- validate: ours (``ratings_in.read_ratings_fast``: column-wise numpy checks of a plain file, then
+  ``validation.validate``, bincount per stimulus) against the project's row-by-row path: the
+  canonical reader ``friendliness.ratings.read_ratings``, ``friendliness.stats.analyse`` (f per
+  stimulus, alpha, gender t-tests, unnaturalness: the same figures) and a per-response loop for
+  the t-intervals. End-to-end from the file, and the statistics stage alone.
+- analyze: ``read_responses`` + ``analysis.analyze`` (numpy parsing checks, coded columns,
+  bincount, rankdata along an axis) against a pandas-free per-row baseline (``csv.DictReader``,
+  dicts per measure/condition/block, Python ranking per block). End-to-end from the file.
+
+The two sides' results are compared first (they must agree), so the speed-up is for the same answer.
+
+    .venv/bin/python bench/bench_study.py [--rows 100000] [--repeats 5]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import stats as sps
+
+from fva_blender.friendliness.ratings import read_ratings
+from fva_blender.friendliness.stats import analyse
+from fva_blender.friendliness.synthetic import synthetic_ratings_csv
+from fva_blender.study.analysis import analyze
+from fva_blender.study.manifest_in import Agent, Stimulus, StimulusSet
+from fva_blender.study.ratings_in import read_ratings_fast
+from fva_blender.study.responses import read_responses
+from fva_blender.study.validation import validate
+
+TARGET_S = 2.0
+MEASURES = ("friendliness", "awareness", "influence", "social_presence", "spatial_presence", "social_richness",
+            "engagement")
+
+
+def make_files(folder: Path, rows: int) -> tuple[Path, Path, StimulusSet]:
+    """A ratings CSV (49 gaits, 8 rows per response) and an AR responses CSV, each ~``rows`` rows."""
+    gaits = {f"gait_{i:02d}": i / 48 for i in range(49)}
+    ratings = folder / "ratings.csv"
+    ratings.write_text(synthetic_ratings_csv(gaits, n_participants=math.ceil(rows / 80), per_participant=10, seed=1))
+    stims = tuple(Stimulus(id=g, group=g, file=f"{g}.mp4", agents=(Agent(g, "center", (f, f)),))
+                  for g, f in gaits.items())
+    rng = np.random.default_rng(0)
+    n_p = math.ceil(rows / (2 * 2 * len(MEASURES)))
+    lines = ["participant,model,condition,measure,value"]
+    for p in range(n_p):
+        for model in ("John", "Ryan"):
+            for m in MEASURES:
+                base = rng.uniform(2, 6)
+                lines.append(f"p{p:05d},{model},Default,{m},{base:.4f}")
+                lines.append(f"p{p:05d},{model},FVA,{m},{min(7.0, max(1.0, base + rng.normal(0.3, 0.5))):.4f}")
+    responses = folder / "responses.csv"
+    responses.write_text("\n".join(lines) + "\n")
+    return ratings, responses, StimulusSet(path=folder / "manifest.json", folder=folder, name="bench", stimuli=stims)
+
+
+# ---------------------------------------------------------------- naive per-row baselines
+def naive_validation_stats(ratings) -> dict[str, tuple[float, float, float]]:
+    """{stimulus: (f, ci_lo, ci_hi)} by a per-response loop and dicts."""
+    acc: dict[str, list[float]] = {}
+    for r in ratings.responses:
+        score = sum(int(v) for v in r.items) / 7.0
+        acc.setdefault(r.stimulus, []).append(score)
+    out = {}
+    for s, scores in acc.items():
+        n = len(scores)
+        mean = sum(scores) / n
+        sd = math.sqrt(sum((x - mean) ** 2 for x in scores) / (n - 1))
+        half = sps.t.ppf(0.975, n - 1) * sd / math.sqrt(n)
+        out[s] = ((mean - 1) / 6, (mean - half - 1) / 6, (mean + half - 1) / 6)
+    return out
+
+
+def _rank_row(values: list[float]) -> list[float]:
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    ranks = [0.0] * len(values)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and values[order[j + 1]] == values[order[i]]:
+            j += 1
+        for t in range(i, j + 1):
+            ranks[order[t]] = (i + j) / 2 + 1
+        i = j + 1
+    return ranks
+
+
+def naive_analyze(path: Path) -> dict[str, tuple[float, float, float, float]]:
+    """{measure: (mean A, mean B, chi2, p)} from csv.DictReader rows and dicts."""
+    by_measure: dict[str, dict] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            v = float(row["value"])
+            if not 1 <= v <= 7:
+                raise ValueError(row)
+            m = by_measure.setdefault(row["measure"], {"cond": {}, "blocks": {}})
+            m["cond"].setdefault(row["condition"], []).append(v)
+            m["blocks"].setdefault((row["participant"], row["model"]), {})[row["condition"]] = v
+    out = {}
+    for name, m in by_measure.items():
+        conds = list(m["cond"])
+        k = len(conds)
+        blocks = [b for b in m["blocks"].values() if len(b) == k]
+        rank_sums, ties = [0.0] * k, 0.0
+        for b in blocks:
+            ranks = _rank_row([b[c] for c in conds])
+            for j in range(k):
+                rank_sums[j] += ranks[j]
+            ties += (k ** 3 - k) - 12 * sum((r - (k + 1) / 2) ** 2 for r in ranks)
+        n = len(blocks)
+        c = 1 - ties / (n * (k ** 3 - k))
+        chi2 = (12 / (n * k * (k + 1)) * sum(r * r for r in rank_sums) - 3 * n * (k + 1)) / c if c > 0 else float("nan")
+        means = [sum(v) / len(v) for v in m["cond"].values()]
+        out[name] = (means[0], means[1], chi2, float(sps.chi2.sf(chi2, k - 1)))
+    return out
+
+
+# ---------------------------------------------------------------- the timed sides
+def ours_validate(ratings_path: Path, stimuli: StimulusSet):
+    return validate(read_ratings_fast(ratings_path), stimuli)
+
+
+def naive_stats(ratings):
+    return analyse(ratings), naive_validation_stats(ratings)
+
+
+def naive_validate(ratings_path: Path):
+    return naive_stats(read_ratings(ratings_path))
+
+
+def ours_analyze(path: Path):
+    return analyze(read_responses(path))
+
+
+def _timed(fn, *args) -> float:
+    t = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - t
+
+
+def check_agreement(ratings_path: Path, responses_path: Path, stimuli: StimulusSet) -> None:
+    ours = {r.rating_id: r for r in ours_validate(ratings_path, stimuli).rows}
+    for s, (f, lo, hi) in naive_validate(ratings_path)[1].items():
+        assert abs(ours[s].f_obtained - f) < 1e-9 and abs(ours[s].ci95[0] - lo) < 1e-9, s
+    mine = {m.measure: m for m in ours_analyze(responses_path)}
+    for name, (a, b, chi2, p) in naive_analyze(responses_path).items():
+        m = mine[name]
+        assert abs(m.mean["Default"] - a) < 1e-9 and abs(m.mean["FVA"] - b) < 1e-9 and abs(m.chi2 - chi2) < 1e-6, name
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, default=100_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--json", action="store_true", help="Print the medians as JSON too.")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        ratings_path, responses_path, stimuli = make_files(Path(tmp), args.rows)
+        n_rat = sum(1 for _ in open(ratings_path)) - 1
+        n_res = sum(1 for _ in open(responses_path)) - 1
+        check_agreement(ratings_path, responses_path, stimuli)
+        ratings = read_ratings(ratings_path)
+        times: dict[str, list[float]] = {k: [] for k in ("validate", "validate_naive", "stats", "stats_naive",
+                                                         "analyze", "analyze_naive")}
+        for _ in range(args.repeats):                # interleaved: both sides see the same machine load
+            times["validate"].append(_timed(ours_validate, ratings_path, stimuli))
+            times["validate_naive"].append(_timed(naive_validate, ratings_path))
+            times["stats"].append(_timed(validate, ratings, stimuli))
+            times["stats_naive"].append(_timed(naive_stats, ratings))
+            times["analyze"].append(_timed(ours_analyze, responses_path))
+            times["analyze_naive"].append(_timed(naive_analyze, responses_path))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"validate: {n_rat} rating rows; analyze: {n_res} response rows; median of {args.repeats}, interleaved")
+    for label, ours, base in (("validate (file -> table)", "validate", "validate_naive"),
+                              ("  statistics stage only", "stats", "stats_naive"),
+                              ("analyze (file -> table)", "analyze", "analyze_naive")):
+        print(f"{label:<26} ours {med[ours]:7.3f} s   row-by-row {med[base]:7.3f} s   "
+              f"speed-up x{med[base] / med[ours]:5.1f}")
+    ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S
+    print(f"target <= {TARGET_S:g} s each: {'met' if ok else 'NOT met'}")
+    if args.json:
+        print(json.dumps(med))
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()

@@ -123,3 +123,12 @@ def test_cli_json_table_plots_and_errors(tmp_path):
     assert f"{csv}:3: column 'value': 'oops' is not a number" in res.output
     res = runner.invoke(main, ["study", "analyze", str(tmp_path / "nope.csv")])
     assert res.exit_code == 2 and "responses file not found" in res.output
+
+
+def test_blank_rows_spaces_and_quotes_are_read_like_the_ratings_reader():
+    plain = parse_responses(HEADER + "a,M,A,m,3\na,M,B,m,4\n")
+    messy = parse_responses(" Participant ,MODEL,condition,measure,value,note\n\n a ,M, A ,m, 3 ,x\n,,,,,\n"
+                            '"a","M","B","m","4","y"\n')
+    assert messy.names == plain.names and np.array_equal(messy.value, plain.value)
+    with pytest.raises(StudyError, match=r"r.csv:5: column 'condition' is empty"):
+        parse_responses(HEADER + 'a,M,A,m,3\n\n,,,,\n"a","M","","m","4"\n', "r.csv")

@@ -191,6 +191,7 @@ def run_participant(driver, url: str, answers: dict[str, list[int]], item_names:
         elif role == "attention":
             wanted = driver.execute_script("return window.FVA_STUDY.attention_answer") + 1
             _rate(driver, {"names": ["attention"], "values": [wanted]})
+            _shot(driver, session, "attention", shots)
         _by_css(driver, "#jspsych-survey-likert-next").click()
 
 

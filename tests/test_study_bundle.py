@@ -131,3 +131,20 @@ def test_manifest_reads_contract(tmp_path):
     (tmp_path / "bad.json").write_text('{"format": "fva-stimuli-manifest/1",\n "stimuli": [}')
     with pytest.raises(StudyError, match=r"bad.json:2: column 14: not valid JSON"):
         read_stimulus_set(tmp_path / "bad.json")
+
+
+@needs_npm
+def test_texts_and_consent_override(manifest, tmp_path):
+    (tmp_path / "consent.html").write_text("<p>Our IRB-approved consent text.</p>")
+    (tmp_path / "texts.json").write_text(json.dumps({"replay": "Nochmal ansehen"}))
+    out = tmp_path / "study"
+    res = _run("study", "bundle", str(manifest), "-o", str(out), "--per-participant", "1",
+               "--consent", str(tmp_path / "consent.html"), "--texts", str(tmp_path / "texts.json"), "--jatos")
+    assert res.exit_code == 0, res.output
+    cfg = _config(out)
+    assert cfg["consent_html"] == "<p>Our IRB-approved consent text.</p>" and cfg["text"]["replay"] == "Nochmal ansehen"
+    assert cfg["text"]["continue"] == "Continue to the questions"
+    assert '<script src="jatos.js"></script>' in (out / "index.html").read_text()
+    (tmp_path / "texts.json").write_text(json.dumps({"replayy": "x"}))
+    res = _run("study", "bundle", str(manifest), "-o", str(out), "--texts", str(tmp_path / "texts.json"))
+    assert res.exit_code == 2 and "replayy: not a text key" in res.output and res.output.count("\n") == 1

@@ -123,7 +123,11 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
             raise StudyError(f"cannot read the assignment: {exc}", path=assignment_path) from None
         a = read_assignment(doc, str(assignment_path))
     else:
-        a = _assignment(stimuli, min(k, len(stimuli.groups())), m, participants, pids, spare, seed)
+        n_groups = len(stimuli.groups())
+        if k > n_groups:
+            click.echo(f"note: the set has {n_groups} videos, so each participant sees all {n_groups} "
+                       f"(--per-participant {k})", err=True)
+        a = _assignment(stimuli, min(k, n_groups), m, participants, pids, spare, seed)
     opts = BundleOptions(title=title, consent_html=_read_text(consent), texts=load_texts(texts) if texts else None,
                          endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
                          attention_check=not no_attention_check, download=download, video_width=video_width,

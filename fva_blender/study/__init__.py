@@ -5,6 +5,8 @@
 - ``webconfig``, ``bundle``, ``exports``: the self-contained jsPsych 8 study folder.
 - ``validation``: f_obtained against f_pred per rated agent (the paper's validation table).
 - ``responses``, ``analysis``: the AR study's comparison (means, SDs, improvement, Friedman test).
+- ``columns``, ``ratings_in``: vectorised CSV reading (the ratings fast path defers to
+  ``friendliness.ratings`` for anything unusual, so the rules and messages stay there).
 - ``report``: tables for people; ``plots``: matplotlib figures (PNG and SVG).
 
 Nothing here imports bpy.

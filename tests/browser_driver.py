@@ -53,7 +53,9 @@ class VideoCheck:
     first_time: float
     later_time: float
     ready_state: int
-    plays: int = 1
+    plays_inline: bool
+    poster: str
+    source: str          # currentSrc: file:... from disk, blob:... when preloaded
 
 
 @dataclass
@@ -92,7 +94,7 @@ def _shot(driver, session: Session, name: str, shots: Path | None) -> None:
 
 
 JS_VIDEO = """const v = document.getElementById('jspsych-video-button-response-stimulus');
-return v ? [v.currentTime, v.videoWidth, v.readyState, v.paused] : null;"""
+return v ? [v.currentTime, v.videoWidth, v.readyState, v.playsInline, v.poster, v.currentSrc] : null;"""
 
 
 def _watch(driver, session: Session, stimulus_id: str) -> VideoCheck:
@@ -101,7 +103,8 @@ def _watch(driver, session: Session, stimulus_id: str) -> VideoCheck:
                   f"video {stimulus_id} to start playing")
     time.sleep(0.3)
     later = driver.execute_script(JS_VIDEO) or first
-    check = VideoCheck(stimulus_id, int(first[1]), float(first[0]), float(later[0]), int(later[2]))
+    check = VideoCheck(stimulus_id, int(first[1]), float(first[0]), float(later[0]), int(later[2]), bool(later[3]),
+                       str(later[4]), str(later[5]))
     session.videos.append(check)
     return check
 

@@ -107,6 +107,8 @@ def test_two_participants_from_file_then_fit(bundle, rendered_set, tmp_path):
         for v in session.videos:
             width = 640 if v.stimulus_id.startswith("pair") else 320
             assert v.video_width == width and v.ready_state >= 2 and v.later_time > v.first_time + 0.1, v
+            assert v.plays_inline and v.poster.endswith(f"posters/{v.stimulus_id}.png")       # iOS; poster frame
+            assert v.source.startswith("file://") and v.source.endswith(f"videos/{v.stimulus_id}.mp4")
         for d in videos:
             assert d["ended"] and d["frames_decoded"] > 0 and d["max_time"] > 1.0, d
         assert [d["play"] for d in videos if d["stimulus_id"] == "neutral"] == [1, 2]       # watched again once
@@ -224,4 +226,6 @@ def test_hosted_preloads_posts_and_redirects(rendered_set, tmp_path):
     rows = [r.split(",") for r in doc["ratings_csv"].strip().splitlines()[1:]]
     (rid,) = {r[2] for r in rows}
     assert [int(r[4]) for r in rows] == ANSWERS["p001"][rid] and len(session.videos) == 1
+    v = session.videos[0]
+    assert v.video_width > 0 and v.later_time > v.first_time + 0.1 and v.source.startswith("blob:")   # preloaded
     assert any(d.get("fva_role") == "demographics" for d in doc["jspsych_data"])

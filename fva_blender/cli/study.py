@@ -132,6 +132,9 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
                          endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
                          attention_check=not no_attention_check, download=download, video_width=video_width,
                          randomize_items=randomize_items, jatos=jatos)
+    if download == "never" and not endpoint and not jatos:
+        click.echo("warning: --download never without --endpoint or --jatos: answers are kept only if the "
+                   "participant presses 'Save my answers again'", err=True)
     res = build_bundle(stimuli, output, a, opts, web_dir)
     click.echo(f"{res.n_videos} videos, {a.named} listed participants x {a.per_participant} videos "
                f"(+{res.n_slots - a.named} spare), jsPsych {res.runtime['jspsych']}")

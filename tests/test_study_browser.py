@@ -126,8 +126,7 @@ def test_two_participants_from_file_then_fit(bundle, rendered_set, tmp_path):
     assert {next(t["stimulus"] for t in slots[p]["trials"] if t["group"] == "pair") for p in ("p001", "p002")} == \
         {"pair_lr", "pair_rl"}
     merged = tmp_path / "ratings.csv"
-    lines = csvs[0].read_text().splitlines() + csvs[1].read_text().splitlines()[1:]
-    merged.write_text("\n".join(lines) + "\n")
+    assert "2 participants, 80 rows" in _fva("study", "collect", *map(str, csvs), "-o", str(merged))
     gaits = tmp_path / "gaits"
     gaits.mkdir()
     for g in GAITS:

@@ -81,3 +81,35 @@ def test_cli_table_json_plots(manifest, tmp_path):
     csv.write_text(csv.read_text().replace(",friendly,", ",friendlyy,", 1))
     res = runner.invoke(main, ["study", "validate", str(csv), "--manifest", str(manifest)])
     assert res.exit_code == 2 and res.output.count("\n") == 1 and "column 'item': unknown item 'friendlyy'" in res.output
+
+
+def _result_csv(pid: str, gender: str, stimulus: str, value: int, attention: str = "passed") -> str:
+    items = ("pleasant", "sensitive", "friendly", "helpful", "likable", "approachable", "sociable", "unnatural")
+    head = "participant,gender,stimulus,item,rating,age,video,side,rating_position,plays,attention,slot,rt_ms\n"
+    return head + "".join(f"{pid},{gender},{stimulus},{it},{value},30,{stimulus},center,1,1,{attention},0,100\n"
+                          for it in items)
+
+
+def test_collect_merges_downloads_and_posts(tmp_path):
+    d = tmp_path / "downloads"
+    d.mkdir()
+    (d / "fva-ratings-a-1.csv").write_text(_result_csv("a", "female", "g0", 5))
+    (d / "fva-ratings-a-2.csv").write_text(_result_csv("a", "female", "g0", 5))         # "save again"
+    (d / "fva-ratings-c-1.csv").write_text(_result_csv("c", "male", "g1", 2, attention="failed"))
+    post = tmp_path / "b.json"
+    post.write_text(json.dumps({"format": "fva-study-result/1", "participant": "b",
+                                "ratings_csv": _result_csv("b", "male", "g0", 3), "jspsych_data": []}))
+    out = tmp_path / "ratings.csv"
+    runner = CliRunner()
+    res = runner.invoke(main, ["study", "collect", str(d), str(post), "-o", str(out), "--exclude-failed-attention"])
+    assert res.exit_code == 0, res.output
+    assert "2 participants, 16 rows; skipped 1 identical copies; excluded (attention check failed): c" in res.output
+    merged = parse_ratings(out.read_text())
+    assert sorted({r.participant for r in merged.responses}) == ["a", "b"]
+    assert out.read_text().splitlines()[0].startswith("participant,gender,stimulus,item,rating,age,video")
+    (d / "fva-ratings-a-3.csv").write_text(_result_csv("a", "female", "g1", 4))         # a second, different run
+    res = runner.invoke(main, ["study", "collect", str(d), "-o", str(out)])
+    assert res.exit_code == 2 and "participant 'a' is also in" in res.output and res.output.count("\n") == 1
+    (d / "fva-ratings-a-3.csv").write_text(_result_csv("a", "female", "g1", 9))
+    res = runner.invoke(main, ["study", "collect", str(d / "fva-ratings-a-3.csv"), "-o", str(out)])
+    assert res.exit_code == 2 and "fva-ratings-a-3.csv:2: column 'rating': 9 is outside" in res.output

@@ -18,6 +18,7 @@ def study() -> None:
     \b
       fva study assign renders/set/manifest.json --per-participant 10 --min-responses 10 -o assignment.json
       fva study bundle renders/set/manifest.json --assignment assignment.json -o study/
+      fva study collect ~/Downloads/fva-ratings-*.csv -o ratings.csv
       fva study validate ratings.csv --manifest renders/set/manifest.json --plots plots/
       fva study analyze ar_responses.csv --plots plots/
     """
@@ -148,6 +149,31 @@ def _read_text(path: Path | None) -> str | None:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise StudyError(f"cannot read: {exc}", path=path) from None
+
+
+@study.command("collect")
+@click.argument("results", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("-o", "--output", required=True, type=PATH, help="Merged ratings CSV to write.")
+@click.option("--exclude-failed-attention", is_flag=True, help="Leave out participants who failed the attention check.")
+def collect_cmd(results, output, exclude_failed_attention) -> None:
+    """Merge the study's result files (CSV downloads, JSON POST bodies, or folders of them) into one
+    ratings CSV for `fva model fit` and `fva study validate`.
+
+    Each file is checked; a participant found in two different files is an error, an identical
+    second copy (from "Save my answers again") is skipped.
+    """
+    from fva_blender.friendliness.ratings import parse_ratings
+    from fva_blender.io.atomic import write_text_atomic
+    from fva_blender.study.collect import collect
+
+    got = collect(list(results), exclude_failed_attention)
+    text = got.csv_text()
+    parse_ratings(text, str(output))              # the merged file must read as one study
+    write_text_atomic(output, text)
+    click.echo(f"{len(got.participants) - len(got.excluded)} participants, {len(got.rows)} rows"
+               + (f"; skipped {len(got.duplicates)} identical copies" if got.duplicates else "")
+               + (f"; excluded (attention check failed): {', '.join(got.excluded)}" if got.excluded else ""))
+    click.echo(f"wrote {output}")
 
 
 @study.command("validate")

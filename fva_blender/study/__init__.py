@@ -3,6 +3,7 @@
 - ``manifest_in``: read the stimulus-set manifest (``manifest.json`` of ``fva stimuli render``).
 - ``assign``: seeded, balanced assignment of videos to participants (K each, >= M per video).
 - ``webconfig``, ``bundle``, ``exports``: the self-contained jsPsych 8 study folder.
+- ``collect``: merge the per-participant result files into one ratings CSV.
 - ``validation``: f_obtained against f_pred per rated agent (the paper's validation table).
 - ``responses``, ``analysis``: the AR study's comparison (means, SDs, improvement, Friedman test).
 - ``columns``, ``ratings_in``: vectorised CSV reading (the ratings fast path defers to

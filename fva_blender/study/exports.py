@@ -80,8 +80,8 @@ WHICH VIDEOS A PARTICIPANT SEES (assignment.json, from `fva study assign`, seed 
 WHERE THE ANSWERS GO
 - Download: {download}. The file is fva-ratings-<pid>-<time>.csv in the project's ratings format
   (participant,gender,stimulus,item,rating,...; stimulus = the rated agent's rating_id), read by
-  `fva model fit` and `fva study validate` unchanged. Concatenate the files of all participants
-  (keep one header) to analyse the study.
+  `fva model fit` and `fva study validate` unchanged. Merge the files of all participants with
+  `fva study collect FILES... -o ratings.csv` (or concatenate them, keeping one header).
 - POST endpoint: {endpoint}. When the page is served over http(s) and an endpoint is set (rebuild with
   --endpoint URL, or edit "endpoint" in study/config.js), the page POSTs a JSON body
   {{"format": "fva-study-result/1", "participant", "slot", "ratings_csv", "jspsych_data"}} with

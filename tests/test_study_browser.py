@@ -155,9 +155,15 @@ def test_unknown_and_missing_pid_get_spare_slots(bundle, tmp_path):
             who = driver.execute_script("return window.fvaStudy.who")
             assert who["how"] == "unknown pid" and who["index"] >= a.named
             assert a.slots[who["index"]] == slot_for(a, pid)            # same hash in JS and Python
-        driver.get((bundle / "index.html").as_uri())
+        driver.get((bundle / "index.html").as_uri() + "?cc=SECRET&redirect=http://127.0.0.1:9/done")
         who = driver.execute_script("return window.fvaStudy.who")
         assert who["pid"].startswith("anon-") and who["index"] >= a.named
+        # declining consent ends the study: no completion code, no redirect, nothing saved
+        driver.find_elements("css selector", "#jspsych-html-button-response-btngroup button")[1].click()
+        time.sleep(4.5)                          # longer than the page's redirect delay (4 s)
+        body = driver.find_element("tag name", "body").text
+        assert "You did not consent" in body and "SECRET" not in body and driver.current_url.startswith("file:")
+        assert not driver.find_elements("id", "fva-download")
     finally:
         driver.quit()
 

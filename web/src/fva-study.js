@@ -52,7 +52,7 @@
   const slot = cfg.assignment.slots[who.index];
   const jsPsych = initJsPsych({ display_element: "fva-study", on_finish: showFinalPage });
   jsPsych.data.addProperties({ participant: who.pid, slot: who.index, slot_how: who.how });
-  const saved = { csv: null, posted: null, post_error: null, downloaded: false };
+  const saved = { csv: null, posted: null, post_error: null, downloaded: false, declined: false };
   window.fvaStudy = { jsPsych, who, slot, ratingsCsv, saved };
 
   // ---------------------------------------------------------------- video trials
@@ -248,6 +248,7 @@
   }
 
   function showFinalPage() {
+    if (saved.declined) return;                 // no code, no redirect, nothing saved: jsPsych shows T.declined
     const { code, redirect } = completion();
     const el = jsPsych.getDisplayElement();
     const parts = [`<div class="fva-final"><h2>${T.thanks}</h2>`];
@@ -268,7 +269,7 @@
     stimulus: cfg.consent_html,
     choices: [T.agree, T.decline],
     data: { fva_role: "consent" },
-    on_finish: (d) => { if (d.response !== 0) jsPsych.abortExperiment(T.declined); },
+    on_finish: (d) => { if (d.response !== 0) { saved.declined = true; jsPsych.abortExperiment(T.declined); } },
   }, {
     type: jsPsychInstructions,
     pages: cfg.instructions_pages,

@@ -117,6 +117,10 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
 
     find_runtime(web_dir)                     # the likeliest problem on a new machine: say it first
     stimuli = read_stimulus_set(manifest)
+    opts = BundleOptions(title=title, consent_html=_read_text(consent), texts=load_texts(texts) if texts else None,
+                         endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
+                         attention_check=not no_attention_check, download=download, video_width=video_width,
+                         randomize_items=randomize_items, jatos=jatos)
     if assignment_path is not None:
         try:
             doc = json.loads(assignment_path.read_text(encoding="utf-8"))
@@ -129,10 +133,6 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
             click.echo(f"note: the set has {n_groups} videos, so each participant sees all {n_groups} "
                        f"(--per-participant {k})", err=True)
         a = _assignment(stimuli, min(k, n_groups), m, participants, pids, spare, seed)
-    opts = BundleOptions(title=title, consent_html=_read_text(consent), texts=load_texts(texts) if texts else None,
-                         endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
-                         attention_check=not no_attention_check, download=download, video_width=video_width,
-                         randomize_items=randomize_items, jatos=jatos)
     if download == "never" and not endpoint and not jatos:
         click.echo("warning: --download never without --endpoint or --jatos: answers are kept only if the "
                    "participant presses 'Save my answers again'", err=True)

@@ -13,8 +13,11 @@ is reported:
   dicts per measure/condition/block, Python ranking per block). End-to-end from the file.
 
 The two sides' results are compared first (they must agree), so the speed-up is for the same answer.
+``--cli`` also times the commands themselves (``fva study validate`` / ``analyze`` as fresh
+processes, imports included) next to a process that only imports ``scipy.stats``, the fixed cost
+``validate`` pays for the gender t-test (``analyze`` needs no scipy).
 
-    .venv/bin/python bench/bench_study.py [--rows 100000] [--repeats 5]
+    .venv/bin/python bench/bench_study.py [--rows 100000] [--repeats 5] [--cli]
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ import csv
 import json
 import math
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -160,11 +164,53 @@ def check_agreement(ratings_path: Path, responses_path: Path, stimuli: StimulusS
         assert abs(m.mean["Default"] - a) < 1e-9 and abs(m.mean["FVA"] - b) < 1e-9 and abs(m.chi2 - chi2) < 1e-6, name
 
 
+def write_bench_manifest(stimuli: StimulusSet) -> Path:
+    """A manifest.json for ``stimuli`` beside a tiny real MP4 that every stimulus points to."""
+    import av
+
+    video = stimuli.folder / "clip.mp4"
+    with av.open(str(video), "w") as out:
+        stream = out.add_stream("libx264", rate=30)
+        stream.width, stream.height, stream.pix_fmt = 64, 48, "yuv420p"
+        for i in range(4):
+            frame = np.full((48, 64, 3), 40 * i, np.uint8)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+    doc = {"format": "fva-stimuli-manifest/1", "set": {"name": "bench"}, "stimuli": [
+        {"id": s.id, "group": s.group, "file": video.name,
+         "agents": [{"rating_id": a.rating_id, "side": a.side, "f_pred": a.f_pred[0]} for a in s.agents]}
+        for s in stimuli.stimuli]}
+    path = stimuli.folder / "manifest.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _wall(cmd: list[str]) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def time_cli(ratings_path: Path, responses_path: Path, stimuli: StimulusSet, repeats: int) -> dict[str, float]:
+    """Median wall time of the two commands and of a bare ``import scipy.stats``, interleaved."""
+    manifest = write_bench_manifest(stimuli)
+    fva = [sys.executable, "-m", "fva_blender.cli", "study"]
+    runs = {"validate_cli": [], "analyze_cli": [], "import_scipy_stats": []}
+    for _ in range(repeats):
+        runs["validate_cli"].append(_wall(fva + ["validate", str(ratings_path), "--manifest", str(manifest)]))
+        runs["analyze_cli"].append(_wall(fva + ["analyze", str(responses_path)]))
+        runs["import_scipy_stats"].append(_wall([sys.executable, "-c", "import scipy.stats"]))
+    return {k: statistics.median(v) for k, v in runs.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=100_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true", help="Print the medians as JSON too.")
+    ap.add_argument("--cli", action="store_true", help="Also time the commands as fresh processes.")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         ratings_path, responses_path, stimuli = make_files(Path(tmp), args.rows)
@@ -181,6 +227,7 @@ def main() -> None:
             times["stats_naive"].append(_timed(naive_stats, ratings))
             times["analyze"].append(_timed(ours_analyze, responses_path))
             times["analyze_naive"].append(_timed(naive_analyze, responses_path))
+        cli = time_cli(ratings_path, responses_path, stimuli, args.repeats) if args.cli else {}
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"validate: {n_rat} rating rows; analyze: {n_res} response rows; median of {args.repeats}, interleaved")
     for label, ours, base in (("validate (file -> table)", "validate", "validate_naive"),
@@ -188,6 +235,11 @@ def main() -> None:
                               ("analyze (file -> table)", "analyze", "analyze_naive")):
         print(f"{label:<26} ours {med[ours]:7.3f} s   row-by-row {med[base]:7.3f} s   "
               f"speed-up x{med[base] / med[ours]:5.1f}")
+    if cli:
+        print(f"commands (fresh process, imports included): validate {cli['validate_cli']:.3f} s, "
+              f"analyze {cli['analyze_cli']:.3f} s; a process importing only scipy.stats "
+              f"{cli['import_scipy_stats']:.3f} s")
+        med.update(cli)
     ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S
     print(f"target <= {TARGET_S:g} s each: {'met' if ok else 'NOT met'}")
     if args.json:

@@ -132,3 +132,20 @@ def test_blank_rows_spaces_and_quotes_are_read_like_the_ratings_reader():
     assert messy.names == plain.names and np.array_equal(messy.value, plain.value)
     with pytest.raises(StudyError, match=r"r.csv:5: column 'condition' is empty"):
         parse_responses(HEADER + 'a,M,A,m,3\n\n,,,,\n"a","M","","m","4"\n', "r.csv")
+
+
+@settings(max_examples=60, derandomize=True, deadline=None)
+@given(n=st.integers(1, 20), k=st.integers(1, 8), levels=st.integers(1, 6), seed=st.integers(0, 10 ** 6))
+def test_rank_rows_matches_scipy(n, k, levels, seed):
+    from fva_blender.study.analysis import rank_rows
+
+    x = np.random.default_rng(seed).integers(0, levels, size=(n, k)).astype(float)
+    assert np.array_equal(rank_rows(x), stats.rankdata(x, axis=1))
+
+
+@pytest.mark.parametrize("dof", list(range(1, 13)) + [25, 48])
+def test_chi2_sf_matches_scipy(dof):
+    from fva_blender.study.analysis import chi2_sf
+
+    for x in (0.0, 1e-6, 0.3, 1.0, 3.841, 4.0, 6.125, 10.0, 30.0, 80.0, 300.0):
+        assert chi2_sf(x, dof) == pytest.approx(stats.chi2.sf(x, dof), rel=1e-9, abs=1e-300)

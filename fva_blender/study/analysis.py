@@ -12,14 +12,16 @@ Per measure (friendliness, awareness, social_presence, ...):
 
 ``scipy.stats.friedmanchisquare`` refuses two conditions, which is exactly the paper's design, so
 :func:`friedman` implements the standard formula. All of it is vectorised over rows (bincount,
-ranking along an axis), so 100,000 rows take milliseconds.
+ranking along an axis), so 100,000 rows take milliseconds. It needs only numpy and ``math``:
+importing ``scipy.stats`` alone takes longer than the whole analysis (tests compare the ranks and
+the chi-squared tail with scipy's).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats as sps
 
 from fva_blender.errors import StudyError
 from fva_blender.study.responses import Responses
@@ -33,6 +35,39 @@ class Friedman:
     p_value: float
     n_blocks: int
     k: int
+
+
+def rank_rows(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..k within each row of ``x`` ``(n, k)``, ties given their average rank
+    (``scipy.stats.rankdata(x, axis=1)``)."""
+    n, k = x.shape
+    order = np.argsort(x, axis=1, kind="stable")
+    xs = np.take_along_axis(x, order, axis=1)
+    pos = np.broadcast_to(np.arange(k), (n, k))
+    starts = np.ones((n, k), bool)
+    starts[:, 1:] = xs[:, 1:] != xs[:, :-1]
+    ends = np.ones((n, k), bool)
+    ends[:, :-1] = starts[:, 1:]
+    first = np.maximum.accumulate(np.where(starts, pos, 0), axis=1)
+    last = np.minimum.accumulate(np.where(ends, pos, k - 1)[:, ::-1], axis=1)[:, ::-1]
+    ranks = np.empty((n, k))
+    np.put_along_axis(ranks, order, (first + last) / 2.0 + 1.0, axis=1)
+    return ranks
+
+
+def chi2_sf(x: float, dof: int) -> float:
+    """P(X >= x) for X chi-squared with integer ``dof`` >= 1: the regularised upper incomplete gamma
+    Q(dof/2, x/2) by its finite series (``scipy.stats.chi2.sf``)."""
+    if x <= 0:
+        return 1.0
+    h = x / 2.0
+    if dof % 2 == 0:
+        terms = [i * math.log(h) - math.lgamma(i + 1) for i in range(dof // 2)]
+        p = 0.0
+    else:
+        terms = [(i - 0.5) * math.log(h) - math.lgamma(i + 0.5) for i in range(1, dof // 2 + 1)]
+        p = math.erfc(math.sqrt(h))
+    return min(1.0, p + sum(math.exp(t - h) for t in terms))
 
 
 def friedman(x: np.ndarray) -> Friedman:
@@ -49,7 +84,7 @@ def friedman(x: np.ndarray) -> Friedman:
     if x.ndim != 2 or x.shape[1] < 2 or x.shape[0] < 1:
         raise ValueError(f"expected (n_blocks >= 1, k >= 2) values, got shape {x.shape}")
     n, k = x.shape
-    ranks = sps.rankdata(x, axis=1)
+    ranks = rank_rows(x)
     rank_sums = ranks.sum(axis=0)
     ties = (k ** 3 - k) - 12.0 * ((ranks - (k + 1) / 2.0) ** 2).sum(axis=1)
     c = 1.0 - ties.sum() / (n * (k ** 3 - k))
@@ -57,7 +92,7 @@ def friedman(x: np.ndarray) -> Friedman:
         return Friedman(float("nan"), float("nan"), n, k)
     chi2 = (12.0 / (n * k * (k + 1)) * (rank_sums ** 2).sum() - 3.0 * n * (k + 1)) / c
     chi2 = max(float(chi2), 0.0)           # rounding can give -1e-15 for identical rank sums
-    return Friedman(chi2, float(sps.chi2.sf(chi2, k - 1)), n, k)
+    return Friedman(chi2, chi2_sf(chi2, k - 1), n, k)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,10 @@
 """Readable tables (and JSON documents) of ``validate`` and ``analyze`` results."""
 from __future__ import annotations
 
-from fva_blender.friendliness.stats import GenderTest
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:                      # analyze's tables must not pull in scipy.stats (slow to import)
+    from fva_blender.friendliness.stats import GenderTest
 
 
 def _f(x: float | None, spec: str = ".3f") -> str:

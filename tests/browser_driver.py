@@ -94,15 +94,22 @@ def _shot(driver, session: Session, name: str, shots: Path | None) -> None:
 
 
 JS_VIDEO = """const v = document.getElementById('jspsych-video-button-response-stimulus');
-return v ? [v.currentTime, v.videoWidth, v.readyState, v.playsInline, v.poster, v.currentSrc] : null;"""
+return v ? [v.currentTime, v.videoWidth, v.readyState, v.playsInline, v.poster, v.currentSrc, v.ended] : null;"""
 
 
 def _watch(driver, session: Session, stimulus_id: str) -> VideoCheck:
     """Check that the video decodes and plays: videoWidth > 0 and currentTime advancing in real time."""
     first = _wait(driver, lambda: (s := driver.execute_script(JS_VIDEO)) and s[0] > 0 and s, 20,
                   f"video {stimulus_id} to start playing")
-    time.sleep(0.3)
-    later = driver.execute_script(JS_VIDEO) or first
+    later, end = first, time.monotonic() + 3.0
+    while time.monotonic() < end:                 # sample while it plays, until it ends
+        time.sleep(0.1)
+        now = driver.execute_script(JS_VIDEO)
+        if not now:
+            break
+        later = now if now[0] > later[0] else later
+        if now[6]:
+            break
     check = VideoCheck(stimulus_id, int(first[1]), float(first[0]), float(later[0]), int(later[2]), bool(later[3]),
                        str(later[4]), str(later[5]))
     session.videos.append(check)
@@ -120,8 +127,8 @@ def _poster_halves(driver) -> tuple[float, float]:
     return float(img[:, :half].mean()), float(img[:, half:].mean())
 
 
-def _rate(driver, answers: list[int]) -> None:
-    """Tick the answer (1..7) of every question on the likert page, by the question's name order."""
+def _rate(driver, answers: dict) -> None:
+    """Tick the answer (1..7) of every question on the likert page: ``answers`` = {names, values}."""
     driver.execute_script("""const answers = arguments[0];
         document.querySelectorAll('ul.jspsych-survey-likert-opts').forEach((ul) => {
           const i = answers.names.indexOf(ul.dataset.name);

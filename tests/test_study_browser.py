@@ -106,7 +106,7 @@ def test_two_participants_from_file_then_fit(bundle, rendered_set, tmp_path):
         assert shown == [t["stimulus"] for t in trials]
         for v in session.videos:
             width = 640 if v.stimulus_id.startswith("pair") else 320
-            assert v.video_width == width and v.ready_state >= 2 and v.later_time > v.first_time + 0.1, v
+            assert v.video_width == width and v.ready_state >= 2 and v.later_time > v.first_time + 0.2, v
             assert v.plays_inline and v.poster.endswith(f"posters/{v.stimulus_id}.png")       # iOS; poster frame
             assert v.source.startswith("file://") and v.source.endswith(f"videos/{v.stimulus_id}.mp4")
         for d in videos:

@@ -110,7 +110,6 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
     answers download as a ratings CSV that `fva model fit` and `fva study validate` read, and are
     POSTed to --endpoint when hosted. Runs from file:// and any static host; no network.
     """
-    from fva_blender.study.assign import read_assignment
     from fva_blender.study.bundle import build_bundle, find_runtime
     from fva_blender.study.manifest_in import read_stimulus_set
     from fva_blender.study.webconfig import BundleOptions, load_texts
@@ -121,18 +120,7 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
                          endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
                          attention_check=not no_attention_check, download=download, video_width=video_width,
                          randomize_items=randomize_items, jatos=jatos)
-    if assignment_path is not None:
-        try:
-            doc = json.loads(assignment_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise StudyError(f"cannot read the assignment: {exc}", path=assignment_path) from None
-        a = read_assignment(doc, str(assignment_path))
-    else:
-        n_groups = len(stimuli.groups())
-        if k > n_groups:
-            click.echo(f"note: the set has {n_groups} videos, so each participant sees all {n_groups} "
-                       f"(--per-participant {k})", err=True)
-        a = _assignment(stimuli, min(k, n_groups), m, participants, pids, spare, seed)
+    a = _bundle_assignment(stimuli, assignment_path, k, m, participants, pids, spare, seed)
     if download == "never" and not endpoint and not jatos:
         click.echo("warning: --download never without --endpoint or --jatos: answers are kept only if the "
                    "participant presses 'Save my answers again'", err=True)
@@ -140,6 +128,23 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
     click.echo(f"{res.n_videos} videos, {a.named} listed participants x {a.per_participant} videos "
                f"(+{res.n_slots - a.named} spare), jsPsych {res.runtime['jspsych']}")
     click.echo(f"wrote {res.folder}/ (open {res.index} or host the folder; see README.txt)")
+
+
+def _bundle_assignment(stimuli, path, k, m, participants, pids, spare, seed):
+    """The assignment file given with --assignment, or one made now (K capped at the set's size)."""
+    from fva_blender.study.assign import read_assignment
+
+    if path is not None:
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"cannot read the assignment: {exc}", path=path) from None
+        return read_assignment(doc, str(path))
+    n_groups = len(stimuli.groups())
+    if k > n_groups:
+        click.echo(f"note: the set has {n_groups} videos, so each participant sees all {n_groups} "
+                   f"(--per-participant {k})", err=True)
+    return _assignment(stimuli, min(k, n_groups), m, participants, pids, spare, seed)
 
 
 def _read_text(path: Path | None) -> str | None:

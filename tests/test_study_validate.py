@@ -113,3 +113,25 @@ def test_collect_merges_downloads_and_posts(tmp_path):
     (d / "fva-ratings-a-3.csv").write_text(_result_csv("a", "female", "g1", 9))
     res = runner.invoke(main, ["study", "collect", str(d / "fva-ratings-a-3.csv"), "-o", str(out)])
     assert res.exit_code == 2 and "fva-ratings-a-3.csv:2: column 'rating': 9 is outside" in res.output
+
+
+def _pixels_near(png, hex_colour: str, tol: int = 30) -> int:
+    import cv2
+
+    img = cv2.imread(str(png))[:, :, ::-1].astype(int)
+    rgb = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return int((np.abs(img - rgb).max(axis=2) <= tol).sum())
+
+
+def test_validation_plot_shows_hits_green_and_misses_red(manifest, tmp_path):
+    """What the figure shows: green markers where the prediction holds, red where it does not."""
+    from fva_blender.study.plots import HIT, MISS, plot_validation
+
+    ratings = parse_ratings(synthetic_ratings_csv(TRUE_F, n_participants=30, per_participant=5, seed=2))
+    lenient = validate(ratings, read_stimulus_set(manifest), tolerance=1.0)          # everything holds
+    strict = validate(ratings, read_stimulus_set(manifest), tolerance=0.0)           # single values miss
+    assert lenient.n_hits == 7 and strict.n_hits == 2
+    png_ok = plot_validation(lenient, tmp_path / "ok")[0]
+    png_bad = plot_validation(strict, tmp_path / "bad")[0]
+    assert _pixels_near(png_ok, HIT) > 300 and _pixels_near(png_ok, MISS) == 0
+    assert _pixels_near(png_bad, MISS) > _pixels_near(png_bad, HIT) > 0            # 5 misses, 2 hits

@@ -1,0 +1,158 @@
+"""Reading a comparison study's responses (the paper's AR study, Section 6) in long format.
+
+One row per (participant, model, condition, measure)::
+
+    participant,model,condition,measure,value
+    p01,John,Default,friendliness,4.714
+    p01,John,FVA,friendliness,5.143
+
+``value`` is the participant's mean over a measure's items on the questionnaire's scale (1..7 by
+default), so it may be fractional. ``model`` is the character (the paper's John and Ryan) and
+``condition`` the agent type compared (Default vs FVA). Extra columns are ignored, the header may
+use any order and letter case, blank lines are skipped.
+
+The reader is vectorised (the CSV module splits, numpy checks and codes the columns), so 100,000
+rows read in well under a second. Any problem raises :class:`~fva_blender.errors.StudyError` naming
+the file, the line and the column; the slow line-by-line scan runs only to locate an error.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.errors import StudyError
+from fva_blender.study.columns import Table, code, first_repeat, paused_gc, read_table
+
+COLUMNS: tuple[str, ...] = ("participant", "model", "condition", "measure", "value")
+
+
+@dataclass(frozen=True)
+class Responses:
+    """Checked responses as coded columns (all arrays ``(N,)``, rows in file order).
+
+    participant, model, condition, measure : int codes into the matching ``*_names`` tuples,
+        whose order is the order of first appearance in the file.
+    value : float, on the scale [scale_min, scale_max].
+    """
+
+    path: str
+    participant: np.ndarray
+    model: np.ndarray
+    condition: np.ndarray
+    measure: np.ndarray
+    value: np.ndarray
+    names: dict[str, tuple[str, ...]]
+
+    def __len__(self) -> int:
+        return int(self.value.size)
+
+
+TEXT_COLUMNS = ("participant", "model", "condition", "measure")
+
+
+def _table(text: str, path: str) -> Table:
+    table, error, line = read_table(text)
+    if table is None:
+        raise StudyError(error, path=path, line=line)
+    if not table.names:
+        raise StudyError("empty file: expected a header row " + ", ".join(COLUMNS), path=path, line=1)
+    missing = [c for c in COLUMNS if c not in table.names]
+    if missing:
+        raise StudyError(f"missing column(s) {', '.join(missing)}: the header must name {', '.join(COLUMNS)} "
+                         f"(found {', '.join(table.names) or 'nothing'})", path=path, line=1)
+    if table.n == 0:
+        raise StudyError("no responses: the file has a header but no data rows", path=path, line=1)
+    short = table.short_row()
+    if short is not None:
+        raise StudyError(f"row has {table.width(short)} cells, the header has {len(table.names)}",
+                         path=path, line=table.line(short))
+    return table
+
+
+def _values(table: Table, path: str, scale: tuple[float, float]) -> np.ndarray:
+    raw = table.column("value")
+    try:
+        value = np.array(raw, dtype=float)
+    except ValueError:
+        bad = next(i for i, v in enumerate(raw) if not _is_float(v))
+        raise StudyError(f"column 'value': {raw[bad].strip()!r} is not a number", path=path,
+                         line=table.line(bad)) from None
+    outside = ~np.isfinite(value) | (value < scale[0]) | (value > scale[1])
+    if outside.any():
+        bad = int(np.argmax(outside))
+        raise StudyError(f"column 'value': {raw[bad].strip()} is outside the scale {scale[0]:g}..{scale[1]:g} "
+                         f"(set --scale-min/--scale-max for another scale)", path=path,
+                         line=table.line(bad))
+    return value
+
+
+def _is_float(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True
+
+
+def _coded(table: Table) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
+    return {c: code(table.column(c)) for c in TEXT_COLUMNS}
+
+
+def _empty_row(coded: dict) -> tuple[str, int] | None:
+    """The first (column, row) whose cell is empty, or None."""
+    hits = [(int(np.argmax(codes == names.index(""))), c) for c, (codes, names) in coded.items()
+            if "" in names]
+    return None if not hits else min(hits)[::-1]
+
+
+def parse_responses(text: str, path: str = "<responses>", scale: tuple[float, float] = (1.0, 7.0)) -> Responses:
+    """Parse CSV text (see the module docstring) into checked, coded :class:`Responses`."""
+    with paused_gc():
+        return _parse(text, path, scale)
+
+
+def _parse(text: str, path: str, scale: tuple[float, float]) -> Responses:
+    table = _table(text, path)
+    coded = _coded(table)
+    if _empty_row(coded) is not None:                  # rows of blank cells are skipped, like blank lines
+        table = table.drop_blank()
+        if table.n == 0:
+            raise StudyError("no responses: the file has a header but no data rows", path=path, line=1)
+        coded = _coded(table)
+        empty = _empty_row(coded)
+        if empty is not None:
+            raise StudyError(f"column {empty[0]!r} is empty", path=path, line=table.line(empty[1]))
+    value = _values(table, path, scale)
+    names = {c: coded[c][1] for c in coded}
+    _check_unique(coded, names, table, path)
+    return Responses(path=path, value=value, names=names, **{c: coded[c][0] for c in TEXT_COLUMNS})
+
+
+def _check_unique(coded: dict, names: dict, table: Table, path: str) -> None:
+    """One value per (participant, model, condition, measure); else an error at the repeat."""
+    keys = np.zeros(table.n, dtype=np.int64)
+    for c in TEXT_COLUMNS:
+        keys = keys * len(names[c]) + coded[c][0]
+    repeat = first_repeat(keys)
+    if repeat is not None:
+        first, second = repeat
+        who = ", ".join(f"{c} {names[c][coded[c][0][second]]!r}" for c in TEXT_COLUMNS)
+        raise StudyError(f"duplicate response: {who} already has a value on line "
+                         f"{table.line(first)}", path=path,
+                         line=table.line(second))
+
+
+def read_responses(path: str | Path, scale: tuple[float, float] = (1.0, 7.0)) -> Responses:
+    """Read and check a responses CSV; ``StudyError`` naming file, line and column on any problem."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise StudyError("responses file not found", path=p) from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"not UTF-8 text (byte {exc.start})", path=p) from None
+    except OSError as exc:
+        raise StudyError(f"cannot read: {exc.strerror}", path=p) from None
+    return parse_responses(text, str(p), scale)

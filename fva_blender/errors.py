@@ -8,6 +8,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+MAX_MESSAGE_CHARS = 400     # a message longer than this is cut: one error is one readable line
+
+
+def printable(text: object, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` as one line: control characters escaped (``\\x00``, ``\\n``), cut to ``limit``
+    characters with ``...`` in the middle, so input echoed into a message cannot flood or garble
+    a terminal."""
+    s = str(text)
+    if s.isprintable():
+        out = s
+    else:
+        out = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in s)
+    if len(out) > limit:
+        keep = limit - 5
+        out = out[: keep - keep // 4] + " ... " + out[len(out) - keep // 4:]
+    return out
+
 
 class FVAError(Exception):
     """Base of every user-facing error. ``where`` is a file (and line) the error points at."""
@@ -21,8 +38,8 @@ class FVAError(Exception):
     def __str__(self) -> str:
         where = ""
         if self.path is not None:
-            where = self.path + (f":{self.line}" if self.line is not None else "") + ": "
-        return where + self.message
+            where = printable(self.path, 160) + (f":{self.line}" if self.line is not None else "") + ": "
+        return where + printable(self.message)
 
 
 class BVHError(FVAError):

@@ -19,7 +19,19 @@ def check_writable_dir(path: str | Path) -> Path:
         raise FVAError(f"cannot create output folder: {exc.strerror}", path=folder) from None
     if not os.access(folder, os.W_OK):
         raise FVAError("output folder is not writable", path=folder)
+    # os.access says yes to root for /proc, /sys and read-only mounts: try for real, before any work.
+    os.unlink(_temp_file(folder, ".fva-probe.", ""))
     return folder
+
+
+def _temp_file(folder: Path, prefix: str, suffix: str) -> str:
+    """An empty temporary file in ``folder``; ``FVAError`` when the folder takes no new files."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
+    except OSError as exc:
+        raise FVAError(f"cannot create a file in the output folder: {exc.strerror or exc}", path=folder) from None
+    os.close(fd)
+    return tmp
 
 
 @contextlib.contextmanager
@@ -32,16 +44,20 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     """
     target = Path(path).expanduser().resolve()
     folder = check_writable_dir(target)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=suffix or target.suffix, dir=folder)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = Path(_temp_file(folder, f".{target.stem[:80]}.", (suffix or target.suffix)[:20]))
     # mkstemp makes the file 0600; give the result the permissions a plain open() would.
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp_path, 0o666 & ~umask)
     try:
-        yield tmp_path
-        os.replace(tmp_path, target)
+        try:
+            yield tmp_path
+        except OSError as exc:        # disk full, quota...: the body's own errors stay as they are
+            raise FVAError(f"cannot write the output: {exc.strerror or exc}", path=target) from None
+        try:
+            os.replace(tmp_path, target)
+        except OSError as exc:
+            raise FVAError(f"cannot write the output: {exc.strerror or exc}", path=target) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()

@@ -19,12 +19,20 @@ from fva_blender.core.motion import Motion
 from fva_blender.core.skeleton import Skeleton, forward_kinematics
 from fva_blender.errors import BVHError
 from fva_blender.io.atomic import atomic_path
+from fva_blender.io.checks import parse_count, parse_float
 
 ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 KNOWN_CHANNELS = set(ROTATION_CHANNELS) | set(POSITION_CHANNELS)
 MAX_FRAME_TIME_S = 1.0          # slower than 1 fps is not motion capture
 MIN_FRAME_TIME_S = 1e-4         # faster than 10 kHz is not either
+# Sane limits: a figure in any unit (metres to micrometres) and any angle in degrees stays far
+# below MAX_ABS_VALUE, so no product or sum of squares downstream can overflow.
+MAX_ABS_VALUE = 1e9
+MAX_JOINTS = 10_000
+MAX_FRAMES = 10_000_000         # a day at 120 fps
+MAX_CHANNELS_PER_JOINT = 6      # 3 positions + 3 rotations
+MAX_NAME_CHARS = 200
 
 
 @dataclass
@@ -75,43 +83,55 @@ class _Tokens:
 
     def number(self, what: str) -> float:
         tok = self.next(what)
-        try:
-            value = float(tok.text)
-        except ValueError:
-            raise BVHError(f"expected a number for {what}, found '{tok.text}'", path=self.path, line=tok.line) from None
-        if not np.isfinite(value):
-            raise BVHError(f"{what} is {tok.text}; expected a finite number", path=self.path, line=tok.line)
-        return value
+        return parse_float(tok.text, what, error=BVHError, path=self.path, line=tok.line, limit=MAX_ABS_VALUE)
 
     def vector(self, what: str) -> tuple[float, float, float]:
         return (self.number(what + " x"), self.number(what + " y"), self.number(what + " z"))
 
 
-def _parse_joint(toks: _Tokens, hier: _Hierarchy, name_tok: _Token, parent: int) -> None:
-    index = len(hier.joints)
-    joint = _JointDef(name=name_tok.text, parent=parent, line=name_tok.line)
-    hier.joints.append(joint)
+def _new_joint(toks: _Tokens, hier: _Hierarchy, name_tok: _Token, parent: int) -> int:
+    """Append the joint named by ``name_tok`` (checked) and consume its opening brace."""
+    if len(hier.joints) >= MAX_JOINTS:
+        raise BVHError(f"more than {MAX_JOINTS} joints; expected a character skeleton", path=toks.path,
+                       line=name_tok.line)
+    name = name_tok.text
+    if len(name) > MAX_NAME_CHARS or name in ("{", "}"):
+        raise BVHError(f"expected a joint name (at most {MAX_NAME_CHARS} characters), found "
+                       f"'{name[:40]}'", path=toks.path, line=name_tok.line)
+    hier.joints.append(_JointDef(name=name, parent=parent, line=name_tok.line))
     toks.expect("{")
-    while True:
+    return len(hier.joints) - 1
+
+
+def _parse_channels(toks: _Tokens, joint: _JointDef) -> tuple[str, ...]:
+    count_tok = toks.next("channel count")
+    count = parse_count(count_tok.text, f"the CHANNELS count of {joint.name}", hi=MAX_CHANNELS_PER_JOINT,
+                        error=BVHError, path=toks.path, line=count_tok.line)
+    names = []
+    for _ in range(count):
+        ch = toks.next("a channel name")
+        if ch.text not in KNOWN_CHANNELS:
+            raise BVHError(f"unknown channel '{ch.text}' on joint {joint.name}; expected one of "
+                           + ", ".join(sorted(KNOWN_CHANNELS)), path=toks.path, line=ch.line)
+        names.append(ch.text)
+    return tuple(names)
+
+
+def _parse_joints(toks: _Tokens, hier: _Hierarchy, root_tok: _Token) -> None:
+    """The root joint and everything inside it. Iterative (a stack of open joints): the nesting
+    depth is the file's to choose, so it must not be Python's recursion limit."""
+    open_joints = [_new_joint(toks, hier, root_tok, -1)]
+    while open_joints:
+        joint = hier.joints[open_joints[-1]]
         tok = toks.next("OFFSET, CHANNELS, JOINT, End Site or '}'")
         if tok.text == "}":
-            return
-        if tok.text == "OFFSET":
+            open_joints.pop()
+        elif tok.text == "OFFSET":
             joint.offset = toks.vector(f"OFFSET of {joint.name}")
         elif tok.text == "CHANNELS":
-            count_tok = toks.next("channel count")
-            if not count_tok.text.isdigit():
-                raise BVHError(f"expected a channel count, found '{count_tok.text}'", path=toks.path, line=count_tok.line)
-            names = []
-            for _ in range(int(count_tok.text)):
-                ch = toks.next("a channel name")
-                if ch.text not in KNOWN_CHANNELS:
-                    raise BVHError(f"unknown channel '{ch.text}' on joint {joint.name}; expected one of "
-                                   + ", ".join(sorted(KNOWN_CHANNELS)), path=toks.path, line=ch.line)
-                names.append(ch.text)
-            joint.channels = tuple(names)
+            joint.channels = _parse_channels(toks, joint)
         elif tok.text == "JOINT":
-            _parse_joint(toks, hier, toks.next("a joint name"), index)
+            open_joints.append(_new_joint(toks, hier, toks.next("a joint name"), open_joints[-1]))
         elif tok.text == "End":
             toks.expect("Site")
             toks.expect("{")
@@ -120,7 +140,7 @@ def _parse_joint(toks: _Tokens, hier: _Hierarchy, name_tok: _Token, parent: int)
             toks.expect("}")
         else:
             raise BVHError(f"expected OFFSET, CHANNELS, JOINT, End Site or '}}' in joint {joint.name}, "
-                           f"found '{tok.text}'", path=toks.path, line=tok.line)
+                           f"found '{tok.text[:40]}'", path=toks.path, line=tok.line)
 
 
 def _parse_hierarchy(lines: list[str], path: str) -> _Hierarchy:
@@ -130,7 +150,7 @@ def _parse_hierarchy(lines: list[str], path: str) -> _Hierarchy:
     root = toks.next("ROOT")
     if root.text != "ROOT":
         raise BVHError(f"expected ROOT, found '{root.text}'", path=path, line=root.line)
-    _parse_joint(toks, hier, toks.next("the root joint's name"), -1)
+    _parse_joints(toks, hier, toks.next("the root joint's name"))
     extra = toks.peek()
     if extra is not None:
         raise BVHError(f"expected MOTION after the root joint's closing brace, found '{extra.text}' "
@@ -155,22 +175,40 @@ def _header_value(line: str, key: str, path: str, lineno: int) -> str:
 
 def _motion_block_start(raw: bytes) -> int:
     """Byte offset just past the 'Frame Time:' line (the first frame row), or len(raw) if absent."""
-    m = re.search(rb"^[ \t]*MOTION[ \t]*\r?\n[^\n]*\n[^\n]*(\n|$)", raw, re.M)
+    # Any line ending: CRLF, LF, or the old Mac's lone CR.
+    m = re.search(rb"(?:^|(?<=[\r\n]))[ \t]*MOTION[ \t]*(?:\r\n?|\n)[^\r\n]*(?:\r\n?|\n)[^\r\n]*(?:\r\n?|\n|$)",
+                  raw)
     return m.end() if m else len(raw)
 
 
 def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, path: str) -> np.ndarray:
     """Frame rows as ``(F, C)``; a fast whole-block parse, with a per-line diagnosis on failure."""
-    try:
-        # numpy's C text reader (>= 1.23) is the fastest way to read a numeric table here.
-        values = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2, comments=None)
-    except ValueError:
-        values = None
-    if values is not None and values.shape == (n_frames, n_channels) and np.all(np.isfinite(values)):
+    if n_channels == 0 and not body.strip():   # no channels: a frame row is an empty line
+        return np.zeros((n_frames, 0))
+    values = _load_table(body)
+    if values is None and "\r" in body:     # lone CRs (old Mac files): the C reader wants LF or CRLF
+        values = _load_table(body.replace("\r\n", "\n").replace("\r", "\n"))
+    if values is not None and values.shape == (n_frames, n_channels) and _in_range(values):
         return values
     _diagnose_values(body.replace("\r\n", "\n").replace("\r", "\n").split("\n"), first_lineno, n_frames,
                      n_channels, path)
     raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
+
+
+def _load_table(body: str) -> np.ndarray | None:
+    """``(F, C)`` from a block of numbers, or None when it is not a clean table."""
+    if not body.strip():             # loadtxt would warn about "no data" on stderr
+        return None
+    try:
+        # numpy's C text reader (>= 1.23) is the fastest way to read a numeric table here.
+        return np.loadtxt(io.StringIO(body), dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        return None
+
+
+def _in_range(values: np.ndarray) -> bool:
+    """Every value finite and within the sane limit (NaN fails both comparisons)."""
+    return bool(values.size == 0 or (np.abs(values).max() <= MAX_ABS_VALUE))
 
 
 def _diagnose_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> None:
@@ -186,14 +224,8 @@ def _diagnose_values(lines: list[str], first_lineno: int, n_frames: int, n_chann
             raise BVHError(f"frame {frame} has {len(words)} values; expected {n_channels} "
                            "(one per channel in the hierarchy)", path=path, line=lineno)
         for col, w in enumerate(words):
-            try:
-                v = float(w)
-            except ValueError:
-                raise BVHError(f"frame {frame}, value {col + 1}: '{w}' is not a number", path=path,
-                               line=lineno) from None
-            if not np.isfinite(v):
-                raise BVHError(f"frame {frame}, value {col + 1} is {w}; expected a finite number", path=path,
-                               line=lineno)
+            parse_float(w, f"frame {frame}, value {col + 1}", error=BVHError, path=path, line=lineno,
+                        limit=MAX_ABS_VALUE)
         frame += 1
     if frame < n_frames:
         raise BVHError(f"motion data ends after {frame} frames; 'Frames:' declared {n_frames} "
@@ -311,16 +343,11 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         raise BVHError("MOTION section ends early; expected 'Frames:' and 'Frame Time:' lines", path=path,
                        line=len(lines))
     frames_txt = _header_value(lines[m + 1], "Frames", path, m + 2)
-    if not frames_txt.isdigit():
-        raise BVHError(f"'Frames:' must be a whole number, found '{frames_txt}'", path=path, line=m + 2)
-    n_frames = int(frames_txt)
+    n_frames = parse_count(frames_txt, "'Frames:'", hi=MAX_FRAMES, error=BVHError, path=path, line=m + 2)
     if n_frames == 0:
         raise BVHError("the file has 0 frames; expected at least 1", path=path, line=m + 2)
     ft_txt = _header_value(lines[m + 2], "Frame Time", path, m + 3)
-    try:
-        frame_time = float(ft_txt)
-    except ValueError:
-        raise BVHError(f"'Frame Time:' must be a number of seconds, found '{ft_txt}'", path=path, line=m + 3) from None
+    frame_time = parse_float(ft_txt, "'Frame Time:' (seconds per frame)", error=BVHError, path=path, line=m + 3)
     if not (MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S):
         raise BVHError(f"Frame Time {ft_txt} s is absurd; expected between {MIN_FRAME_TIME_S} and "
                        f"{MAX_FRAME_TIME_S} s per frame", path=path, line=m + 3)
@@ -373,22 +400,28 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
     fmt = f"{{:.{precision}f}}"
     out = ["HIERARCHY"]
 
-    def emit(j: int, depth: int) -> None:
+    children: list[list[int]] = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        children[sk.parents[j]].append(j)
+    # Iterative (a stack of (joint, depth, closing?)): the tree's depth may be anything.
+    stack = [(0, 0, False)]
+    while stack:
+        j, depth, closing = stack.pop()
         pad = "\t" * depth
+        if closing:
+            if j in sk.end_sites:
+                out.append(pad + "\tEnd Site")
+                out.append(pad + "\t{")
+                out.append(pad + "\t\tOFFSET " + " ".join(fmt.format(v) for v in sk.end_sites[j]))
+                out.append(pad + "\t}")
+            out.append(pad + "}")
+            continue
         out.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
         out.append(pad + "{")
         out.append(pad + "\tOFFSET " + " ".join(fmt.format(v) for v in sk.offsets[j]))
         out.append(pad + f"\tCHANNELS {len(chans[j])} " + " ".join(chans[j]))
-        for c in sk.children(j):
-            emit(c, depth + 1)
-        if j in sk.end_sites:
-            out.append(pad + "\tEnd Site")
-            out.append(pad + "\t{")
-            out.append(pad + "\t\tOFFSET " + " ".join(fmt.format(v) for v in sk.end_sites[j]))
-            out.append(pad + "\t}")
-        out.append(pad + "}")
-
-    emit(0, 0)
+        stack.append((j, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(children[j]))
     columns = []
     for j in range(sk.n_joints):
         rot_axes = "".join(ROTATION_CHANNELS[c] for c in chans[j] if c in ROTATION_CHANNELS)

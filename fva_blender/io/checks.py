@@ -1,0 +1,233 @@
+"""Checks at the edge, shared by every reader: text files, TOML values, numbers, output paths.
+
+Readers turn whatever a file holds into plain, checked data before any math runs. The rules here
+are the project's one way of doing that:
+
+- numbers are parsed with explicit ASCII patterns (``int()``/``float()`` also accept Unicode
+  digits, ``_`` separators, ``nan``/``inf`` and numbers thousands of digits long) and limits;
+- a text file is UTF-8; a TOML file is parsed with its failures (bad bytes, huge integers, deep
+  nesting) turned into the caller's error class, naming the file and, where known, the line;
+- TOML values are checked by type, range and finiteness (``toml_str``, ``toml_number``...);
+- an output that is one of the command's inputs (same path or a hard link) is refused up front.
+
+Every function takes the error class to raise (a subclass of :class:`FVAError`), so a BVH
+problem stays a ``BVHError`` and a rig problem a ``RigError``.
+"""
+from __future__ import annotations
+
+import datetime
+import math
+import os
+import re
+import tomllib
+from pathlib import Path
+from typing import Iterable
+
+from fva_blender.errors import FVAError, printable
+
+Error = type[FVAError]
+
+_DIGITS = re.compile(r"[0-9]+", re.ASCII)
+_FLOAT = re.compile(r"[+-]?(?:[0-9]{1,400}\.?[0-9]{0,400}|\.[0-9]{1,400})(?:[eE][+-]?[0-9]{1,4})?", re.ASCII)
+INT64_MAX = 2 ** 63 - 1
+MAX_NAME_CHARS = 200         # names (joints, bones, rigs, keys) longer than this are not names
+MAX_TOML_BYTES = 10_000_000  # a rig or library TOML is a few kB
+
+
+def quote(value: object, limit: int = 60) -> str:
+    """``value`` for a message: ``'text'`` for strings, ``repr`` otherwise, escaped and cut."""
+    text = f"'{value}'" if isinstance(value, str) else repr(value)
+    return printable(text, limit)
+
+
+def parse_count(text: str, what: str, *, hi: int, error: Error, path=None, line=None, lo: int = 0) -> int:
+    """A whole number ``lo..hi`` written with ASCII digits only; ``error`` naming ``what`` otherwise."""
+    if not _DIGITS.fullmatch(text):
+        raise error(f"{what} must be a whole number written with digits 0-9, found {quote(text)}",
+                    path=path, line=line)
+    if len(text) > 15:
+        raise error(f"{what} is a number {len(text)} digits long; expected {lo}..{hi}", path=path, line=line)
+    value = int(text)
+    if not lo <= value <= hi:
+        raise error(f"{what} is {value}; expected {lo}..{hi}", path=path, line=line)
+    return value
+
+
+def parse_float(text: str, what: str, *, error: Error, path=None, line=None, limit: float = 1e300) -> float:
+    """A finite decimal number (ASCII, optional exponent) with ``|x| <= limit``."""
+    if not _FLOAT.fullmatch(text):
+        if text.strip("+-").lower() in ("nan", "inf", "infinity"):
+            raise error(f"{what} is {quote(text)}; expected a finite number", path=path, line=line)
+        raise error(f"{what}: {quote(text)} is not a number", path=path, line=line)
+    value = float(text)
+    if not math.isfinite(value) or abs(value) > limit:
+        raise error(f"{what} is {quote(text)}; expected a finite number of magnitude at most {limit:g}",
+                    path=path, line=line)
+    return value
+
+
+# ---------------------------------------------------------------- files
+
+
+def read_bytes(path: str | Path, *, error: Error, what: str = "file") -> bytes:
+    """The bytes of ``path``; ``error`` for a missing file, a folder, a bad name or a read failure."""
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise error(f"{what} not found", path=path) from None
+    except IsADirectoryError:
+        raise error(f"is a folder; expected a {what}", path=path) from None
+    except OSError as exc:
+        raise error(f"cannot read {what}: {exc.strerror or exc}", path=path) from None
+
+
+def decode_utf8(raw: bytes, *, error: Error, path=None) -> str:
+    """UTF-8 text (a leading BOM dropped); ``error`` naming the line and byte of the first bad byte."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise error(f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset {exc.start} "
+                    "(save the file as UTF-8)", path=path, line=line) from None
+
+
+def load_toml(path: str | Path, *, error: Error, what: str = "TOML file") -> dict:
+    """Parse a TOML file; every failure (bytes, syntax, huge or deep values) is ``error``."""
+    raw = read_bytes(path, error=error, what=what)
+    if len(raw) > MAX_TOML_BYTES:
+        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_TOML_BYTES})", path=path)
+    text = decode_utf8(raw, error=error, path=path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"malformed TOML: {exc}", path=path) from None
+    except ValueError:        # an integer with more digits than Python converts (4300)
+        m = re.search(r"[0-9_]{4000,}", text)
+        line = text.count("\n", 0, m.start()) + 1 if m else None
+        raise error("an integer thousands of digits long; expected a 64-bit integer", path=path, line=line) from None
+    except RecursionError:
+        raise error("arrays or inline tables nested too deeply", path=path) from None
+    _check_integers(data, error, path)
+    return data
+
+
+def _check_integers(data: dict, error: Error, path) -> None:
+    """TOML integers are 64-bit (the spec says to reject larger ones); tomllib does not check."""
+    stack: list[tuple[str, object]] = [("", data)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{k}" if key else str(k), v) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((f"{key}[{i}]", v) for i, v in enumerate(value))
+        elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > INT64_MAX:
+            raise error(f"key {quote(key)}: integer out of the 64-bit range", path=path)
+
+
+# ---------------------------------------------------------------- TOML values
+
+
+def type_name(value: object) -> str:
+    """What a TOML value is, in TOML's words (for "expected X, found Y" messages)."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (datetime.date, datetime.time)):
+        return "a date/time"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return "an array" if not all(isinstance(v, dict) for v in value) or not value else "an array of tables"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    return type(value).__name__
+
+
+def _found(value: object) -> str:
+    return type_name(value) + (f" {quote(value)}" if isinstance(value, (str, int, float)) else "")
+
+
+def toml_table(value: object, key: str, *, error: Error, path=None) -> dict:
+    """``value`` if it is a table (``[key]``); an array of tables (``[[key]]``) or anything else is not."""
+    if not isinstance(value, dict):
+        raise error(f"{key}: expected a table [{key}], found {_found(value)}", path=path)
+    return value
+
+
+def toml_str(value: object, key: str, *, error: Error, path=None, max_chars: int = MAX_NAME_CHARS,
+             empty: bool = False) -> str:
+    """``value`` if it is a string of at most ``max_chars`` characters (non-empty unless ``empty``)."""
+    if not isinstance(value, str):
+        raise error(f"{key}: expected a string, found {_found(value)}", path=path)
+    if not value and not empty:
+        raise error(f"{key}: expected a non-empty string", path=path)
+    if len(value) > max_chars:
+        raise error(f"{key}: a string of {len(value)} characters; expected at most {max_chars}", path=path)
+    return value
+
+
+def toml_number(value: object, key: str, *, error: Error, path=None, lo: float = -math.inf,
+                hi: float = math.inf, lo_open: bool = False) -> float:
+    """``value`` as a float if it is a finite number (not a boolean) in ``[lo, hi]`` (``(lo, hi]``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise error(f"{key}: expected a number, found {_found(value)}", path=path)
+    x = float(value)
+    if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo):
+        span = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise error(f"{key}: expected a finite number in {span}, found {quote(value)}", path=path)
+    return x
+
+
+def toml_vec3(value: object, key: str, *, error: Error, path=None, limit: float = 1e4) -> tuple[float, float, float]:
+    """``[x, y, z]``: three finite numbers of magnitude at most ``limit``."""
+    if not isinstance(value, list) or len(value) != 3:
+        raise error(f"{key}: expected [x, y, z] (3 numbers), found {_found(value)}", path=path)
+    x, y, z = (toml_number(v, f"{key}[{i}]", error=error, path=path, lo=-limit, hi=limit)
+               for i, v in enumerate(value))
+    return x, y, z
+
+
+# ---------------------------------------------------------------- outputs
+
+
+def _identity(path: Path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str | Path | None]) -> None:
+    """``FVAError`` if an output would replace one of the inputs (the same file, reached by any
+    path or through a hard link: same device and inode), or is an existing folder.
+
+    A folder among ``inputs`` stands for the files directly in it. Call before any work starts.
+    """
+    known: dict[tuple[int, int], Path] = {}
+    for item in inputs:
+        if item is None:
+            continue
+        p = Path(item).expanduser()
+        members = [p]
+        if p.is_dir():
+            try:
+                members = [c for c in p.iterdir() if c.is_file()]
+            except OSError:
+                members = []
+        for m in members:
+            ident = _identity(m)
+            if ident is not None:
+                known.setdefault(ident, m)
+    for item in outputs:
+        if item is None:
+            continue
+        out = Path(item).expanduser()
+        if out.is_dir():
+            raise FVAError("the output is an existing folder; expected a file name", path=out)
+        ident = _identity(out)
+        if ident is not None and ident in known:
+            same = known[ident]
+            how = "is" if same.resolve() == out.resolve() else "is the same file (a hard link or link) as"
+            raise FVAError(f"refusing to overwrite an input: this output {how} the input {same}", path=out)

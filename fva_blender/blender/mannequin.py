@@ -15,21 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from fva_blender.errors import RigError
+from fva_blender.retarget.bones import BoneDef, read_bones  # noqa: F401  (BoneDef: part of this API)
 from fva_blender.retarget.maps import RIGS_DIR, read_rig_toml
 
 BUILTIN = {"default": "model_a", "default-a": "model_a", "model_a": "model_a",
            "default-b": "model_b", "model_b": "model_b"}
-
-
-@dataclass(frozen=True)
-class BoneDef:
-    """One ``[[bones]]`` entry: head/tail in metres, ``z_axis`` = where local +Z points (roll)."""
-
-    name: str
-    parent: str
-    head: np.ndarray
-    tail: np.ndarray
-    z_axis: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -55,42 +45,6 @@ class CharacterDef:
 
     def heads(self) -> dict[str, np.ndarray]:
         return {b.name: b.head for b in self.bones}
-
-
-def _vec3(value, what: str, path: Path) -> np.ndarray:
-    arr = np.asarray(value, float) if isinstance(value, (list, tuple)) else None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise RigError(f"{what} must be a list of 3 numbers, found {value!r}", path=path)
-    return arr
-
-
-def read_bones(data: dict, path: Path) -> tuple[BoneDef, ...]:
-    """The ``[[bones]]`` array of a rig TOML, checked: names unique, parents listed first,
-    one root, non-zero length, ``z_axis`` not parallel to the bone."""
-    entries = data.get("bones")
-    if not isinstance(entries, list) or not entries:
-        raise RigError("expected a [[bones]] array (name, parent, head, tail, z_axis)", path=path)
-    bones: list[BoneDef] = []
-    seen: set[str] = set()
-    for k, e in enumerate(entries):
-        where = f"[[bones]] #{k + 1}"
-        name, parent = e.get("name"), e.get("parent", "")
-        if not isinstance(name, str) or not name or name in seen:
-            raise RigError(f"{where}: missing or duplicate bone name {name!r}", path=path)
-        if (parent == "") != (k == 0) or (parent and parent not in seen):
-            raise RigError(f"{where} ({name}): parent {parent!r} must be a bone listed earlier "
-                           "(only the first bone is the root, with parent = \"\")", path=path)
-        head = _vec3(e.get("head"), f"{where} ({name}) head", path)
-        tail = _vec3(e.get("tail"), f"{where} ({name}) tail", path)
-        z_axis = _vec3(e.get("z_axis"), f"{where} ({name}) z_axis", path)
-        y = tail - head
-        if np.linalg.norm(y) < 1e-4:
-            raise RigError(f"{where} ({name}): head and tail coincide", path=path)
-        if np.linalg.norm(np.cross(y / np.linalg.norm(y), z_axis)) < 1e-3:
-            raise RigError(f"{where} ({name}): z_axis is parallel to the bone", path=path)
-        seen.add(name)
-        bones.append(BoneDef(name, parent, head, tail, z_axis))
-    return tuple(bones)
 
 
 def definition_path(rig: str | Path) -> Path | None:

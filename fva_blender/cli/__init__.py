@@ -1,7 +1,8 @@
 """The ``fva`` command line: a click group whose subcommands live in sibling modules.
 
 Entry points stay thin: parse options, call one library function, report. Any ``FVAError`` becomes
-one readable line on stderr and exit code 2; ``--debug`` shows the traceback instead.
+one readable line on stderr and exit code 2; ``--debug`` shows the traceback instead. Click's own
+usage errors (unknown option, bad value, a folder where a file is expected) take the same form.
 """
 from __future__ import annotations
 
@@ -10,18 +11,44 @@ import sys
 import click
 
 from fva_blender import __version__
-from fva_blender.errors import FVAError
+from fva_blender.errors import FVAError, printable
+
+
+def _usage_error(exc: click.ClickException) -> None:
+    """A click usage error (bad option, folder for a file...) in the same one-line form, exit 2."""
+    ctx = getattr(exc, "ctx", None)
+    hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+    click.echo(f"error: {printable(exc.format_message())}{hint}", err=True)
+    sys.exit(2)
+
+
+def _warn_skipped_maps() -> None:
+    """Name every broken map under rigs/ that was skipped while the command ran (stderr)."""
+    maps = sys.modules.get("fva_blender.retarget.maps")   # never imported: nothing was scanned
+    for path, why in (maps.skipped_maps().items() if maps else ()):
+        click.echo(f"warning: skipped the broken rig map {printable(path, 160)}: {printable(why)}", err=True)
 
 
 class _FVAGroup(click.Group):
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except click.ClickException as exc:
+            _usage_error(exc)
+
     def invoke(self, ctx):
         try:
-            return super().invoke(ctx)
+            result = super().invoke(ctx)
         except FVAError as exc:
             if ctx.obj and ctx.obj.get("debug"):
                 raise
+            _warn_skipped_maps()
             click.echo(f"error: {exc}", err=True)
             sys.exit(2)
+        except click.ClickException as exc:
+            _usage_error(exc)
+        _warn_skipped_maps()
+        return result
 
 
 @click.group(cls=_FVAGroup, context_settings={"help_option_names": ["-h", "--help"]})

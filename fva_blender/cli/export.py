@@ -9,6 +9,9 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FPS, rig_file
+from fva_blender.io.checks import check_outputs
+
 
 @click.command()
 @click.argument("src", type=click.Path(dir_okay=False, path_type=Path))
@@ -16,7 +19,7 @@ import click
               help="Built-in character A or B, or a Mixamo-rigged .glb/.gltf/.fbx file.")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               metavar="agent.glb|agent.fbx", help="Output file; the extension picks the format.")
-@click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate of the exported clip.")
+@click.option("--fps", type=FPS, default=30.0, show_default=True, help="Frame rate of the exported clip.")
 @click.option("--in-place", is_flag=True, help="Remove the root's horizontal travel (walk on the spot).")
 @click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
 def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: bool) -> None:
@@ -27,6 +30,7 @@ def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: 
     """
     from fva_blender.blender.export import export_bvh
 
+    check_outputs([out], [src, rig_file(rig)])
     result = export_bvh(src, rig, out, fps=fps, in_place=in_place, verbose=verbose)
     click.echo(f"exported: {result.path}  ({result.character}, {result.n_bones} bones, "
                f"{result.n_frames} frames at {result.fps:g} fps)")

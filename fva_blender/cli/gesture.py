@@ -11,8 +11,10 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import DEGREES, METRES, SECONDS, FiniteFloat, rig_file
 from fva_blender.cli.render import parse_resolution, render_options, report
 from fva_blender.errors import RenderError
+from fva_blender.io.checks import check_outputs
 
 FRONT = {"default_map": {"camera": "front"}}     # gestures read best from the front
 
@@ -28,6 +30,7 @@ def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_c
                             fps=float(fps), camera=camera, follow=not fixed_camera, eye_m=eye_m, seed=seed,
                             max_frames=frames, verbose=verbose)
     options.check()
+    check_outputs(render_outputs(out, blend), [rig_file(rig), gait])
     outputs = Outputs(mp4=Path(out), blend=blend, png_dir=png_dir).check()
     session.reset()
     character = build_character(rig)
@@ -75,7 +78,7 @@ def _gesture_command(kind: str, doc: str, with_openness: bool = False):
                            help="Layer the gesture over this walk (legs keep walking) instead of standing.")(command)
     command = click.option("--in-place", is_flag=True, help="With --gait: remove the walk's travel.")(command)
     if kind != "folded-arms":
-        command = click.option("--repeats", type=int, default=None,
+        command = click.option("--repeats", type=click.IntRange(1, 100), default=None,
                                help="Number of strokes (default: 3 waves, 2 nods/shakes).")(command)
     if with_openness:
         command = click.option("--openness", type=click.Choice(("closed", "slight", "open")), default="open",
@@ -99,15 +102,15 @@ _gesture_command("folded-arms", "Arms folded across the chest (a closed posture)
 
 @gesture.command()
 @render_options
-@click.option("--eye", "eye", type=float, nargs=3, default=None, metavar="X Y Z",
+@click.option("--eye", "eye", type=METRES, nargs=3, default=None, metavar="X Y Z",
               help="The viewer's eye = the camera, world metres. Default: 4.5 m in front of the standing "
                    "agent at the origin, or (with --gait) 4.5 m beyond the walk's end and 1.5 m to its left.")
-@click.option("--heading", type=float, default=-35.0, show_default=True,
+@click.option("--heading", type=DEGREES, default=-35.0, show_default=True,
               help="Standing only: where the body faces, degrees about +Z from -Y (negative: turned to its right).")
-@click.option("--contact-from", type=float, default=1.0, show_default=True,
+@click.option("--contact-from", type=FiniteFloat(0.0, 3600.0), default=1.0, show_default=True,
               help="Seconds into the clip when eye contact starts (the head turns to the camera).")
 @click.option("--no-contact", is_flag=True, help="The paper's low-friendliness agent: no eye contact (xi = 0).")
-@click.option("--duration", type=float, default=4.0, show_default=True, help="Standing only: clip length in seconds.")
+@click.option("--duration", type=SECONDS, default=4.0, show_default=True, help="Standing only: clip length in seconds.")
 @click.option("--gait", type=click.Path(dir_okay=False), metavar="SRC.bvh",
               help="Walk this gait (it travels) while keeping eye contact with the viewer.")
 def gaze(eye, heading, contact_from, no_contact, duration, gait, camera, **kw):

@@ -6,6 +6,9 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FPS, rig_file
+from fva_blender.io.checks import check_outputs
+
 
 @click.group()
 def mocap() -> None:
@@ -41,7 +44,7 @@ def info(files: tuple[Path, ...], as_json: bool, keep_tpose: bool) -> None:
 @click.option("--rig", default="mixamo", show_default=True,
               help="Target skeleton: a rig name under rigs/ with [[bones]] (mixamo, model_a, model_b) "
                    "or a rig TOML path.")
-@click.option("--fps", type=float, default=None, help="Resample to this frame rate (CMU is 120; studies use 30).")
+@click.option("--fps", type=FPS, default=None, help="Resample to this frame rate (CMU is 120; studies use 30).")
 @click.option("--in-place", is_flag=True, help="Remove the root's horizontal travel (walk on the spot).")
 @click.option("--keep-tpose", is_flag=True, help="Keep a detected calibration frame 0.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -56,6 +59,7 @@ def retarget(src: Path, rig: str, fps: float | None, in_place: bool, keep_tpose:
     from fva_blender.retarget.export_bvh import write_retargeted_bvh
     from fva_blender.retarget.solve import load_rig_skeleton, retarget as solve
 
+    check_outputs([output], [src, rig_file(rig)])
     source = read_bvh(src, keep_tpose=keep_tpose)
     target, target_map = load_rig_skeleton(rig)
     out = solve(source, target, target_map=target_map, fps=fps, in_place=in_place)

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 import fva_blender
+from fva_blender.io.checks import check_outputs
 
 DEFAULT_LIBRARY = Path(fva_blender.__file__).resolve().parents[1] / "mocap" / "gaits.toml"
 
@@ -32,9 +33,10 @@ def fit(ratings: Path, gaits_dir: Path, output: Path) -> None:
     Prints Cronbach's alpha, Welch's t-test of female vs male per-response scores and the mean
     unnaturalness. Nothing is written if any row is malformed.
     """
-    from fva_blender.friendliness.fitting import fit_gaits
+    from fva_blender.friendliness.fitting import fit_gaits, gait_files
     from fva_blender.friendliness.library import write_library
 
+    check_outputs([output], [ratings, *gait_files(gaits_dir).values()])   # the library is read and rewritten
     res = fit_gaits(ratings, gaits_dir, output)
     write_library(res.library, output)
     _report_fit(res)
@@ -77,9 +79,10 @@ def _report_fit(res) -> None:
               help="Gait library TOML to write; gaits that already have ratings keep them.")
 def estimate(gaits_dir: Path, output: Path) -> None:
     """ESTIMATE f from gait features for every gait BVH (source = "estimate"; not a measurement)."""
-    from fva_blender.friendliness.fitting import estimate_gaits
+    from fva_blender.friendliness.fitting import estimate_gaits, gait_files
     from fva_blender.friendliness.library import write_library
 
+    check_outputs([output], gait_files(gaits_dir).values())
     library, rated = estimate_gaits(gaits_dir, output)
     write_library(library, output)
     click.echo(f"{'gait':<28} {'f':>6}  {'source':<8} speed stride arm_swing   head   lean")
@@ -101,7 +104,7 @@ def estimate(gaits_dir: Path, output: Path) -> None:
 @click.option("--participants", type=click.IntRange(1, 100000), default=68, show_default=True)
 @click.option("--per-participant", type=click.IntRange(1, 1000), default=10, show_default=True,
               help="Gaits each synthetic participant rates (a random subset, as in the paper).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path))
 def synth_ratings(library_path: Path, participants: int, per_participant: int, seed: int, output: Path) -> None:
     """Write a SYNTHETIC ratings CSV (random numbers, not perception data) for demos of `fit`."""
@@ -109,6 +112,7 @@ def synth_ratings(library_path: Path, participants: int, per_participant: int, s
     from fva_blender.friendliness.synthetic import synthetic_ratings_csv
     from fva_blender.io.atomic import write_text_atomic
 
+    check_outputs([output], [library_path])
     library = load_library(library_path)
     text = synthetic_ratings_csv({e.name: e.f for e in library.entries}, n_participants=participants,
                                  per_participant=per_participant, seed=seed)
@@ -117,7 +121,7 @@ def synth_ratings(library_path: Path, participants: int, per_participant: int, s
                f"participants (seed {seed}); use only to try `fva model fit`, never as study data")
 
 
-@model.command()
+@model.command(context_settings={"ignore_unknown_options": True})   # `pick -1`: F, not an option
 @click.argument("f", type=str)
 @click.option("--library", "library_path", type=click.Path(dir_okay=False, path_type=Path),
               default=DEFAULT_LIBRARY, show_default="mocap/gaits.toml in the repo", help="Gait library TOML.")

@@ -6,10 +6,13 @@ imported inside the command, so ``fva --help`` stays fast.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FPS, rig_file
 from fva_blender.errors import RenderError
+from fva_blender.io.checks import check_outputs
 
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
@@ -26,6 +29,12 @@ def parse_resolution(text: str) -> tuple[int, int]:
     if w % 2 or h % 2:
         raise RenderError(f"--resolution {w}x{h} has an odd side; H.264 (yuv420p) needs even width and height")
     return w, h
+
+
+def render_outputs(out: str, blend: str | None) -> list[Path | None]:
+    """Every file a render job writes (video, sidecar, contact sheet, scene), for refuse_overwrite."""
+    mp4 = Path(out)
+    return [mp4, mp4.with_suffix(".json"), mp4.with_suffix(".sheet.png"), None if blend is None else Path(blend)]
 
 
 def preflight(engine: str) -> tuple[str, ...]:
@@ -68,7 +77,7 @@ def render_options(f):
                      help="preview: FXAA / 16 samples; final: 8x AA / 48 samples."),
         click.option("--resolution", default="640x480", show_default=True, metavar="WxH",
                      help="Video size in pixels; both sides even."),
-        click.option("--fps", type=float, default=30.0, show_default=True,
+        click.option("--fps", type=FPS, default=30.0, show_default=True,
                      help="Output frame rate (the motion is resampled)."),
         click.option("--camera", type=click.Choice(CAMERAS), default="side", show_default=True,
                      help="Viewpoint relative to the walking direction."),
@@ -79,8 +88,8 @@ def render_options(f):
         click.option("--blend", type=click.Path(dir_okay=False), metavar="OUT.blend", help="Also save the scene."),
         click.option("--png-dir", type=click.Path(file_okay=False), metavar="DIR",
                      help="Also write frame_0001.png ... (a second render pass)."),
-        click.option("--frames", type=int, default=None, metavar="N", help="Render only the first N frames."),
-        click.option("--seed", type=int, default=0, show_default=True,
+        click.option("--frames", type=click.IntRange(1), default=None, metavar="N", help="Render only the first N frames."),
+        click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
                      help="Cycles sampling seed (recorded in the sidecar)."),
         click.option("--verbose", is_flag=True, help="Show Blender's own log output."),
     ]):
@@ -115,6 +124,7 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
     """
     from fva_blender.blender.jobs import render_gait
 
+    check_outputs(render_outputs(out, blend), [src, rig_file(rig)])
     shown = preflight(engine)
     result = render_gait(src, rig=rig, style=style, engine=engine, quality=quality,
                          resolution=parse_resolution(resolution), fps=fps, camera=camera, out_mp4=out,

@@ -5,20 +5,22 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FPS, SECONDS
+
 
 @click.command()
-@click.option("--count", type=int, default=1, show_default=True, help="How many gaits to write.")
-@click.option("--seed", type=int, required=True, help="Batch seed; gait i uses SeedSequence([seed, i]).")
+@click.option("--count", type=click.IntRange(1, 100000), default=1, show_default=True, help="How many gaits to write.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), required=True, help="Batch seed; gait i uses SeedSequence([seed, i]).")
 @click.option("--out-dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for the BVH files and synth_manifest.json.")
-@click.option("--duration-s", type=float, default=5.0, show_default=True, help="Length of each gait.")
+@click.option("--duration-s", type=SECONDS, default=5.0, show_default=True, help="Length of each gait.")
 @click.option("--style", "styles", multiple=True,
               help="Named style (repeatable; cycled over --count). Without it each gait gets a random "
                    "style between the named ones. Names: neutral slumped tired relaxed confident brisk "
                    "bouncy stiff.")
 @click.option("--library", is_flag=True,
               help="Write the default library instead: default_walk.bvh (6 s) and one 5 s file per style.")
-@click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of the files.")
+@click.option("--fps", type=FPS, default=120.0, show_default=True, help="Frame rate of the files.")
 def synth(count: int, seed: int, out_dir: Path, duration_s: float, styles: tuple[str, ...], library: bool,
           fps: float) -> None:
     """Write procedural walking BVH files in the CMU MotionBuilder-friendly layout.

@@ -231,3 +231,14 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
             same = known[ident]
             how = "is" if same.resolve() == out.resolve() else "is the same file (a hard link or link) as"
             raise FVAError(f"refusing to overwrite an input: this output {how} the input {same}", path=out)
+
+
+def check_outputs(outputs: Iterable[str | Path | None], inputs: Iterable[str | Path | None]) -> None:
+    """Before any work: no output replaces an input (``refuse_overwrite``), and every output's
+    folder exists (created if needed) and really takes new files (``check_writable_dir``)."""
+    from fva_blender.io.atomic import check_writable_dir
+
+    outputs = [o for o in outputs if o is not None]
+    refuse_overwrite(outputs, inputs)
+    for out in outputs:
+        check_writable_dir(out)

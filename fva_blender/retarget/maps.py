@@ -13,13 +13,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.core.skeleton import Skeleton
-from fva_blender.errors import RigError
+from fva_blender.errors import FVAError, RigError
+from fva_blender.io.checks import load_toml, quote, toml_number, toml_str, toml_table
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
 
 RIGS_DIR = Path(__file__).resolve().parents[2] / "rigs"
 TIP_END = "end"        # the direction runs to the joint's End Site
 TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
 TIP_REST = "rest"      # no usable tip: the joint's rest frame already is the canonical T-pose's
+MAX_MAP_CHAIN = 8      # `map =` borrowing: a -> b -> ... at most this deep (and never a cycle)
+_RIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -74,63 +77,128 @@ class RigMap:
         return lookup.get(normalize_name(tip))
 
 
-def _rig_path(name_or_path: str | Path) -> Path:
+def _rig_path(name_or_path: str | Path, base: Path | None = None) -> Path:
+    """A rig name (``mixamo``) -> ``rigs/mixamo.toml``; a ``.toml`` path as given (relative to
+    ``base``, the folder of the file that names it, when there is one)."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise RigError(f"a rig is named by a string, found {quote(name_or_path)}", path=base)
     p = Path(name_or_path)
     if p.suffix == ".toml":
-        return p
+        return p if base is None or p.is_absolute() else base / p
+    if not _RIG_NAME.fullmatch(str(name_or_path)):
+        raise RigError(f"no rig definition {quote(str(name_or_path))}: a rig name is up to 100 letters, "
+                       f"digits, '_', '.' or '-' (known: {_known_rigs()}), or a path ending in .toml")
     return RIGS_DIR / f"{name_or_path}.toml"
 
 
-def read_rig_toml(name_or_path: str | Path) -> tuple[dict, Path]:
+def _known_rigs() -> str:
+    return ", ".join(sorted(p.stem for p in RIGS_DIR.glob("*.toml")))
+
+
+def read_rig_toml(name_or_path: str | Path, base: Path | None = None) -> tuple[dict, Path]:
     """Parsed TOML of a rig definition (cached per file and modification time)."""
-    path = _rig_path(name_or_path).resolve()
-    if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in RIGS_DIR.glob("*.toml")))
-        raise RigError(f"no rig definition '{name_or_path}' (known: {known})", path=path)
-    return _parse_toml(path, path.stat().st_mtime_ns), path
+    path = _rig_path(name_or_path, base)
+    try:
+        path = path.resolve()
+        is_file, mtime = path.is_file(), path.stat().st_mtime_ns if path.is_file() else 0
+    except (OSError, ValueError) as exc:
+        raise RigError(f"cannot open rig definition: {getattr(exc, 'strerror', None) or exc}", path=path) from None
+    if not is_file:
+        raise RigError(f"no rig definition {quote(str(name_or_path))} (known: {_known_rigs()})", path=path)
+    return _parse_toml(path, mtime), path
 
 
 @functools.lru_cache(maxsize=64)
 def _parse_toml(path: Path, mtime_ns: int) -> dict:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise RigError(f"malformed TOML: {exc}", path=path) from None
+    data = load_toml(path, error=RigError, what="rig definition")
+    if "rig" in data:
+        toml_table(data["rig"], "rig", error=RigError, path=path)
+    return data
+
+
+def _rig_table(data: dict, path: Path) -> dict:
+    """The checked ``[rig]`` table (every key optional)."""
+    rig = data.get("rig", {})
+    for key, limit in (("name", 100), ("description", 500), ("map", 300)):
+        if key in rig:
+            toml_str(rig[key], f"[rig] {key}", error=RigError, path=path, max_chars=limit)
+    if "up_axis" in rig and rig["up_axis"] not in ("y", "z"):
+        raise RigError(f"[rig] up_axis must be \"y\" or \"z\", found {quote(rig['up_axis'])}", path=path)
+    if "unit_scale_m" in rig:
+        toml_number(rig["unit_scale_m"], "[rig] unit_scale_m (metres per file unit)", error=RigError, path=path,
+                    lo=0.0, hi=1000.0, lo_open=True)
+    return rig
+
+
+def _name_table(data: dict, key: str, path: Path) -> dict[str, str]:
+    """``[joints]`` or ``[tips]``: canonical joint -> a (non-empty) name string."""
+    table = toml_table(data.get(key, {}), key, error=RigError, path=path)
+    unknown = sorted(set(table) - set(CANONICAL_JOINTS))
+    if unknown:
+        raise RigError(f"[{key}] has unknown canonical joints {quote(unknown, 120)}; expected some of "
+                       + ", ".join(CANONICAL_JOINTS), path=path)
+    for c, v in table.items():
+        toml_str(v, f"[{key}] {c}", error=RigError, path=path)
+    return dict(table)
 
 
 def load_map(name_or_path: str | Path) -> RigMap:
     """The name map of ``rigs/<name>.toml`` (or a TOML path). A rig file may borrow another's
-    map with ``[rig] map = "mixamo"``."""
+    map with ``[rig] map = "mixamo"`` (a name, or a .toml path relative to the borrowing file)."""
     data, path = read_rig_toml(name_or_path)
-    rig = data.get("rig", {})
-    if "joints" not in data and "map" in rig:
-        base = load_map(rig["map"])
-        return RigMap(name=rig.get("name", path.stem), joints=base.joints, tips=base.tips,
-                      up_axis=rig.get("up_axis", base.up_axis),
-                      unit_scale_m=rig.get("unit_scale_m", base.unit_scale_m),
-                      description=rig.get("description", base.description), path=str(path), data=data)
-    joints = data.get("joints")
-    if not isinstance(joints, dict):
-        raise RigError("expected a [joints] table mapping canonical joints to joint names", path=path)
-    unknown = sorted(set(joints) - set(CANONICAL_JOINTS))
-    if unknown:
-        raise RigError(f"[joints] has unknown canonical joints {unknown}; expected some of "
-                       + ", ".join(CANONICAL_JOINTS), path=path)
-    up = rig.get("up_axis", "z")
-    if up not in ("y", "z"):
-        raise RigError(f"[rig] up_axis must be \"y\" or \"z\", found {up!r}", path=path)
-    return RigMap(name=rig.get("name", path.stem), joints=dict(joints), tips=dict(data.get("tips", {})),
-                  up_axis=up, unit_scale_m=rig.get("unit_scale_m"), description=rig.get("description", ""),
-                  path=str(path), data=data)
+    rig = _rig_table(data, path)
+    chain, base_data, base_path = [path], data, path
+    while "joints" not in base_data and "map" in base_data.get("rig", {}):
+        base_data, base_path = _borrowed(base_data["rig"]["map"], base_path)
+        _rig_table(base_data, base_path)
+        if base_path in chain or len(chain) > MAX_MAP_CHAIN:
+            raise RigError(f"[rig] map: borrowing maps runs in a circle or too deep "
+                           f"({' -> '.join(p.name for p in chain + [base_path])})", path=path)
+        chain.append(base_path)
+    if "joints" not in base_data:
+        raise RigError("expected a [joints] table mapping canonical joints to joint names "
+                       "(or [rig] map = \"<rig name>\" to borrow one)", path=base_path)
+    base_rig = base_data.get("rig", {})
+    return RigMap(name=rig.get("name", path.stem), joints=_name_table(base_data, "joints", base_path),
+                  tips=_name_table(base_data, "tips", base_path),
+                  up_axis=rig.get("up_axis", base_rig.get("up_axis", "z")),
+                  unit_scale_m=rig.get("unit_scale_m", base_rig.get("unit_scale_m")),
+                  description=rig.get("description", base_rig.get("description", "")), path=str(path), data=data)
+
+
+def _borrowed(name: str, by: Path) -> tuple[dict, Path]:
+    """The rig file that ``[rig] map = name`` in ``by`` names; a bad or missing name is ``by``'s error."""
+    try:
+        return read_rig_toml(name, base=by.parent)
+    except RigError as exc:
+        if exc.path is not None and Path(exc.path).is_file():
+            raise                       # the borrowed file exists and is itself broken: name it
+        raise RigError(f"[rig] map: {exc.message}", path=by) from None
+
+
+_SKIPPED: dict[str, str] = {}     # broken name maps under rigs/: path -> what is wrong
+
+
+def skipped_maps() -> dict[str, str]:
+    """The maps under ``rigs/`` that ``available_maps`` had to skip, with the reason (a copy)."""
+    return dict(_SKIPPED)
 
 
 def available_maps() -> list[RigMap]:
-    """Every rig TOML with its own ``[joints]`` table (name maps, not character definitions)."""
+    """Every rig TOML with its own ``[joints]`` table (name maps, not character definitions).
+
+    A broken map is skipped (and listed by ``skipped_maps``): one bad file must not stop the
+    others from working.
+    """
     maps = []
     for p in sorted(RIGS_DIR.glob("*.toml")):
-        data, _ = read_rig_toml(p)
-        if "joints" in data:
-            maps.append(load_map(p))
+        try:
+            data, _ = read_rig_toml(p)
+            if "joints" in data:
+                maps.append(load_map(p))
+            _SKIPPED.pop(str(p), None)
+        except FVAError as exc:
+            _SKIPPED[str(p)] = exc.message
     return maps
 
 

@@ -23,6 +23,7 @@ from fva_blender.retarget.humanoid import (
     CANONICAL_INDEX, CANONICAL_JOINTS, CANONICAL_PARENT, CANONICAL_PARENT_INDEX, CANONICAL_REST_DIR,
     CanonicalMotion,
 )
+from fva_blender.retarget.bones import read_bones
 from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, detect_map, load_map, read_rig_toml
 
 DEFAULT_LEG_LENGTH_M = 0.85   # used only when a source's units are unknown
@@ -41,8 +42,9 @@ def _chain_descendants(c: str, found: dict[str, int]) -> list[str]:
 
 
 def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int],
-                       rest_pos: np.ndarray, rest_q: np.ndarray) -> dict[str, np.ndarray]:
-    """Rest-pose world direction of every mapped canonical segment (unit vectors)."""
+                       rest_pos: np.ndarray, rest_q: np.ndarray, where: str = "") -> dict[str, np.ndarray]:
+    """Rest-pose world direction of every mapped canonical segment (unit vectors); ``where``:
+    the file the skeleton came from, for the error."""
     dirs = {}
     for c, j in found.items():
         candidates = []
@@ -66,7 +68,8 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
                 dirs[c] = v / n
                 break
         else:
-            raise RigError(f"cannot tell which way segment '{c}' ({skeleton.names[j]}) points at rest")
+            raise RigError(f"cannot tell which way segment '{c}' ({skeleton.names[j]}) points at rest: every "
+                           "candidate bone direction has zero length", path=where or None)
     return dirs
 
 
@@ -99,7 +102,7 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     found = rig_map.resolve(sk, where=where)
     pos, quat = motion.fk()
     rest_pos, rest_q = sk.rest_world()
-    dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q)
+    dirs = segment_directions(sk, rig_map, found, rest_pos, rest_q, where)
     # Only the results are converted to world axes, not the whole motion.
     axes = BVH_TO_WORLD if rig_map.is_y_up(motion.meta) else np.eye(3)
     q_axes = rot.from_matrix(axes)
@@ -118,6 +121,8 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
         if c not in found:
             world[:, ci] = world[:, CANONICAL_PARENT_INDEX[ci]]
     legs = leg_length(sk, found, rest_pos)
+    if not legs > 1e-9 * (float(np.ptp(rest_pos, axis=0).max()) or 1.0):
+        raise RigError(f"the legs of this skeleton have no length at rest ({legs:g} units)", path=where or None)
     scale = plausible_unit_scale(legs, rig_map.unit_scale_m)
     leg_m = legs * scale if scale else DEFAULT_LEG_LENGTH_M
     present = np.array([c in found for c in CANONICAL_JOINTS])
@@ -202,7 +207,7 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
     if target.parents[found["hips"]] != -1:
         raise RigError(f"the hips bone ({target.names[found['hips']]}) must be the root of the target skeleton")
     rest_pos, rest_q = target.rest_world()
-    dirs = segment_directions(target, target_map, found, rest_pos, rest_q)
+    dirs = segment_directions(target, target_map, found, rest_pos, rest_q, target_map.path)
     world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map.tips)
     basis = _basis_from_world(target, world)
     hips = canon.hips_positions * leg_length(target, found, rest_pos)
@@ -233,28 +238,14 @@ def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = No
 def load_rig_skeleton(name_or_path: str | Path) -> tuple[Skeleton, RigMap]:
     """The rest skeleton in a rig TOML's ``[[bones]]`` (metres, Z-up) and its name map."""
     data, path = read_rig_toml(name_or_path)
-    bones = data.get("bones")
-    if not bones:
+    if not data.get("bones"):
         raise RigError("no [[bones]] in this rig definition (it is a name map only)", path=path)
-    names, parents, heads, mats, ends = [], [], [], [], {}
-    for i, b in enumerate(bones):
-        for key in ("name", "parent", "head", "tail", "z_axis"):
-            if key not in b:
-                raise RigError(f"bone #{i + 1} ({b.get('name', '?')}) lacks '{key}'", path=path)
-        if b["parent"] and b["parent"] not in names:
-            raise RigError(f"bone '{b['name']}': parent '{b['parent']}' must be defined before it", path=path)
-        try:
-            head, tail, z = (np.asarray(b[k], float).reshape(3) for k in ("head", "tail", "z_axis"))
-            mats.append(bone_matrix(head, tail, z))
-        except ValueError as exc:
-            raise RigError(f"bone '{b['name']}': head/tail/z_axis must be 3 numbers, tail != head, z_axis "
-                           f"not along the bone ({exc})", path=path) from None
-        names.append(b["name"])
-        parents.append(names.index(b["parent"]) if b["parent"] else -1)
-        heads.append(head)
-    if parents.count(-1) != 1 or parents[0] != -1:
-        raise RigError("exactly one root bone (parent = \"\"), listed first, is expected", path=path)
-    for j, (h, b) in enumerate(zip(heads, bones)):
-        if j not in parents:    # leaf: its tail is the segment's end
-            ends[j] = np.array([0.0, np.linalg.norm(np.asarray(b["tail"], float) - h), 0.0])
-    return skeleton_from_bones(names, parents, heads, mats, ends), load_map(path)
+    bones = read_bones(data, path)
+    index = {b.name: j for j, b in enumerate(bones)}
+    parents = [index[b.parent] if b.parent else -1 for b in bones]
+    mats = [bone_matrix(b.head, b.tail, b.z_axis) for b in bones]
+    leaves = set(range(len(bones))) - set(parents)
+    # A leaf's tail is the segment's end.
+    ends = {j: np.array([0.0, np.linalg.norm(bones[j].tail - bones[j].head), 0.0]) for j in leaves}
+    skeleton = skeleton_from_bones([b.name for b in bones], parents, [b.head for b in bones], mats, ends)
+    return skeleton, load_map(path)

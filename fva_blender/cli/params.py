@@ -1,0 +1,63 @@
+"""Click parameter types with the project's number rules (see ``fva_blender.io.checks``).
+
+Click's own ``float`` accepts ``nan``, ``inf`` and ``1_000``; these types take plain finite
+decimals in a range, so ``--fps 0``, ``--fps -1``, ``--fps inf`` and ``--fps nan`` are one clear
+usage error (exit 2) before any work starts.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from fva_blender.errors import FVAError
+from fva_blender.io.checks import parse_float, quote
+
+
+class FiniteFloat(click.ParamType):
+    """A finite decimal number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+
+    name = "number"
+
+    def __init__(self, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, unit: str = ""):
+        self.lo, self.hi, self.lo_open, self.unit = lo, hi, lo_open, unit
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            x, text = float(value), repr(value)
+        else:
+            text = str(value).strip()
+            try:
+                x = parse_float(text, "the value", error=FVAError)
+            except FVAError:
+                self.fail(f"{quote(text)} is not {self.describe()}", param, ctx)
+        if not math.isfinite(x) or x < self.lo or x > self.hi or (self.lo_open and x == self.lo):
+            self.fail(f"{text} is not {self.describe()}", param, ctx)
+        return x
+
+    def describe(self) -> str:
+        if self.lo_open and self.lo == 0 and math.isinf(self.hi):
+            span = "a finite number > 0"
+        elif self.lo_open and self.lo == 0:
+            span = f"a number > 0 and <= {self.hi:g}"
+        elif math.isinf(self.lo) and math.isinf(self.hi):
+            span = "a finite number"
+        else:
+            span = f"a number in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+        return span + (f" ({self.unit})" if self.unit else "")
+
+    def __repr__(self) -> str:
+        return f"FiniteFloat({self.lo}, {self.hi})"
+
+
+FPS = FiniteFloat(0.0, 1000.0, lo_open=True, unit="frames per second")
+SECONDS = FiniteFloat(0.0, 24 * 3600.0, lo_open=True, unit="seconds")
+METRES = FiniteFloat(-1e4, 1e4, unit="metres")
+DEGREES = FiniteFloat(-3600.0, 3600.0, unit="degrees")
+
+
+def rig_file(rig: str | Path) -> Path | None:
+    """The file a ``--rig`` value names, when it is a path (not a built-in name like ``default``)."""
+    p = Path(str(rig)).expanduser()
+    return p if p.suffix else None

@@ -21,16 +21,18 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.errors import FVAError
 from fva_blender.io.atomic import write_text_atomic
+from fva_blender.io.checks import load_toml, quote, toml_str, type_name
 
 FORMAT_VERSION = 1
 SOURCES = ("ratings", "estimate")
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+MAX_PROVENANCE_DEPTH = 3       # provenance.features.x: tables inside provenance, at most this deep
+MAX_TEXT_CHARS = 10_000
 
 
 class GaitLibraryError(FVAError):
@@ -81,16 +83,8 @@ class GaitLibrary:
 def load_library(path: str | Path) -> GaitLibrary:
     """Read and check a gait library TOML; ``GaitLibraryError`` naming the file and key."""
     p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise GaitLibraryError("gait library not found", path=p) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise GaitLibraryError(f"not valid TOML: {exc}", path=p) from None
-    except OSError as exc:
-        raise GaitLibraryError(f"cannot read: {exc.strerror}", path=p) from None
-    if data.get("format") != FORMAT_VERSION:
+    data = load_toml(p, error=GaitLibraryError, what="gait library")
+    if isinstance(data.get("format"), bool) or data.get("format") != FORMAT_VERSION:
         raise GaitLibraryError(f"key 'format': expected {FORMAT_VERSION}, got {data.get('format')!r}", path=p)
     gaits = data.get("gaits", {})
     if not isinstance(gaits, dict):
@@ -107,8 +101,9 @@ def _entry_from_toml(name: str, table: object, path: Path) -> GaitEntry:
 
     if not isinstance(table, dict):
         raise GaitLibraryError(f"key '{where}': expected a table", path=path)
+    toml_str(name, f"gait name {quote(name)}", error=GaitLibraryError, path=path, max_chars=255)
     file, f, n, source = (table.get(k) for k in ("file", "f", "n_raters", "source"))
-    if not isinstance(file, str) or not file:
+    if not isinstance(file, str) or not file or len(file) > 4096 or "\x00" in file:
         raise bad("file", "a non-empty path string", file)
     if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0.0 <= f <= 1.0):
         raise bad("f", "a number in [0, 1]", f)
@@ -121,7 +116,37 @@ def _entry_from_toml(name: str, table: object, path: Path) -> GaitEntry:
     provenance = table.get("provenance", {})
     if not isinstance(provenance, dict):
         raise bad("provenance", "a table", provenance)
+    _check_provenance(provenance, f"{where}.provenance", path)
     return GaitEntry(name=name, file=file, f=float(f), n_raters=n, source=source, provenance=provenance)
+
+
+def _check_provenance(table: dict, where: str, path: Path) -> None:
+    """Only what the library can write back: strings, booleans, 64-bit integers, finite numbers,
+    arrays of those, and tables of them (at most ``MAX_PROVENANCE_DEPTH`` deep); no dates."""
+    stack = [(where, table, 1)]
+    while stack:
+        key, tab, depth = stack.pop()
+        for k, v in tab.items():
+            name = f"{key}.{k}"
+            if isinstance(v, dict):
+                if depth >= MAX_PROVENANCE_DEPTH:
+                    raise GaitLibraryError(f"key {quote(name)}: tables nested deeper than {MAX_PROVENANCE_DEPTH} "
+                                           "levels", path=path)
+                stack.append((name, v, depth + 1))
+            else:
+                for i, x in enumerate(v if isinstance(v, list) else [v]):
+                    if not _storable_scalar(x):
+                        at = f"{name}[{i}]" if isinstance(v, list) else name
+                        raise GaitLibraryError(f"key {quote(at)}: expected a string, boolean, integer or finite "
+                                               f"number, found {type_name(x)} {quote(x)}", path=path)
+
+
+def _storable_scalar(x: object) -> bool:
+    if isinstance(x, str):
+        return len(x) <= MAX_TEXT_CHARS
+    if isinstance(x, float):
+        return math.isfinite(x)
+    return isinstance(x, (bool, int))
 
 
 def format_library(library: GaitLibrary) -> str:

@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from fva_blender.errors import RatingsError
+from fva_blender.io.checks import decode_utf8, quote, read_bytes
 
 # The seven items of the friendliness scale (paper Section 3.2, after Bergmann et al. 2012).
 ITEMS: tuple[str, ...] = ("pleasant", "sensitive", "friendly", "helpful", "likable", "approachable",
@@ -82,15 +84,13 @@ class Ratings:
 def read_ratings(path: str | Path) -> Ratings:
     """Read and check a ratings CSV; ``RatingsError`` naming file, line and column on any problem."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")  # -sig: spreadsheets often prepend a BOM
-    except FileNotFoundError:
-        raise RatingsError("ratings file not found", path=p) from None
-    except UnicodeDecodeError as exc:
-        raise RatingsError(f"not UTF-8 text (byte {exc.start})", path=p) from None
-    except OSError as exc:
-        raise RatingsError(f"cannot read: {exc.strerror}", path=p) from None
-    return parse_ratings(text, str(p))
+    raw = read_bytes(p, error=RatingsError, what="ratings file")
+    if b"\x00" in raw:
+        at = raw.index(b"\x00")
+        raise RatingsError("the file contains NUL bytes (UTF-16 text?); save it as UTF-8 CSV", path=p,
+                           line=raw.count(b"\n", 0, at) + 1)
+    # decode_utf8 drops a BOM: spreadsheets often prepend one.
+    return parse_ratings(decode_utf8(raw, error=RatingsError, path=p), str(p))
 
 
 def parse_ratings(text: str, path: str = "<ratings>") -> Ratings:
@@ -167,11 +167,11 @@ def _collect_cells(rows: list[tuple[int, dict[str, str]]], path: str) -> _Cells:
 
 
 def _parse_rating(value: str, path: str, line: int) -> int:
-    try:
-        rating = int(value)
-    except ValueError:
-        raise RatingsError(f"column 'rating': {value!r} is not an integer; expected {RATING_MIN}..{RATING_MAX}",
-                           path=path, line=line) from None
+    # ASCII digits only: int() would also take '٣', '+3', '0_3' and 5000-digit numbers.
+    if not re.fullmatch(r"[+-]?[0-9]{1,3}", value, re.ASCII):
+        raise RatingsError(f"column 'rating': {quote(value)} is not an integer; expected {RATING_MIN}..{RATING_MAX}",
+                           path=path, line=line)
+    rating = int(value)
     if not RATING_MIN <= rating <= RATING_MAX:
         raise RatingsError(f"column 'rating': {rating} is outside the 7-point scale {RATING_MIN}..{RATING_MAX}",
                            path=path, line=line)

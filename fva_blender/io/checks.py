@@ -100,7 +100,7 @@ def load_toml(path: str | Path, *, error: Error, what: str = "TOML file") -> dic
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise error(f"malformed TOML: {exc}", path=path) from None
+        raise error(f"not valid TOML: {exc}", path=path) from None
     except ValueError:        # an integer with more digits than Python converts (4300)
         m = re.search(r"[0-9_]{4000,}", text)
         line = text.count("\n", 0, m.start()) + 1 if m else None

@@ -16,7 +16,8 @@ import numpy as np
 
 from fva_blender.errors import RigError
 from fva_blender.retarget.bones import BoneDef, read_bones  # noqa: F401  (BoneDef: part of this API)
-from fva_blender.retarget.maps import RIGS_DIR, read_rig_toml
+from fva_blender.io.checks import quote, toml_table, toml_vec3
+from fva_blender.retarget.maps import RIGS_DIR, read_rig_toml, rig_table
 
 BUILTIN = {"default": "model_a", "default-a": "model_a", "model_a": "model_a",
            "default-b": "model_b", "model_b": "model_b"}
@@ -58,26 +59,56 @@ def load_definition(name_or_path: str | Path) -> CharacterDef:
     path = definition_path(name_or_path) or Path(name_or_path)
     data, path = read_rig_toml(path)
     bones = read_bones(data, path)
-    body = data.get("body")
+    body = _check_body(data.get("body"), path)
+    colors_table = toml_table(data.get("colors", {}), "colors", error=RigError, path=path)
+    colors = {}
+    for part in COLOR_PARTS:
+        value = colors_table.get(part)
+        rgb = toml_vec3(value, f"[colors] {part}", error=RigError, path=path) if value is not None else None
+        if rgb is None or min(rgb) < 0 or max(rgb) > 1:
+            raise RigError(f"[colors] {part} must be [r, g, b] in 0..1, found {quote(value)}", path=path)
+        colors[part] = tuple(float(c) for c in rgb)
+    rig = rig_table(data, path)
+    return CharacterDef(name=rig.get("name", path.stem), bones=bones, body=dict(body), colors=colors,
+                        path=str(path), description=rig.get("description", ""))
+
+
+def _is_length(x: object) -> bool:
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and abs(x) <= 10     # NaN fails too
+
+
+def _body_value_ok(value: object, shape: tuple) -> bool:
+    """``shape``: () a number, (n,) n numbers, (-1, n) at least two rows of n numbers."""
+    if shape == ():
+        return _is_length(value)
+    if not isinstance(value, list):
+        return False
+    if shape[0] == -1:
+        return len(value) >= 2 and all(isinstance(r, list) and len(r) == shape[1] and all(map(_is_length, r))
+                                       for r in value)
+    return len(value) == shape[0] and all(map(_is_length, value))
+
+
+def _check_body(body: object, path: Path) -> dict:
+    """The ``[body]`` table: every key present, each a finite number or array of the right shape."""
     if not isinstance(body, dict):
         raise RigError("expected a [body] table of proportions", path=path)
     missing = sorted(set(BODY_KEYS) - set(body))
     if missing:
         raise RigError(f"[body] lacks {', '.join(missing)}", path=path)
-    colors = {}
-    for part in COLOR_PARTS:
-        value = data.get("colors", {}).get(part)
-        rgb = np.asarray(value, float) if isinstance(value, list) else None
-        if rgb is None or rgb.shape != (3,) or np.any((rgb < 0) | (rgb > 1)):
-            raise RigError(f"[colors] {part} must be [r, g, b] in 0..1, found {value!r}", path=path)
-        colors[part] = tuple(float(c) for c in rgb)
-    rig = data.get("rig", {})
-    return CharacterDef(name=rig.get("name", path.stem), bones=bones, body=dict(body), colors=colors,
-                        path=str(path), description=rig.get("description", ""))
+    for key, shape in BODY_SHAPES.items():
+        if not _body_value_ok(body[key], shape):
+            want = ("a number" if shape == () else f"rows of {shape[1]} numbers" if shape[0] == -1
+                    else f"{shape[0]} numbers")
+            raise RigError(f"[body] {key}: expected {want} (metres, magnitude at most 10), found "
+                           f"{quote(body[key])}", path=path)
+    return body
 
 
 COLOR_PARTS = ("skin", "top", "bottom", "shoes")
 BODY_KEYS = ("head_radii", "neck_radius", "torso", "arm_radii", "hand", "leg_radii", "foot")
+BODY_SHAPES = {"head_radii": (3,), "neck_radius": (), "torso": (-1, 4), "arm_radii": (5,), "hand": (2,),
+               "leg_radii": (5,), "foot": (2,)}
 
 
 # ----------------------------------------------------------------------------- body mesh

@@ -25,8 +25,8 @@ def _usage_error(exc: click.ClickException) -> None:
 def _warn_skipped_maps() -> None:
     """Name every broken map under rigs/ that was skipped while the command ran (stderr)."""
     maps = sys.modules.get("fva_blender.retarget.maps")   # never imported: nothing was scanned
-    for path, why in (maps.skipped_maps().items() if maps else ()):
-        click.echo(f"warning: skipped the broken rig map {printable(path, 160)}: {printable(why)}", err=True)
+    for why in (maps.skipped_maps().values() if maps else ()):
+        click.echo(f"warning: skipped a broken rig map: {printable(why)}", err=True)
 
 
 class _FVAGroup(click.Group):

@@ -52,8 +52,8 @@ def resample(motion: Motion, fps: float) -> Motion:
     The output covers the same time span: frame times ``k / fps`` for every ``k`` with
     ``k / fps <= (F - 1) / motion.fps``.
     """
-    if fps <= 0:
-        raise ValueError("fps must be positive")
+    if not (0 < fps < float("inf")):        # NaN fails too
+        raise ValueError(f"fps must be a positive finite number, got {fps}")
     n_in = motion.n_frames
     t_end = (n_in - 1) / motion.fps
     n_out = int(np.floor(t_end * fps + 1e-9)) + 1

@@ -32,12 +32,12 @@ class BoneDef:
     z_axis: np.ndarray
 
 
-def _vec3(value, what: str, path: Path) -> np.ndarray:
-    return np.array(toml_vec3(value, what, error=RigError, path=path, limit=MAX_COORD_M))
+def _vec3(value, what: str, path: Path) -> tuple[float, float, float]:
+    return toml_vec3(value, what, error=RigError, path=path, limit=MAX_COORD_M)
 
 
-def read_bone(entry: object, k: int, seen: set[str], path: Path) -> BoneDef:
-    """Entry ``k`` (0-based) of ``[[bones]]``; ``seen`` holds the names listed before it."""
+def _read_entry(entry: object, k: int, seen: set[str], path: Path) -> tuple[str, str, tuple, tuple, tuple]:
+    """Entry ``k`` (0-based) of ``[[bones]]``, types checked; ``seen`` holds the names before it."""
     where = f"[[bones]] #{k + 1}"
     if not isinstance(entry, dict):
         raise RigError(f"{where}: expected a table (name, parent, head, tail, z_axis), found {quote(entry)}",
@@ -50,16 +50,8 @@ def read_bone(entry: object, k: int, seen: set[str], path: Path) -> BoneDef:
     if not isinstance(parent, str) or (parent == "") != (k == 0) or (parent and parent not in seen):
         raise RigError(f"{where} ({name}): parent {quote(parent)} must be a bone listed earlier "
                        "(only the first bone is the root, with parent = \"\")", path=path)
-    head = _vec3(entry.get("head"), f"{where} ({name}) head", path)
-    tail = _vec3(entry.get("tail"), f"{where} ({name}) tail", path)
-    z_axis = _vec3(entry.get("z_axis"), f"{where} ({name}) z_axis", path)
-    y = tail - head
-    if np.linalg.norm(y) < MIN_BONE_LENGTH_M:
-        raise RigError(f"{where} ({name}): head and tail coincide (a bone needs a length of at least "
-                       f"{MIN_BONE_LENGTH_M} m)", path=path)
-    if np.linalg.norm(np.cross(y / np.linalg.norm(y), z_axis)) < 1e-3 * max(np.linalg.norm(z_axis), 1e-300):
-        raise RigError(f"{where} ({name}): z_axis is zero or parallel to the bone", path=path)
-    return BoneDef(name, parent, head, tail, z_axis)
+    return (name, parent, *(_vec3(entry.get(key), f"{where} ({name}) {key}", path)
+                            for key in ("head", "tail", "z_axis")))
 
 
 def read_bones(data: dict, path: Path) -> tuple[BoneDef, ...]:
@@ -70,9 +62,23 @@ def read_bones(data: dict, path: Path) -> tuple[BoneDef, ...]:
         raise RigError("expected a [[bones]] array (name, parent, head, tail, z_axis)", path=path)
     if len(entries) > MAX_BONES:
         raise RigError(f"{len(entries)} bones; expected at most {MAX_BONES}", path=path)
-    bones: list[BoneDef] = []
-    seen: set[str] = set()
+    rows, seen = [], set()
     for k, e in enumerate(entries):
-        bones.append(read_bone(e, k, seen, path))
-        seen.add(bones[-1].name)
-    return tuple(bones)
+        rows.append(_read_entry(e, k, seen, path))
+        seen.add(rows[-1][0])
+    heads, tails, zs = (np.array([r[i] for r in rows], float) for i in (2, 3, 4))
+    # Geometry checked for all bones at once (one numpy pass, not one per bone).
+    y = tails - heads
+    length = np.linalg.norm(y, axis=1)
+    short = np.flatnonzero(length < MIN_BONE_LENGTH_M)
+    if len(short):
+        k = int(short[0])
+        raise RigError(f"[[bones]] #{k + 1} ({rows[k][0]}): head and tail coincide (a bone needs a length of "
+                       f"at least {MIN_BONE_LENGTH_M} m)", path=path)
+    z_len = np.linalg.norm(zs, axis=1)
+    off_axis = np.linalg.norm(np.cross(y / length[:, None], zs), axis=1)
+    parallel = np.flatnonzero(~(off_axis >= 1e-3 * np.maximum(z_len, 1e-12)) | (z_len < 1e-9))
+    if len(parallel):
+        k = int(parallel[0])
+        raise RigError(f"[[bones]] #{k + 1} ({rows[k][0]}): z_axis is zero or parallel to the bone", path=path)
+    return tuple(BoneDef(r[0], r[1], heads[k], tails[k], zs[k]) for k, r in enumerate(rows))

@@ -116,8 +116,8 @@ def _parse_toml(path: Path, mtime_ns: int) -> dict:
     return data
 
 
-def _rig_table(data: dict, path: Path) -> dict:
-    """The checked ``[rig]`` table (every key optional)."""
+def rig_table(data: dict, path: Path) -> dict:
+    """The checked ``[rig]`` table (every key optional: name, description, map, up_axis, unit_scale_m)."""
     rig = data.get("rig", {})
     for key, limit in (("name", 100), ("description", 500), ("map", 300)):
         if key in rig:
@@ -146,11 +146,11 @@ def load_map(name_or_path: str | Path) -> RigMap:
     """The name map of ``rigs/<name>.toml`` (or a TOML path). A rig file may borrow another's
     map with ``[rig] map = "mixamo"`` (a name, or a .toml path relative to the borrowing file)."""
     data, path = read_rig_toml(name_or_path)
-    rig = _rig_table(data, path)
+    rig = rig_table(data, path)
     chain, base_data, base_path = [path], data, path
     while "joints" not in base_data and "map" in base_data.get("rig", {}):
         base_data, base_path = _borrowed(base_data["rig"]["map"], base_path)
-        _rig_table(base_data, base_path)
+        rig_table(base_data, base_path)
         if base_path in chain or len(chain) > MAX_MAP_CHAIN:
             raise RigError(f"[rig] map: borrowing maps runs in a circle or too deep "
                            f"({' -> '.join(p.name for p in chain + [base_path])})", path=path)
@@ -176,7 +176,7 @@ def _borrowed(name: str, by: Path) -> tuple[dict, Path]:
         raise RigError(f"[rig] map: {exc.message}", path=by) from None
 
 
-_SKIPPED: dict[str, str] = {}     # broken name maps under rigs/: path -> what is wrong
+_SKIPPED: dict[str, str] = {}     # broken name maps under rigs/: path -> the error (file, line, what)
 
 
 def skipped_maps() -> dict[str, str]:
@@ -198,7 +198,7 @@ def available_maps() -> list[RigMap]:
                 maps.append(load_map(p))
             _SKIPPED.pop(str(p), None)
         except FVAError as exc:
-            _SKIPPED[str(p)] = exc.message
+            _SKIPPED[str(p)] = str(exc)
     return maps
 
 

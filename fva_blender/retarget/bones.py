@@ -19,6 +19,7 @@ from fva_blender.io.checks import quote, toml_str, toml_vec3
 MAX_BONES = 10_000
 MAX_COORD_M = 1000.0        # a character, in metres
 MIN_BONE_LENGTH_M = 1e-4
+MIN_Z_AXIS = 1e-3           # z_axis is a direction hint; shorter ones are rounding noise
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,9 @@ def read_bones(data: dict, path: Path) -> tuple[BoneDef, ...]:
                        f"at least {MIN_BONE_LENGTH_M} m)", path=path)
     z_len = np.linalg.norm(zs, axis=1)
     off_axis = np.linalg.norm(np.cross(y / length[:, None], zs), axis=1)
-    parallel = np.flatnonzero(~(off_axis >= 1e-3 * np.maximum(z_len, 1e-12)) | (z_len < 1e-9))
+    parallel = np.flatnonzero(~(off_axis >= 1e-3 * z_len) | (z_len < MIN_Z_AXIS))
     if len(parallel):
         k = int(parallel[0])
-        raise RigError(f"[[bones]] #{k + 1} ({rows[k][0]}): z_axis is zero or parallel to the bone", path=path)
+        raise RigError(f"[[bones]] #{k + 1} ({rows[k][0]}): z_axis is (nearly) zero or parallel to the bone; "
+                       "expected a direction across it", path=path)
     return tuple(BoneDef(r[0], r[1], heads[k], tails[k], zs[k]) for k, r in enumerate(rows))

@@ -5,6 +5,8 @@ order: ``order="ZXY"`` means ``R = Rz(a0) @ Rx(a1) @ Ry(a2)`` (intrinsic, in the
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -123,7 +125,11 @@ def to_euler(q: np.ndarray, order: str) -> np.ndarray:
     """Inverse of :func:`from_euler`: wxyz -> angles ``(..., 3)`` in radians."""
     shape = q.shape[:-1]
     r = Rotation.from_quat(_xyzw(q).reshape(-1, 4))
-    return r.as_euler(order.upper()).reshape(shape + (3,))
+    with warnings.catch_warnings():
+        # At gimbal lock scipy sets the third angle to zero and warns; the angles still give the
+        # same rotation, which is all a BVH writer needs, so the warning is noise on stderr.
+        warnings.filterwarnings("ignore", message="Gimbal lock detected", category=UserWarning)
+        return r.as_euler(order.upper()).reshape(shape + (3,))
 
 
 def from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:

@@ -343,9 +343,9 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         raise BVHError("MOTION section ends early; expected 'Frames:' and 'Frame Time:' lines", path=path,
                        line=len(lines))
     frames_txt = _header_value(lines[m + 1], "Frames", path, m + 2)
-    n_frames = parse_count(frames_txt, "'Frames:'", hi=MAX_FRAMES, error=BVHError, path=path, line=m + 2)
-    if n_frames == 0:
+    if frames_txt.strip("0") == "" and frames_txt:
         raise BVHError("the file has 0 frames; expected at least 1", path=path, line=m + 2)
+    n_frames = parse_count(frames_txt, "'Frames:'", lo=1, hi=MAX_FRAMES, error=BVHError, path=path, line=m + 2)
     ft_txt = _header_value(lines[m + 2], "Frame Time", path, m + 3)
     frame_time = parse_float(ft_txt, "'Frame Time:' (seconds per frame)", error=BVHError, path=path, line=m + 3)
     if not (MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S):

@@ -36,6 +36,8 @@ MAX_TOML_BYTES = 10_000_000  # a rig or library TOML is a few kB
 
 def quote(value: object, limit: int = 60) -> str:
     """``value`` for a message: ``'text'`` for strings, ``repr`` otherwise, escaped and cut."""
+    if isinstance(value, (datetime.date, datetime.time)):
+        value = value.isoformat()
     text = f"'{value}'" if isinstance(value, str) else repr(value)
     return printable(text, limit)
 

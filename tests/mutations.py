@@ -30,6 +30,8 @@ EVIL_NUMBERS: tuple[bytes, ...] = (
     "\u00b2".encode(), "\u0663".encode(), b"9" * 5000, b"1" + b"0" * 400, b"nan", b"inf", b"-inf", b"1e200",
     b"-1e200", b"1e308", b"1e-320", b"1_0", b"+7", b"-1", b"0", b"7.0", b"1e9", b"99999999", b"0x1F", b"\xb2",
     b"1979-05-27", b"true", b"[1]", b"{}", b'"1"', b"",
+    # odd but valid: the file still reads, and the value travels on into the math
+    b"0.5", b"-12.25", b"123456", b"1e-5", b"359.99", b"-720", b"1", b"4", b"5", b"0.0",
 )
 OPS = ("word", "header_word", "number", "number", "insert", "delete", "dup_line", "drop_line", "swap_lines",
        "line_endings", "truncate", "scale_line", "deepen")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from fva_blender.errors import FVAError
@@ -99,6 +99,18 @@ def _assert_clean(exc: FVAError) -> None:
     assert exc.path is not None, text
 
 
+def attempt(fn, *args, **kwargs):
+    """``fn(...)``, or None when it raised the project's error (checked: one clean line, file named)."""
+    try:
+        result = fn(*args, **kwargs)
+    except FVAError as exc:
+        _assert_clean(exc)
+        event(f"{fn.__name__}: {type(exc).__name__}")     # --hypothesis-show-statistics
+        return None
+    event(f"{fn.__name__}: valid")
+    return result
+
+
 def _write(folder: Path, name: str, data: bytes) -> tuple[Path, str]:
     p = folder / name
     p.write_bytes(data)
@@ -114,16 +126,19 @@ def test_bvh_reader_and_info(work, seed, mutation):
     """`fva mocap info`: read_bvh + motion_info."""
     folder = _fresh(work, "bvh")
     src, digest = _write(folder, "in.bvh", apply(seed, mutation))
-    try:
-        motion = read_bvh(src)
-    except FVAError as exc:
-        _assert_clean(exc)
+    motion = attempt(read_bvh, src)
+    assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
+    if motion is None:
         return
-    finally:
-        assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
     _assert_motion(motion)
     info = motion_info(motion)
     assert all(math.isfinite(v) for v in info.values() if isinstance(v, float))
+
+
+def _retarget_and_write(src: Path, out: Path, target, target_map):
+    motion = retarget(read_bvh(src), target, target_map=target_map, fps=30.0)
+    write_retargeted_bvh(motion, out)
+    return motion
 
 
 @fuzz_settings("bvh_retarget")
@@ -134,16 +149,11 @@ def test_bvh_retarget_writes_all_or_nothing(work, mixamo, mutation):
     src, digest = _write(folder, "in.bvh", apply(BVH_SEEDS[1], mutation))
     out = folder / "out" / "walk_mixamo.bvh"
     out.parent.mkdir()
-    target, target_map = mixamo
-    try:
-        motion = retarget(read_bvh(src), target, target_map=target_map, fps=30.0)
-        write_retargeted_bvh(motion, out)
-    except FVAError as exc:
-        _assert_clean(exc)
+    motion = attempt(_retarget_and_write, src, out, *mixamo)
+    assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
+    if motion is None:
         assert list(out.parent.iterdir()) == []
         return
-    finally:
-        assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
     _assert_motion(motion)
     _assert_motion(read_bvh(out))
     assert [p.name for p in out.parent.iterdir()] == [out.name]
@@ -158,18 +168,15 @@ def test_rig_toml(work, seed, mutation):
     """`--rig FILE.toml`: the name map and (when there are [[bones]]) the rest skeleton."""
     folder = _fresh(work, "rig")
     path, _ = _write(folder, "rig.toml", apply(seed, mutation))
-    try:
-        rig_map = load_map(path)
-    except FVAError as exc:
-        _assert_clean(exc)
+    rig_map = attempt(load_map, path)
+    if rig_map is None:
         return
     assert all(isinstance(k, str) and isinstance(v, str) for k, v in rig_map.joints.items())
     assert rig_map.unit_scale_m is None or (math.isfinite(rig_map.unit_scale_m) and rig_map.unit_scale_m > 0)
-    try:
-        skeleton, _ = load_rig_skeleton(path)
-    except FVAError as exc:
-        _assert_clean(exc)
+    loaded = attempt(load_rig_skeleton, path)
+    if loaded is None:
         return
+    skeleton = loaded[0]
     rest_pos, rest_q = skeleton.rest_world()
     assert _finite(rest_pos, rest_q, skeleton.offsets, skeleton.rest_rotations)
 
@@ -182,12 +189,10 @@ def test_character_toml(work, mutation):
 
     folder = _fresh(work, "char")
     path, _ = _write(folder, "char.toml", apply(RIG_SEEDS[2], mutation))
-    try:
-        body = build_body(load_definition(path))
-    except FVAError as exc:
-        _assert_clean(exc)
+    definition = attempt(load_definition, path)
+    if definition is None:
         return
-    assert _finite(body.vertices)
+    assert _finite(build_body(definition).vertices)
 
 
 # ---------------------------------------------------------------- gait library
@@ -199,10 +204,8 @@ def test_gait_library(work, mutation):
     """`fva model pick` reads it; `fit`/`estimate` write it back: both must work on what loads."""
     folder = _fresh(work, "lib")
     path, _ = _write(folder, "gaits.toml", apply(LIBRARY_SEED, mutation))
-    try:
-        library = load_library(path)
-    except FVAError as exc:
-        _assert_clean(exc)
+    library = attempt(load_library, path)
+    if library is None:
         return
     try:
         decide(0.5, library)
@@ -229,6 +232,12 @@ def gait_dir(work) -> Path:
     return d
 
 
+def _fit_and_write(ratings: Path, gaits: Path, out: Path):
+    res = fit_gaits(ratings, gaits, out)
+    write_library(res.library, out)
+    return res
+
+
 @fuzz_settings("ratings")
 @given(seed=st.sampled_from(RATINGS_SEEDS), mutation=edits())
 def test_ratings_fit(work, gait_dir, seed, mutation):
@@ -236,15 +245,11 @@ def test_ratings_fit(work, gait_dir, seed, mutation):
     folder = _fresh(work, "csv")
     path, digest = _write(folder, "ratings.csv", apply(seed, mutation))
     out = folder / "out" / "gaits.toml"
-    try:
-        res = fit_gaits(path, gait_dir, out)
-        write_library(res.library, out)
-    except FVAError as exc:
-        _assert_clean(exc)
+    res = attempt(_fit_and_write, path, gait_dir, out)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == digest
+    if res is None:
         assert not out.parent.exists() or list(out.parent.iterdir()) == []
         return
-    finally:
-        assert hashlib.sha256(path.read_bytes()).hexdigest() == digest
     s = res.summary
     assert all(0.0 <= e.f <= 1.0 for e in res.library.entries)
     assert s.alpha is None or math.isfinite(s.alpha)

@@ -300,3 +300,21 @@ def test_the_real_process_exits_2_without_traceback(tmp_path):
                               timeout=120)
         assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: ")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bvh"]
+
+
+LONG = "x" * 300
+
+
+@pytest.mark.parametrize("args", [
+    ["mocap", "info", f"{LONG}.bvh"],
+    ["mocap", "retarget", WALK, "-o", f"{{out}}/{LONG}.bvh"],
+    ["mocap", "retarget", WALK, "--rig", f"{LONG}.toml", "-o", "{out}/o.bvh"],
+    ["model", "fit", TEST_DATA / "ratings_tiny.csv", "--gaits", LONG, "-o", "{out}/g.toml"],
+    ["model", "pick", "0.5", "--library", f"{LONG}.toml"],
+    ["render", "gait", f"{LONG}.bvh", "-o", "{out}/o.mp4"],
+    ["export", WALK, "--rig", f"{LONG}.glb", "-o", "{out}/o.glb"],
+], ids=["info", "retarget-o", "retarget-rig", "fit-gaits", "pick-library", "render", "export-rig"])
+def test_names_too_long_for_the_file_system(args, out_dir):
+    line = assert_one_error(run(*[str(a).replace("{out}", str(out_dir)) for a in args]))
+    assert "too long" in line and "xxxx ... xxxx" in line
+    assert list(out_dir.iterdir()) == []

@@ -6,6 +6,7 @@ usage errors (unknown option, bad value, a folder where a file is expected) take
 """
 from __future__ import annotations
 
+import errno
 import sys
 
 import click
@@ -47,6 +48,14 @@ class _FVAGroup(click.Group):
             sys.exit(2)
         except click.ClickException as exc:
             _usage_error(exc)
+        except OSError as exc:
+            # The operating system refused a path the user gave (a name too long, no permission,
+            # a full disk) somewhere a reader did not check first: still one line, naming it.
+            if exc.errno == errno.EPIPE or (ctx.obj and ctx.obj.get("debug")):
+                raise
+            where = f"{printable(exc.filename, 160)}: " if exc.filename else ""
+            click.echo(f"error: {where}{printable(exc.strerror or exc)}", err=True)
+            sys.exit(2)
         _warn_skipped_maps()
         return result
 

@@ -33,9 +33,12 @@ class FitResult:
 def gait_files(gaits_dir: str | Path) -> dict[str, Path]:
     """``{stem: path}`` of the gait files (``*.bvh``) directly in ``gaits_dir``, sorted by stem."""
     d = Path(gaits_dir)
-    if not d.is_dir():
-        raise FVAError("gait folder not found (expected a folder of .bvh files)", path=d)
-    files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() == GAIT_SUFFIX)
+    try:
+        files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() == GAIT_SUFFIX)
+    except (FileNotFoundError, NotADirectoryError):
+        raise FVAError("gait folder not found (expected a folder of .bvh files)", path=d) from None
+    except OSError as exc:
+        raise FVAError(f"cannot read the gait folder: {exc.strerror or exc}", path=d) from None
     return {p.stem: p for p in files}
 
 

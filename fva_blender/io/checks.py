@@ -19,6 +19,7 @@ import datetime
 import math
 import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Iterable
@@ -193,12 +194,22 @@ def toml_vec3(value: object, key: str, *, error: Error, path=None, limit: float 
 # ---------------------------------------------------------------- outputs
 
 
-def _identity(path: Path) -> tuple[int, int] | None:
+def _stat(path: Path) -> os.stat_result | None:
+    """``os.stat``, or None for a path that does not exist or cannot exist (too long, NUL...)."""
     try:
-        st = os.stat(path)
+        return os.stat(path)
     except (OSError, ValueError):
         return None
-    return st.st_dev, st.st_ino
+
+
+def _identity(path: Path) -> tuple[int, int] | None:
+    st = _stat(path)
+    return None if st is None else (st.st_dev, st.st_ino)
+
+
+def _is_dir(path: Path) -> bool:
+    st = _stat(path)
+    return st is not None and stat.S_ISDIR(st.st_mode)
 
 
 def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str | Path | None]) -> None:
@@ -213,9 +224,9 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
             continue
         p = Path(item).expanduser()
         members = [p]
-        if p.is_dir():
+        if _is_dir(p):
             try:
-                members = [c for c in p.iterdir() if c.is_file()]
+                members = list(p.iterdir())
             except OSError:
                 members = []
         for m in members:
@@ -226,7 +237,7 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
         if item is None:
             continue
         out = Path(item).expanduser()
-        if out.is_dir():
+        if _is_dir(out):
             raise FVAError("the output is an existing folder; expected a file name", path=out)
         ident = _identity(out)
         if ident is not None and ident in known:
@@ -244,3 +255,9 @@ def check_outputs(outputs: Iterable[str | Path | None], inputs: Iterable[str | P
     refuse_overwrite(outputs, inputs)
     for out in outputs:
         check_writable_dir(out)
+        try:
+            os.stat(out)
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError) as exc:     # e.g. a name longer than the file system takes
+            raise FVAError(f"cannot use this output name: {getattr(exc, 'strerror', None) or exc}", path=out) from None

@@ -274,6 +274,9 @@ def test_render_and_export_refuse_an_input_as_output(tmp_path):
     os.link(src, tmp_path / "walk.glb")
     assert_one_error(run("render", "gait", src, "-o", tmp_path / "walk.mp4"), "refusing to overwrite an input")
     assert_one_error(run("export", src, "-o", tmp_path / "walk.glb"), "refusing to overwrite an input")
+    for gesture in (["wave"], ["gaze"]):
+        assert_one_error(run("render", "gesture", *gesture, "--gait", src, "-o", tmp_path / "walk.mp4"),
+                         "refusing to overwrite an input")
     lib = tmp_path / "gaits.toml"
     shutil.copy(REPO / "mocap" / "gaits.toml", lib)
     assert_one_error(run("model", "synth-ratings", "--library", lib, "-o", lib), "refusing to overwrite an input")

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from fva_blender.cli.params import DEGREES, METRES, SECONDS, FiniteFloat, rig_file
-from fva_blender.cli.render import parse_resolution, render_options, report
+from fva_blender.cli.render import parse_resolution, render_options, render_outputs, report
 from fva_blender.errors import RenderError
 from fva_blender.io.checks import check_outputs
 
@@ -20,8 +20,9 @@ FRONT = {"default_map": {"camera": "front"}}     # gestures read best from the f
 
 
 def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out, blend, png_dir,
-         frames, seed, verbose, eye_m=None):
+         frames, seed, verbose, eye_m=None, gait=None):
     """Build the character, then the motion on it (``build(skeleton, rig_map, fps)``), then render."""
+    check_outputs(render_outputs(out, blend), [rig_file(rig), gait])   # before bpy is even imported
     from fva_blender.blender.jobs import Outputs, RenderOptions, render_motion
     from fva_blender.blender import session
     from fva_blender.blender.character import build_character
@@ -30,7 +31,6 @@ def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_c
                             fps=float(fps), camera=camera, follow=not fixed_camera, eye_m=eye_m, seed=seed,
                             max_frames=frames, verbose=verbose)
     options.check()
-    check_outputs(render_outputs(out, blend), [rig_file(rig), gait])
     outputs = Outputs(mp4=Path(out), blend=blend, png_dir=png_dir).check()
     session.reset()
     character = build_character(rig)
@@ -70,7 +70,7 @@ def _gesture_command(kind: str, doc: str, with_openness: bool = False):
             return gesture_motion(kind, sk, rig_map, openness=openness, repeats=repeats, fps=fps,
                                   gait=_load_gait(gait, fps), in_place=in_place)
 
-        _run(build, **kw)
+        _run(build, gait=gait, **kw)
 
     command.__doc__ = doc
     command = render_options(command)
@@ -131,4 +131,4 @@ def gaze(eye, heading, contact_from, no_contact, duration, gait, camera, **kw):
         return gaze_motion(sk, rig_map, eye, contact=not no_contact, heading_deg=heading,
                            contact_from_s=contact_from, duration_s=duration, fps=fps, gait=_load_gait(gait, fps))
 
-    _run(build, camera="viewer", eye_m=(0.0, 0.0, 0.0) if eye is None else tuple(eye), **kw)
+    _run(build, camera="viewer", eye_m=(0.0, 0.0, 0.0) if eye is None else tuple(eye), gait=gait, **kw)

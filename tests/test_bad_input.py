@@ -283,8 +283,15 @@ def test_render_and_export_refuse_an_input_as_output(tmp_path):
 
 
 @pytest.mark.parametrize("folder", ["/proc", "/sys"])
-def test_output_under_proc_or_sys(folder):
-    assert_one_error(run("mocap", "retarget", WALK, "-o", f"{folder}/walk_mixamo.bvh"), f"error: {folder}")
+@pytest.mark.parametrize("command", [["mocap", "retarget", WALK, "-o", "walk_mixamo.bvh"],
+                                     ["render", "gait", WALK, "-o", "walk.mp4"], ["export", WALK, "-o", "walk.glb"],
+                                     ["model", "synth-ratings", "-o", "ratings.csv"],
+                                     ["mocap", "synth", "--seed", "1", "--out-dir", "."]],
+                         ids=["retarget", "render", "export", "synth-ratings", "synth"])
+def test_output_under_proc_or_sys(folder, command):
+    """As root, os.access says these folders are writable; the check must try for real."""
+    args = command[:-1] + [f"{folder}/{command[-1]}"]
+    assert_one_error(run(*args), f"error: {folder}", "cannot create")
 
 
 def test_click_usage_errors_are_one_line(tmp_path):

@@ -28,9 +28,9 @@ def export(src: Path, rig: str, out: Path, fps: float, in_place: bool, verbose: 
     The file holds the armature (Mixamo bone names), the skinned mesh and one clip baked at
     one key per frame.
     """
+    check_outputs([out], [src, rig_file(rig)])     # before bpy is even imported
     from fva_blender.blender.export import export_bvh
 
-    check_outputs([out], [src, rig_file(rig)])
     result = export_bvh(src, rig, out, fps=fps, in_place=in_place, verbose=verbose)
     click.echo(f"exported: {result.path}  ({result.character}, {result.n_bones} bones, "
                f"{result.n_frames} frames at {result.fps:g} fps)")

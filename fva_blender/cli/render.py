@@ -122,9 +122,9 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
       fva render gait walk.bvh --style skeleton --camera front -o renders/walk_skel.mp4
       fva render gait walk.bvh --rig Xbot.glb --engine cycles --quality final -o renders/xbot.mp4
     """
+    check_outputs(render_outputs(out, blend), [src, rig_file(rig)])     # before bpy is even imported
     from fva_blender.blender.jobs import render_gait
 
-    check_outputs(render_outputs(out, blend), [src, rig_file(rig)])
     shown = preflight(engine)
     result = render_gait(src, rig=rig, style=style, engine=engine, quality=quality,
                          resolution=parse_resolution(resolution), fps=fps, camera=camera, out_mp4=out,

@@ -299,6 +299,8 @@ def test_click_usage_errors_are_one_line(tmp_path):
     assert_one_error(run("model", "pick", "-1"), "F must be in [0, 1]", "'-1'")
     assert_one_error(run("--no-such-option"), "No such option")
     assert_one_error(run("mocap", "retarget", WALK), "Missing option '-o'")
+    bare = run("mocap")                 # no subcommand: click's help, as before, not an error line
+    assert "Usage: fva mocap" in bare.output and "error:" not in bare.output
 
 
 def test_the_real_process_exits_2_without_traceback(tmp_path):

@@ -15,8 +15,14 @@ from fva_blender import __version__
 from fva_blender.errors import FVAError, printable
 
 
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 def _usage_error(exc: click.ClickException) -> None:
     """A click usage error (bad option, folder for a file...) in the same one-line form, exit 2."""
+    if isinstance(exc, _NO_ARGS_IS_HELP):       # bare `fva` or `fva mocap`: the help, as click shows it
+        exc.show()
+        sys.exit(exc.exit_code)
     ctx = getattr(exc, "ctx", None)
     hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
     click.echo(f"error: {printable(exc.format_message())}{hint}", err=True)

@@ -19,11 +19,14 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from fva_blender.core import rotations as rot
+from fva_blender.core.motion import Motion
+from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import FVAError
 from fva_blender.friendliness.fitting import fit_gaits
 from fva_blender.friendliness.library import format_library, load_library, write_library
 from fva_blender.friendliness.model import decide
-from fva_blender.io.bvh import read_bvh
+from fva_blender.io.bvh import MAX_ABS_VALUE, read_bvh, write_bvh
 from fva_blender.retarget.export_bvh import write_retargeted_bvh
 from fva_blender.retarget.inspect import motion_info
 from fva_blender.retarget.maps import load_map
@@ -32,7 +35,7 @@ from fva_blender.retarget.solve import load_rig_skeleton, retarget
 from conftest import REPO, TEST_DATA
 from mutations import apply, edits
 
-EXAMPLES = {"bvh": 2000, "bvh_retarget": 200, "rig": 2000, "character": 150, "library": 2000, "ratings": 2000}
+EXAMPLES = {"bvh": 2000, "bvh_generated": 300, "bvh_retarget": 200, "rig": 2000, "character": 150, "library": 2000, "ratings": 2000}
 
 
 def fuzz_settings(name: str):
@@ -133,6 +136,48 @@ def test_bvh_reader_and_info(work, seed, mutation):
     _assert_motion(motion)
     info = motion_info(motion)
     assert all(math.isfinite(v) for v in info.values() if isinstance(v, float))
+
+
+ORDERS = ("ZYX", "ZXY", "XYZ", "YXZ", "YZX", "XZY")
+
+
+@st.composite
+def generated_motions(draw):
+    """A random tree in depth-first order, as a BVH lists it (chains, stars, anything between),
+    per-joint Euler orders, offsets and positions up to 1e6 units, any angles; 1-5 frames."""
+    n = draw(st.integers(1, 40))
+    parents, path = [-1], [0]       # path: the previous joint and its ancestors
+    for j in range(1, n):
+        k = draw(st.integers(0, len(path) - 1))
+        parents.append(path[k])
+        path = path[:k + 1] + [j]
+    coord = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+    offsets = draw(st.lists(st.tuples(coord, coord, coord), min_size=n, max_size=n))
+    orders = [draw(st.sampled_from(ORDERS)) for _ in range(n)]
+    channels = tuple((("Xposition", "Yposition", "Zposition") if j == 0 else ()) +
+                     tuple(f"{a}rotation" for a in orders[j]) for j in range(n))
+    n_frames = draw(st.integers(1, 5))
+    angles = np.array(draw(st.lists(st.floats(-720, 720), min_size=n_frames * n * 3, max_size=n_frames * n * 3)))
+    angles = np.radians(angles.reshape(n_frames, n, 3))
+    rotations = np.stack([rot.from_euler(angles[:, j], orders[j]) for j in range(n)], axis=1)
+    root = np.array(draw(st.lists(st.tuples(coord, coord, coord), min_size=n_frames, max_size=n_frames)))
+    fps = draw(st.sampled_from((24.0, 30.0, 60.0, 120.0)))
+    sk = Skeleton(names=[f"j{j}" for j in range(n)], parents=parents, offsets=offsets, channels=channels)
+    return Motion(sk, rotations, root, fps)
+
+
+@fuzz_settings("bvh_generated")
+@given(motion=generated_motions())
+def test_generated_bvh_round_trips(work, motion):
+    """Generated (not mutated) files: whatever tree and numbers within the limits, write -> read
+    gives the same motion (to the 6 decimals written)."""
+    path = write_bvh(motion, _fresh(work, "gen") / "g.bvh")
+    back = read_bvh(path, keep_tpose=True)
+    assert back.skeleton.parents.tolist() == motion.skeleton.parents.tolist() and back.fps == motion.fps
+    assert np.allclose(back.skeleton.offsets, motion.skeleton.offsets, atol=1e-6, rtol=0)
+    assert np.allclose(back.root_positions, motion.root_positions, atol=1e-6, rtol=0)
+    dots = np.abs(np.sum(back.rotations * motion.rotations, axis=-1))
+    assert np.all(dots > 1 - 1e-9) and MAX_ABS_VALUE >= 1e6
 
 
 def _retarget_and_write(src: Path, out: Path, target, target_map):

@@ -197,7 +197,7 @@ def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, p
 
 def _load_table(body: str) -> np.ndarray | None:
     """``(F, C)`` from a block of numbers, or None when it is not a clean table."""
-    if not body.strip():             # loadtxt would warn about "no data" on stderr
+    if not body or body.isspace():   # loadtxt would warn about "no data" on stderr
         return None
     try:
         # numpy's C text reader (>= 1.23) is the fastest way to read a numeric table here.
@@ -207,8 +207,8 @@ def _load_table(body: str) -> np.ndarray | None:
 
 
 def _in_range(values: np.ndarray) -> bool:
-    """Every value finite and within the sane limit (NaN fails both comparisons)."""
-    return bool(values.size == 0 or (np.abs(values).max() <= MAX_ABS_VALUE))
+    """Every value finite and within the sane limit (NaN fails both comparisons; no copy made)."""
+    return bool(values.size == 0 or (values.max() <= MAX_ABS_VALUE and values.min() >= -MAX_ABS_VALUE))
 
 
 def _diagnose_values(lines: list[str], first_lineno: int, n_frames: int, n_channels: int, path: str) -> None:

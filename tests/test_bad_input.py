@@ -256,6 +256,13 @@ def test_bad_fps(command, value, out_dir):
     assert list(out_dir.iterdir()) == []
 
 
+@pytest.mark.parametrize("value", ["9" * 5000 + "x2", "\u0663\u0663x64", "640x480x2", "-640x480"])
+def test_bad_resolution(value, out_dir):
+    assert_one_error(run("render", "gait", WALK, "--resolution", value, "-o", out_dir / "o.mp4"),
+                     "--resolution must look like 640x480")
+    assert list(out_dir.iterdir()) == []
+
+
 def test_output_that_is_the_input_is_refused(tmp_path):
     src = tmp_path / "walk.bvh"
     shutil.copy(BAD / "bvh_cr_line_endings.bvh", src)

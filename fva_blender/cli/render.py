@@ -12,7 +12,7 @@ import click
 
 from fva_blender.cli.params import FPS, rig_file
 from fva_blender.errors import RenderError
-from fva_blender.io.checks import check_outputs
+from fva_blender.io.checks import check_outputs, quote
 
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
@@ -22,9 +22,9 @@ CAMERAS = ("side", "front", "three-quarter")
 
 def parse_resolution(text: str) -> tuple[int, int]:
     """``"640x480"`` -> ``(640, 480)``; RenderError for anything else or an odd side."""
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    m = re.fullmatch(r"\s*([0-9]{1,6})\s*[xX]\s*([0-9]{1,6})\s*", text, re.ASCII)
     if not m:
-        raise RenderError(f"--resolution must look like 640x480, got '{text}'")
+        raise RenderError(f"--resolution must look like 640x480, got {quote(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if w % 2 or h % 2:
         raise RenderError(f"--resolution {w}x{h} has an odd side; H.264 (yuv420p) needs even width and height")

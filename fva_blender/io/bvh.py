@@ -392,6 +392,10 @@ def _channels_for(skeleton: Skeleton, j: int, has_translation: bool) -> tuple[st
 def format_bvh(motion: Motion, precision: int = 6) -> str:
     """BVH text for ``motion`` (its skeleton must have identity rest rotations)."""
     sk = motion.skeleton
+    if not (np.isfinite(motion.rotations).all() and np.isfinite(motion.root_positions).all()
+            and np.isfinite(sk.offsets).all()):
+        raise BVHError("the motion holds non-finite numbers (NaN or infinity); nothing was written",
+                       path=motion.meta.get("path"))
     if not np.allclose(np.abs(sk.rest_rotations[:, 0]), 1.0, atol=1e-9):
         raise BVHError("BVH has no rest rotations; convert with core.skeleton.with_identity_rest first")
     has_tr = [motion.translations is not None and not np.isnan(motion.translations[0, j, 0])

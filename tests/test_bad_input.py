@@ -337,3 +337,50 @@ def test_names_too_long_for_the_file_system(args, out_dir):
     line = assert_one_error(run(*[str(a).replace("{out}", str(out_dir)) for a in args]))
     assert "too long" in line and "xxxx ... xxxx" in line
     assert list(out_dir.iterdir()) == []
+
+
+# ---------------------------------------------------------------- the reporter's reproducers, in place
+
+REPRO = REPO.parent / "shared" / "fuzz_repro"
+WELL_FORMED = {"bvh_cr_line_endings.bvh", "bvh_nested_1000_joints.bvh", "seed_02_01_mb_20frames.bvh"}
+
+
+def _repro_files():
+    if not REPRO.is_dir():
+        return [pytest.param(None, marks=pytest.mark.skip(reason=f"reproducers not found at {REPRO}"))]
+    return [pytest.param(p, id=p.name) for p in sorted(REPRO.glob("*.*")) if p.suffix in (".bvh", ".toml")]
+
+
+@pytest.mark.parametrize("path", _repro_files())
+def test_issue_reproducers(path, out_dir, rigs_with_broken_map):
+    """Each of ../shared/fuzz_repro: one error line and exit 2, or (well-formed) read correctly."""
+    seed = REPRO / "seed_02_01_mb_20frames.bvh"
+    if path.name.startswith("rig_"):
+        args = ["mocap", "retarget", seed, "--rig", path, "-o", out_dir / "o.bvh"]
+    elif path.name.startswith("library_"):
+        args = ["model", "pick", "0.5", "--library", path]
+    elif path.name.startswith("map_"):          # a name map: broken under rigs/, the rest keeps working
+        shutil.copy(path, rigs_with_broken_map / path.name)
+        res = run("mocap", "info", seed)
+        assert res.exit_code == 0 and "convention  cmu_mb" in res.stdout
+        assert f"warning: skipped a broken rig map: {rigs_with_broken_map / path.name}: [rig] unit_scale_m" \
+            in res.stderr.splitlines()[-1]
+        return
+    else:
+        args = ["mocap", "info", path]
+    before = sha(path)
+    res = run(*args)
+    if path.name in WELL_FORMED:
+        assert res.exit_code == 0 and "Traceback" not in res.output, res.output
+    else:
+        assert_one_error(res, str(path))
+    assert sha(path) == before and list(out_dir.iterdir()) == []
+
+
+def test_issue_fit_inputs_still_fit(out_dir):
+    if not (REPRO / "fit_inputs").is_dir():
+        pytest.skip(f"reproducers not found at {REPRO}")
+    res = run("model", "fit", REPRO / "fit_inputs" / "ratings_tiny.csv", "--gaits", REPRO / "fit_inputs" / "gaits",
+              "-o", out_dir / "gaits.toml")
+    assert res.exit_code == 0, res.output
+    assert [p.name for p in out_dir.iterdir()] == ["gaits.toml"]

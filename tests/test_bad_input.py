@@ -274,6 +274,18 @@ def test_output_that_is_the_input_is_refused(tmp_path):
     assert sha(src) == before and sorted(p.name for p in tmp_path.iterdir()) == ["link.bvh", "sub", "walk.bvh"]
 
 
+def test_the_rig_file_a_name_reads_is_an_input_too(tmp_path, monkeypatch):
+    rigs = tmp_path / "rigs"
+    shutil.copytree(maps.RIGS_DIR, rigs)
+    monkeypatch.setattr(maps, "RIGS_DIR", rigs)
+    before = sha(rigs / "mixamo.toml")
+    assert_one_error(run("mocap", "retarget", WALK, "--rig", "mixamo", "-o", rigs / "mixamo.toml"),
+                     "refusing to overwrite an input")
+    assert_one_error(run("render", "gait", WALK, "--rig", "default", "--blend", rigs / "model_a.toml",
+                         "-o", tmp_path / "o.mp4"), "refusing to overwrite an input")
+    assert sha(rigs / "mixamo.toml") == before
+
+
 def test_render_and_export_refuse_an_input_as_output(tmp_path):
     src = tmp_path / "walk.bvh"
     shutil.copy(BAD / "bvh_cr_line_endings.bvh", src)

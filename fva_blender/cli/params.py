@@ -57,7 +57,13 @@ METRES = FiniteFloat(-1e4, 1e4, unit="metres")
 DEGREES = FiniteFloat(-3600.0, 3600.0, unit="degrees")
 
 
-def rig_file(rig: str | Path) -> Path | None:
-    """The file a ``--rig`` value names, when it is a path (not a built-in name like ``default``)."""
+def rig_file(rig: str | Path) -> Path:
+    """The file a ``--rig`` value reads: the path itself, or for a name (``mixamo``, ``default``)
+    its definition under rigs/ (an input too, which no output may replace)."""
     p = Path(str(rig)).expanduser()
-    return p if p.suffix else None
+    if p.suffix:
+        return p
+    from fva_blender.blender.mannequin import BUILTIN     # pure numpy: no bpy
+    from fva_blender.retarget.maps import RIGS_DIR
+
+    return RIGS_DIR / f"{BUILTIN.get(str(rig), str(rig))}.toml"

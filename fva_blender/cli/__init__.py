@@ -1,27 +1,69 @@
 """The ``fva`` command line: a click group whose subcommands live in sibling modules.
 
 Entry points stay thin: parse options, call one library function, report. Any ``FVAError`` becomes
-one readable line on stderr and exit code 2; ``--debug`` shows the traceback instead.
+one readable line on stderr and exit code 2; ``--debug`` shows the traceback instead. Click's own
+usage errors (unknown option, bad value, a folder where a file is expected) take the same form.
 """
 from __future__ import annotations
 
+import errno
 import sys
 
 import click
 
 from fva_blender import __version__
-from fva_blender.errors import FVAError
+from fva_blender.errors import FVAError, printable
+
+
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
+def _usage_error(exc: click.ClickException) -> None:
+    """A click usage error (bad option, folder for a file...) in the same one-line form, exit 2."""
+    if isinstance(exc, _NO_ARGS_IS_HELP):       # bare `fva` or `fva mocap`: the help, as click shows it
+        exc.show()
+        sys.exit(exc.exit_code)
+    ctx = getattr(exc, "ctx", None)
+    hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+    click.echo(f"error: {printable(exc.format_message())}{hint}", err=True)
+    sys.exit(2)
+
+
+def _warn_skipped_maps() -> None:
+    """Name every broken map under rigs/ that was skipped while the command ran (stderr)."""
+    maps = sys.modules.get("fva_blender.retarget.maps")   # never imported: nothing was scanned
+    for why in (maps.skipped_maps().values() if maps else ()):
+        click.echo(f"warning: skipped a broken rig map: {printable(why)}", err=True)
 
 
 class _FVAGroup(click.Group):
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except click.ClickException as exc:
+            _usage_error(exc)
+
     def invoke(self, ctx):
         try:
-            return super().invoke(ctx)
+            result = super().invoke(ctx)
         except FVAError as exc:
             if ctx.obj and ctx.obj.get("debug"):
                 raise
+            _warn_skipped_maps()
             click.echo(f"error: {exc}", err=True)
             sys.exit(2)
+        except click.ClickException as exc:
+            _usage_error(exc)
+        except OSError as exc:
+            # The operating system refused a path the user gave (a name too long, no permission,
+            # a full disk) somewhere a reader did not check first: still one line, naming it.
+            if exc.errno == errno.EPIPE or (ctx.obj and ctx.obj.get("debug")):
+                raise
+            where = f"{printable(exc.filename, 160)}: " if exc.filename else ""
+            click.echo(f"error: {where}{printable(exc.strerror or exc)}", err=True)
+            sys.exit(2)
+        _warn_skipped_maps()
+        return result
 
 
 @click.group(cls=_FVAGroup, context_settings={"help_option_names": ["-h", "--help"]})

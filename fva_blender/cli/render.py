@@ -6,10 +6,13 @@ imported inside the command, so ``fva --help`` stays fast.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FPS, rig_file
 from fva_blender.errors import RenderError
+from fva_blender.io.checks import check_outputs, quote
 
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
@@ -23,13 +26,19 @@ FEET_HELP = ("Footskate cleanup: off = the retargeted joints exactly; floor = so
 
 def parse_resolution(text: str) -> tuple[int, int]:
     """``"640x480"`` -> ``(640, 480)``; RenderError for anything else or an odd side."""
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    m = re.fullmatch(r"\s*([0-9]{1,6})\s*[xX]\s*([0-9]{1,6})\s*", text, re.ASCII)
     if not m:
-        raise RenderError(f"--resolution must look like 640x480, got '{text}'")
+        raise RenderError(f"--resolution must look like 640x480, got {quote(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if w % 2 or h % 2:
         raise RenderError(f"--resolution {w}x{h} has an odd side; H.264 (yuv420p) needs even width and height")
     return w, h
+
+
+def render_outputs(out: str, blend: str | None) -> list[Path | None]:
+    """Every file a render job writes (video, sidecar, contact sheet, scene), for refuse_overwrite."""
+    mp4 = Path(out)
+    return [mp4, mp4.with_suffix(".json"), mp4.with_suffix(".sheet.png"), None if blend is None else Path(blend)]
 
 
 def preflight(engine: str) -> tuple[str, ...]:
@@ -72,7 +81,7 @@ def render_options(f):
                      help="preview: FXAA / 16 samples; final: 8x AA / 48 samples."),
         click.option("--resolution", default="640x480", show_default=True, metavar="WxH",
                      help="Video size in pixels; both sides even."),
-        click.option("--fps", type=float, default=30.0, show_default=True,
+        click.option("--fps", type=FPS, default=30.0, show_default=True,
                      help="Output frame rate (the motion is resampled)."),
         click.option("--camera", type=click.Choice(CAMERAS), default="side", show_default=True,
                      help="Viewpoint relative to the walking direction."),
@@ -83,8 +92,8 @@ def render_options(f):
         click.option("--blend", type=click.Path(dir_okay=False), metavar="OUT.blend", help="Also save the scene."),
         click.option("--png-dir", type=click.Path(file_okay=False), metavar="DIR",
                      help="Also write frame_0001.png ... (a second render pass)."),
-        click.option("--frames", type=int, default=None, metavar="N", help="Render only the first N frames."),
-        click.option("--seed", type=int, default=0, show_default=True,
+        click.option("--frames", type=click.IntRange(1), default=None, metavar="N", help="Render only the first N frames."),
+        click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
                      help="Cycles sampling seed (recorded in the sidecar)."),
         click.option("--verbose", is_flag=True, help="Show Blender's own log output."),
     ]):
@@ -119,6 +128,7 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
       fva render gait walk.bvh --style skeleton --camera front -o renders/walk_skel.mp4
       fva render gait walk.bvh --rig Xbot.glb --engine cycles --quality final -o renders/xbot.mp4
     """
+    check_outputs(render_outputs(out, blend), [src, rig_file(rig)])     # before bpy is even imported
     from fva_blender.blender.jobs import render_gait
 
     shown = preflight(engine)

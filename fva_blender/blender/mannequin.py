@@ -102,6 +102,10 @@ def _check_body(body: object, path: Path) -> dict:
                     else f"{shape[0]} numbers")
             raise RigError(f"[body] {key}: expected {want} (metres, magnitude at most 10), found "
                            f"{quote(body[key])}", path=path)
+    u = [row[0] for row in body["torso"]]
+    if any(b <= a for a, b in zip(u, u[1:])):
+        raise RigError(f"[body] torso: the first column u must increase strictly from row to row, "
+                       f"found {quote(u)}", path=path)
     return body
 
 

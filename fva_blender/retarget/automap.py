@@ -188,10 +188,16 @@ def _first_split(tree: _Tree, alive: set[int], start: int) -> int:
 
 
 def _leaves_under(tree: _Tree, alive: set[int], n: int) -> list[int]:
-    kids = [c for c in tree.children[n] if c in alive]
-    if not kids:
-        return [n]
-    return [leaf for c in kids for leaf in _leaves_under(tree, alive, c)]
+    """Alive leaves below ``n`` in depth-first order (iterative: input controls the depth)."""
+    out, stack = [], [n]
+    while stack:
+        m = stack.pop()
+        kids = [c for c in tree.children[m] if c in alive]
+        if kids:
+            stack.extend(reversed(kids))
+        else:
+            out.append(m)
+    return out
 
 
 def _path(tree: _Tree, top: int, leaf: int) -> list[int]:

@@ -170,7 +170,8 @@ def load_map(name_or_path: str | Path) -> RigMap:
                   tips=_name_table(base_data, "tips", base_path),
                   up_axis=rig.get("up_axis", base_rig.get("up_axis", "z")),
                   unit_scale_m=rig.get("unit_scale_m", base_rig.get("unit_scale_m")),
-                  description=rig.get("description", base_rig.get("description", "")), path=str(path), data=data)
+                  description=rig.get("description", base_rig.get("description", "")), path=str(path), data=data,
+                  rest_frames=_rest_frames(base_rig, base_path))
 
 
 def _rest_frames(rig: dict, path: Path) -> frozenset[str]:

@@ -22,6 +22,7 @@ from fva_blender.io.bvh import read_bvh
 from fva_blender.retarget import maps
 from fva_blender.retarget.automap import helper_kind, infer_map, name_tokens, side_of
 from fva_blender.retarget.inspect import motion_info
+from fva_blender.retarget.quality import segment_offsets_deg
 from fva_blender.retarget.solve import load_rig_skeleton, retarget
 
 LIMBS = [("left_arm", "left_forearm"), ("left_forearm", "left_hand"), ("right_arm", "right_forearm"),
@@ -65,7 +66,11 @@ def test_family_is_mapped_retargeted_and_measured(name, cmu_mb, tmp_path):
     target, tmap = load_rig_skeleton("mixamo")
     out = retarget(src, target, target_map=tmap)
     err = limb_errors_deg(src, fam, out, tmap)
-    assert np.percentile(err[:, :10], 99) <= 1.0, err.max(axis=0)
+    assert np.percentile(err[:, :4], 99) <= 1.0, err.max(axis=0)       # arms: the source's directions
+    # Legs and feet: off by their rest difference (rest-framed, docs/legs_rest.md), in every frame.
+    offsets = segment_offsets_deg(src, inf.rig_map, target, tmap)
+    legs = np.array([offsets[a] for a, _ in LIMBS[4:10]])
+    assert np.percentile(np.abs(err[:, 4:10] - legs), 99) <= 1.0, (err.max(axis=0), legs)
     # Height within 3% of the original's, in metres, whatever the file's unit.
     original = motion_info(read_bvh(cmu_mb))["figure_height_m"]
     info = motion_info(src)

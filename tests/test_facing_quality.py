@@ -13,8 +13,6 @@ from fva_blender.retarget.facing import rest_axes, rest_turn, turn_degrees
 from fva_blender.retarget.maps import load_map
 from fva_blender.retarget.solve import load_rig_skeleton, retarget
 
-REST_CHECKED = ("hips", "spine", "spine1", "spine2", "neck", "head", "left_shoulder", "right_shoulder",
-                "left_arm", "left_forearm", "left_hand", "right_arm", "right_forearm", "right_hand")
 
 
 def _turned(skeleton, m):
@@ -33,8 +31,18 @@ def _rz(deg):
 def test_t_pose_retargets_to_the_rest_pose(rig):
     sk, m = load_rig_skeleton(rig)
     err = qm.rest_pose_errors_deg(sk, m)
-    assert max(err[c] for c in REST_CHECKED) < 0.1, err
-    assert m.uses_rest_frame("head") and not m.uses_rest_frame("left_arm")
+    assert len(err) == 22 and max(err.values()) < 0.1, err        # every mapped bone, legs and feet too
+    assert m.uses_rest_frame("head") and m.uses_rest_frame("left_foot") and not m.uses_rest_frame("left_arm")
+
+
+def test_the_feet_were_the_problem_with_direction_alignment():
+    # Aligned to the canonical level foot, a foot whose ankle -> toe points down (28 deg on the
+    # Mixamo skeleton) is turned toes-up by that much in the T-pose; its shin leans 1.3 deg.
+    sk, m = load_rig_skeleton("mixamo")
+    from dataclasses import replace
+    legs = {f"{s}_{p}" for s in ("left", "right") for p in ("upleg", "leg", "foot", "toe")}
+    old = qm.rest_pose_errors_deg(sk, replace(m, rest_frames=m.rest_frames - legs))
+    assert old["left_foot"] == pytest.approx(28.4, abs=0.1) and old["left_leg"] == pytest.approx(1.27, abs=0.01)
 
 
 def test_the_head_was_the_problem_with_direction_alignment():

@@ -9,6 +9,7 @@ from fva_blender.core.skeleton import bone_matrix, skeleton_from_bones
 from fva_blender.errors import RigError
 from fva_blender.io.bvh import read_bvh
 from fva_blender.retarget.maps import detect_map, load_map, normalize_name
+from fva_blender.retarget.quality import segment_offsets_deg
 from fva_blender.retarget.solve import load_rig_skeleton, retarget, to_canonical
 
 LIMBS = [("left_arm", "left_forearm"), ("left_forearm", "left_hand"), ("right_arm", "right_forearm"),
@@ -17,17 +18,30 @@ LIMBS = [("left_arm", "left_forearm"), ("left_forearm", "left_hand"), ("right_ar
          ("right_foot", "right_toe")]
 
 
-def limb_angles_deg(src, out, src_found, tgt_found):
-    sp = change_basis(src, BVH_TO_WORLD).fk()[0]
+ARMS = LIMBS[:4]
+
+
+def limb_angles_deg(src, out, src_found, tgt_found, axes=BVH_TO_WORLD):
+    """{(a, b): (F,) degrees between the a -> b segment in the source and in the output}."""
+    sp = change_basis(src, axes).fk()[0]
     tp = out.fk()[0]
-    worst = {}
+    angles = {}
     for a, b in LIMBS:
         if a in src_found and b in src_found:
             u = sp[:, src_found[b]] - sp[:, src_found[a]]
             v = tp[:, tgt_found[b]] - tp[:, tgt_found[a]]
             cos = np.sum(u * v, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(v, axis=-1)
-            worst[(a, b)] = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
-    return worst
+            angles[(a, b)] = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    return angles
+
+
+def assert_limbs_follow(angles, offsets):
+    """Arms point exactly where the source's do; the legs' segments (rest-framed on the target,
+    docs/legs_rest.md) differ from the source's by their rest difference, the same in every frame."""
+    for a, b in ARMS:
+        assert offsets[a] == 0.0 and angles[(a, b)].max() < 1e-3, (a, angles[(a, b)].max())
+    for (a, b), ang in angles.items():
+        assert np.abs(ang - offsets[a]).max() < 1e-3, (a, offsets[a], ang.min(), ang.max())
 
 
 def foot_heights(out, found):
@@ -47,12 +61,34 @@ def test_acceptance_on_fixture(path):
     tf = tmap.resolve(target)
     angles = limb_angles_deg(src, out, sf, tf)
     assert len(angles) >= 8
-    assert max(angles.values()) < 1.0, angles
+    offsets = segment_offsets_deg(src, detect_map(src.skeleton), target, tmap)
+    assert_limbs_follow(angles, offsets)
+    # The rest differences are small for thighs and shins (the shin's 1.3 deg lean); the feet's
+    # ankle -> toe segments point 11-18 deg down in CMU, 28 deg on the Mixamo skeleton.
+    assert max(offsets[c] for c in ("left_upleg", "left_leg", "right_upleg", "right_leg")) < 1.5, offsets
     assert np.all(np.isfinite(out.rotations)) and np.all(np.isfinite(out.root_positions))
     h = foot_heights(out, tf)
     assert abs(h.min()) < 0.01 and h.min() > -0.01
     assert np.all(np.sum(out.rotations[1:] * out.rotations[:-1], -1) >= 0)   # sign-continuous
     assert np.allclose(np.linalg.norm(out.rotations, axis=-1), 1.0)
+
+
+def test_limbs_are_exact_when_both_rests_agree(cmu_dir):
+    # A walk on the Mixamo skeleton, taken as the source for the same skeleton: every segment of
+    # both sides uses the same rest, so every limb, legs and feet included, is copied exactly.
+    target, tmap = load_rig_skeleton("mixamo")
+    on_mixamo = retarget(read_bvh(cmu_dir / "02_01_mb.bvh"), target, target_map=tmap)
+    again = retarget(on_mixamo, target, source_map=tmap, target_map=tmap)
+    tf = tmap.resolve(target)
+    offsets = segment_offsets_deg(on_mixamo, tmap, target, tmap)
+    assert max(offsets.values()) == 0.0
+    angles = limb_angles_deg(on_mixamo, again, tf, tf, axes=np.eye(3))
+    assert len(angles) == len(LIMBS) and max(a.max() for a in angles.values()) < 1e-3
+    # ... while onto the mixamo skeleton from CMU, the feet keep their orientation, not their
+    # segment's direction: the Mixamo ankle -> toe points 13-15 deg further down than CMU's.
+    cmu = read_bvh(cmu_dir / "02_01_mb.bvh")
+    cmu_offsets = segment_offsets_deg(cmu, detect_map(cmu.skeleton), target, tmap)
+    assert 10.0 < cmu_offsets["left_foot"] < 20.0 and cmu_offsets["left_arm"] == 0.0
 
 
 def test_detects_conventions(cmu_dir):

@@ -38,6 +38,7 @@ from fva_blender.retarget.solve import SIGNED_AXES
 from fva_blender.retarget.stature import infer_unit, standing_height, unit_name
 
 INFERRED = "inferred"
+FEET_AND_TOES = ("left_foot", "left_toe", "right_foot", "right_toe")
 _WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
 HELPER_TOKENS = frozenset("twist roll rigmesh share sharebone helper dummy null nub ik pole prop breast ribs rib "
                           "weapon attach socket".split())
@@ -499,8 +500,12 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
                    "`fva mocap map FILE` shows them)")
     rig = {"name": INFERRED, "description": description, "up_axis": up_s[1] if up_s[1] in "yz" else "z",
            "up": up_s, "forward": fwd_s, "unit_scale_m": scale}
+    # Feet and toes take their rest frames as the canonical ones, as in rigs/cmu_mb.toml: a capture's
+    # zero pose stands on flat feet whichever way its ankle -> toe segment points (docs/legs_rest.md).
+    rig["rest_frames"] = [c for c in FEET_AND_TOES if c in joints]
     rig_map = RigMap(name=INFERRED, joints=joints, tips=dict(tips), up_axis=rig["up_axis"], unit_scale_m=scale,
-                     description=description, data={"rig": rig, "joints": joints, "tips": dict(tips)})
+                     description=description, data={"rig": rig, "joints": joints, "tips": dict(tips)},
+                     rest_frames=frozenset(rig["rest_frames"]))
     assert REQUIRED_JOINTS <= set(joints)
     zero = tuple(sk.names[i] for i in sorted(ctx.zero_length - mapped))
     return Inference(rig_map, joints, tuple(ctx.guesses), helpers, up_s, fwd_s, scale,
@@ -554,7 +559,8 @@ def rig_toml(inf: Inference, name: str = INFERRED, source: str = "") -> str:
     out += [f"# Guess: {g}" for g in inf.guesses] or ["# No guesses: names, topology and rest geometry agreed."]
     out += ["", "[rig]", f"name = {_q(name)}", f"description = {_q(rig['description'])}",
             f"up_axis = {_q(rig['up_axis'])}", f"up = {_q(rig['up'])}", f"forward = {_q(rig['forward'])}",
-            f"unit_scale_m = {rig['unit_scale_m']!r}", "", "[joints]"]
+            f"unit_scale_m = {rig['unit_scale_m']!r}",
+            "rest_frames = [" + ", ".join(_q(c) for c in rig.get("rest_frames", [])) + "]", "", "[joints]"]
     out += [f"{c} = {_q(n)}" for c, n in inf.roles.items()]
     out += ["", "[tips]", "# Where each segment's direction is measured to: a joint, \"end\" (End Site) or "
             "\"parent\" (continue the parent segment)."]

@@ -6,6 +6,8 @@ arrays here. Conventions as in ``fva_blender.core``: world metres, Z up, a chara
 
 - ``rest_pose_errors_deg``: the canonical T-pose (identity) retargeted onto a rig must give every
   mapped bone its rest orientation; the angle by which each bone misses it.
+- ``segment_offsets_deg``: how far a retargeted segment's direction is from the source's (constant:
+  the rest difference of the segments that use their rest frame, 0 for the others).
 - ``head_pitch_roll_deg``: the face direction is the rig's level forward at rest carried by the
   head bone's rotation from its rest pose; pitch + = looking up, roll + = the head's left side up.
 - ``left_stays_left``: the left shoulder, hip and elbow stay on the body's left of the right ones.
@@ -18,7 +20,8 @@ import numpy as np
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
-from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CanonicalMotion
+from fva_blender.core.motion import Motion
+from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CANONICAL_REST_DIR, CanonicalMotion
 from fva_blender.retarget.maps import RigMap
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -52,6 +55,31 @@ def rest_pose_errors_deg(skeleton: Skeleton, rig_map: RigMap) -> dict[str, float
     found = rig_map.resolve(skeleton)
     err = np.degrees(rot.angle_between(world[0], rest))
     return {c: float(err[j]) for c, j in found.items()}
+
+
+def segment_offsets_deg(source: Motion, source_map: RigMap, target: Skeleton, target_map: RigMap) -> dict[str, float]:
+    """{canonical joint: degrees} by which each mapped segment of a retarget of ``source`` onto
+    ``target`` differs in direction from the source's, the same in every frame.
+
+    A segment aligned on both sides points exactly where the source's does (0). A rest-framed one
+    (``RigMap.uses_rest_frame``) brings its rest direction: on the target, the target's rest
+    direction stands where the canonical one would; on the source, the source's. So the offset is
+    the angle between the two sides' rest directions, each replaced by the canonical direction
+    where that side aligns it (e.g. Xbot's shin: its 3.8 deg lean from vertical).
+    """
+    from fva_blender.retarget.solve import file_to_world, segment_directions
+
+    sk = source.skeleton
+    s_found, t_found = source_map.resolve(sk), target_map.resolve(target)
+    s_dirs = segment_directions(sk, source_map, s_found, *sk.rest_world())
+    t_dirs = segment_directions(target, target_map, t_found, *target.rest_world())
+    axes = file_to_world(source_map, source.meta)
+    out = {}
+    for c in sorted(set(s_found) & set(t_found), key=CANONICAL_JOINTS.index):
+        e_s = axes @ s_dirs[c] if source_map.uses_rest_frame(c) else CANONICAL_REST_DIR[c]
+        e_t = t_dirs[c] if target_map.uses_rest_frame(c) else CANONICAL_REST_DIR[c]
+        out[c] = float(np.degrees(np.arccos(np.clip(e_s @ e_t / np.linalg.norm(e_s) / np.linalg.norm(e_t), -1, 1))))
+    return out
 
 
 def head_pitch_roll_deg(head_world: np.ndarray, head_rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -42,9 +42,6 @@ from fva_blender.retarget.solve import retarget  # noqa: E402
 
 WALK = CMU_DIR / "02_01_mb.bvh"
 FRAMES = 45                       # 1.5 s of the walk at 30 fps: a full stride
-# Joints whose rest frame is the canonical one, plus the arms (T-pose characters): identity -> rest.
-REST_CHECKED = ("hips", "spine", "spine1", "spine2", "neck", "head", "left_shoulder", "right_shoulder",
-                "left_arm", "left_forearm", "left_hand", "right_arm", "right_forearm", "right_hand")
 ROTATED = [("rot90", 90.0, True), ("rot180", 180.0, True), ("rot270", 270.0, True), ("objrot135", 135.0, False)]
 
 
@@ -164,7 +161,7 @@ def _character(variants, name):
 def test_t_pose_retargets_to_rest_and_the_standing_head_is_level(variants, name):
     ch = _character(variants, name)
     errors = rest_pose_errors_deg(ch.skeleton, ch.rig_map)
-    assert max(errors[c] for c in REST_CHECKED) < 0.1, errors
+    assert len(errors) == 22 and max(errors.values()) < 0.1, errors       # every mapped bone, legs too
     head = qa.standing_head(ch)                      # posed on the rig and read back from Blender
     assert abs(head["pitch_deg"]) <= 1.0 and abs(head["roll_deg"]) <= 1.0, head
     if name == "headroll30":        # the copy really differs: its head bone's rest frame rolled 30 deg

@@ -297,12 +297,19 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, tu
     current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
     current[f] = _turn_xy(turn[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
     previous = current[g - 1]                        # ... on the frame before, where the pivot changed
+    step = previous - current[g]
     moved = pivot[g] != pivot[g - 1]
     if moved.any():
+        # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
+        # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
+        # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
         h = g[moved]
-        previous[moved] = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h]))
+        new = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h])) - current[h]
+        old = previous[moved] - _turn_xy(turn[h], _candidate_offsets(leg, q_foot, q_toe, h, pivot[h - 1]))
+        keep_old = np.linalg.norm(old, axis=1) < np.linalg.norm(new, axis=1)
+        step[moved] = np.where(keep_old[:, None], old, new)
     inc = np.zeros((len(ankle_xy), 2))
-    inc[g] = previous - current[g]
+    inc[g] = step
     total = np.cumsum(inc, axis=0)
     a = first[f]
     out[f] = ankle_xy[a] + total[f] - total[a]

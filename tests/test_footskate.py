@@ -135,10 +135,13 @@ def _soles_and_knees(motion, found, sole):
         lowest.append(pos[:, g.foot, 2] + z[np.arange(len(k)), k])
         knees.append(legik.knee_angle_deg(pos[:, g.upleg], pos[:, g.leg], pos[:, g.foot]))
         for a, b in motion.meta["feet"]["contacts"][side]:
-            f = np.arange(a + 1, b)          # step f-1 -> f turns about the lowest point of frame f
-            before = pos[f - 1, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f - 1, k[f])
-            after = pos[f, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f, k[f])
-            slips.append(np.linalg.norm((after - before)[:, :2], axis=1).sum())
+            f = np.arange(a + 1, b)      # step f-1 -> f turns about the lowest point of frame f-1 or f
+            moves = []
+            for p in (k[f - 1], k[f]):
+                before = pos[f - 1, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f - 1, p)
+                after = pos[f, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f, p)
+                moves.append(np.linalg.norm((after - before)[:, :2], axis=1))
+            slips.append(np.minimum(*moves).sum())
     return np.min(lowest, axis=0), slips, min(k.min() for k in knees)
 
 

@@ -5,7 +5,10 @@ Source -> canonical: for a source joint ``s`` mapped to canonical joint ``c``,
 rotation and ``A_s`` the shortest arc taking the canonical rest direction onto the source's rest
 segment direction. Canonical -> target bone ``b``: ``M_b = Q_c * A_b * Rest_b`` with ``A_b`` taking
 the target's rest segment direction onto the canonical one, so every mapped segment points exactly
-where the source's does, and twist follows the source's world rotation. Unmapped target bones keep
+where the source's does, and twist follows the source's world rotation. Joints a map lists in
+``[rig] rest_frames`` take ``A = identity`` on that side: the canonical T-pose is then the rig's
+rest pose (torso, head, legs and feet of standing rigs), and those segments differ from the
+source's directions by their constant rest difference (``quality.segment_offsets_deg``). Unmapped target bones keep
 their rest pose relative to their parent. Root translation is scaled by the leg-length ratio and
 the feet are put on the floor.
 """

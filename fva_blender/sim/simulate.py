@@ -25,6 +25,7 @@ from fva_blender.sim.scenario import GESTURES, Scenario, Variant
 WAYPOINT_SWITCH_M = 0.3
 FACE_NEAR_M = 0.3
 MOVING_M_S = 0.2
+ORCA_PADDING_M = 0.05
 TAIL_S = 0.5              # steps kept after every agent is in a final state
 
 
@@ -195,7 +196,8 @@ class Simulator:
         others = [self.people.start()] + ([np.array([[part.x, part.y]])] if part else [])
         self.others_radii = np.array([p.radius_m for p in scenario.people] + ([part.radius_m] if part else []))
         self.all_radii = np.concatenate([self.radii, self.others_radii])
-        self.orca = Orca(sim, np.vstack([self.xy] + others), self.all_radii,
+        # ORCA keeps a little personal space beyond the bodies (clearances use the true radii).
+        self.orca = Orca(sim, np.vstack([self.xy] + others), self.all_radii + ORCA_PADDING_M,
                          np.concatenate([cues.speed_m_s[self.state], self.people.speed, [0.0] * bool(part)]),
                          self.boxes)
         self.others_xy = np.vstack(others)

@@ -1,0 +1,91 @@
+"""``fva scenario``: simulate the AR task scenario (BFSM + navigation), render it, export it.
+
+Thin: parse options, call ``fva_blender.sim.pipeline`` / ``fva_blender.blender.scenario_job``,
+print paths. bpy is imported only by ``render`` and ``export``.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from fva_blender.errors import SceneError
+
+VARIANTS = ("default", "fva")
+
+
+def _common(f):
+    for deco in reversed([
+        click.argument("scene", type=click.Path(dir_okay=False, path_type=Path), metavar="SCENE.toml"),
+        click.option("--variant", default="fva", show_default=True, metavar="default|fva",
+                     help="Default: gait f = 0.52, no gestures, no eye contact. FVA: gait f = 0.97, nods, "
+                          "waves, eye contact where the BFSM state allows (the scenario's [variants])."),
+        click.option("--rig", default="default", show_default=True, metavar="default|default-b|PATH",
+                     help="Built-in character A or B, or a Mixamo-rigged .glb/.gltf/.fbx file."),
+        click.option("--library", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     help="Gait library TOML (default: mocap/gaits.toml in the repo)."),
+        click.option("--tasks", "n_tasks", type=int, default=None, metavar="N",
+                     help="Keep only the first N tasks of the script (quick previews)."),
+    ]):
+        f = deco(f)
+    return f
+
+
+@click.group()
+def scenario() -> None:
+    """The paper's AR lab scenario (Sections 5-6): BFSM, navigation, preview video, glTF export.
+
+    \b
+    Examples:
+      fva scenario simulate scenes/ar_lab.toml --variant fva --json > timeline.json
+      fva scenario render scenes/ar_lab.toml --variant default --rig default-b -o renders/default_b.mp4
+      fva scenario render scenes/ar_lab.toml --all-variants --out-dir renders/ar_lab
+      fva scenario export scenes/ar_lab.toml --variant fva -o renders/agent.glb
+    """
+
+
+@scenario.command()
+@_common
+@click.option("--json", "as_json", is_flag=True, help="Print the timeline as JSON on standard output.")
+@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE.json",
+              help="Write the timeline JSON to FILE instead of standard output.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE.png",
+              help="Also write the top-down trajectory plot.")
+def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot) -> None:
+    """Simulate SCENE.toml without rendering and report the timeline.
+
+    \b
+    Per step: time, BFSM state, position, heading, speed, gait, gesture, xi, Eq 6-7 gaze angles,
+    caption, task, clearance. Summary: states visited in order, task durations and phases,
+    minimum clearance to obstacles and people. Without --json or -o a short summary is printed.
+    """
+    from fva_blender.io.atomic import write_text_atomic
+    from fva_blender.sim.pipeline import run_scenario
+    from fva_blender.sim.timeline import to_json
+
+    tl = run_scenario(scene, variant, rig=rig, library=library, n_tasks=n_tasks)
+    if plot is not None:
+        from fva_blender.sim.plot import trajectory_plot
+
+        trajectory_plot([tl], plot)
+    if out is not None:
+        write_text_atomic(out, to_json(tl))
+        click.echo(f"timeline: {out}", err=as_json)
+    if as_json and out is None:
+        click.echo(to_json(tl))
+    elif not as_json:
+        _print_summary(tl.summary)
+
+
+def _print_summary(s: dict) -> None:
+    click.echo(f"{s['steps']} steps, {s['duration_s']:.1f} s, finished: {s['finished']}")
+    click.echo("states: " + " > ".join(s["states_visited"][:12]) + (" ..." if len(s["states_visited"]) > 12 else ""))
+    for t in s["tasks"]:
+        if t.get("done"):
+            click.echo(f"  {t['id']:<3} {t['duration_s']:6.2f} s  rooms {'/'.join(t['rooms'])}  "
+                       f"facing away {t['facing_away_s']:.2f} s")
+        else:
+            click.echo(f"  {t['id']:<3} not done")
+    c = s["min_clearance_m"]
+    click.echo(f"minimum clearance: {c['static']:.3f} m to obstacles, {c['people']:.3f} m to people")

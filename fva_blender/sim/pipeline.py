@@ -1,0 +1,86 @@
+"""Scenario file + variant + rig -> timeline, the one call behind ``fva scenario simulate``.
+
+The rig matters to the timeline: its leg length sets the gait's walking speed (stride per cycle
+times cadence, so the feet keep pace with the ground) and its eye height the Eq 6-7 angles. Built-in
+characters and character TOMLs are measured here without Blender; for an imported ``.glb``/``.fbx``
+the caller passes the skeleton Blender read (``render``/``export`` do), otherwise the gait's source
+figure and a 1.6 m eye height stand in.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.errors import SceneError
+from fva_blender.friendliness.library import load_library
+from fva_blender.sim import synthesis
+from fva_blender.sim.cues import state_cues
+from fva_blender.sim.scenario import Scenario, load_scenario
+from fva_blender.sim.simulate import simulate
+from fva_blender.sim.timeline import Timeline, build_timeline
+
+DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"
+FALLBACK_EYE_M = 1.6
+
+
+def rig_skeleton(rig: str | Path):
+    """(Skeleton, RigMap) of a built-in character or character TOML, else None (an imported file)."""
+    from fva_blender.blender.mannequin import definition_path   # plain data, no bpy
+    from fva_blender.retarget.solve import load_rig_skeleton
+
+    path = definition_path(rig) or (Path(rig) if str(rig).lower().endswith(".toml") else None)
+    return None if path is None else load_rig_skeleton(path)
+
+
+def rig_measures(skeleton, rig_map) -> tuple[float, float]:
+    """Leg length and standing eye height (metres) of a rig at rest."""
+    from fva_blender.behavior.gaze import HeadGeometry
+    from fva_blender.core import rotations as rot
+    from fva_blender.retarget.humanoid import CANONICAL_JOINTS
+    from fva_blender.retarget.solve import leg_length
+
+    found = rig_map.resolve(skeleton)
+    rest = skeleton.rest_world()[0]
+    geo = HeadGeometry.from_rig(skeleton, rig_map)
+    eye = geo.eye_positions(rot.identity((1, len(CANONICAL_JOINTS))), rest[found["hips"]][None])
+    return leg_length(skeleton, found, rest), float(eye[0, 2])
+
+
+def shorten(scenario: Scenario, n_tasks: int | None) -> Scenario:
+    """The scenario with only its first ``n_tasks`` tasks (quick previews); unchanged for None."""
+    if n_tasks is None or scenario.script is None:
+        return scenario
+    if n_tasks < 1:
+        raise SceneError(f"--tasks must be at least 1, got {n_tasks}", path=scenario.path)
+    return replace(scenario, script=replace(scenario.script, tasks=scenario.script.tasks[:n_tasks]))
+
+
+def run_scenario(scenario: Scenario | str | Path, variant: str, *, rig: str | Path = "default",
+                 library: str | Path | None = None, skeleton=None, rig_map=None,
+                 n_tasks: int | None = None) -> Timeline:
+    """Simulate ``variant`` of ``scenario`` for ``rig``; returns the recorded :class:`Timeline`."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc = shorten(sc, n_tasks)
+    var = sc.variant(variant)
+    lib = load_library(library or DEFAULT_LIBRARY)
+    if skeleton is None:
+        found = rig_skeleton(rig)
+        if found is not None:
+            skeleton, rig_map = found
+    legs, eye = rig_measures(skeleton, rig_map) if skeleton is not None else (None, FALLBACK_EYE_M)
+    fps = sc.simulation.fps
+    cues = state_cues(sc, var, lib, speed_of=lambda p: synthesis.gait_speed_m_s(p, legs, fps))
+    result = simulate(sc, cues)
+    tl = build_timeline(sc, var, cues, result, rig=str(rig), eye_height_m=eye)
+    meta = {"rig_measures": {"leg_length_m": None if legs is None else round(float(legs), 4),
+                             "eye_height_m": round(float(eye), 4)},
+            "library": str(Path(library or DEFAULT_LIBRARY)), "timings_s": {k: round(v, 3) for k, v in
+                                                                           result.timings_s.items()}}
+    return replace(tl, meta=meta)
+
+
+def speeds_summary(tl: Timeline) -> dict[str, float]:
+    """Each gait's walking speed used by the simulation (m/s)."""
+    return {g: round(float(s), 3) for g, s in zip(tl.cues.gait, np.asarray(tl.cues.speed_m_s))}

@@ -67,34 +67,36 @@ class Roadmap:
             self._trees[key] = (dist, nxt)
         return self._trees[key]
 
-    def plan(self, starts: np.ndarray, goal_xy) -> list[np.ndarray]:
-        """Waypoints ``(K, 2)`` (ending at the goal) for each start in ``starts (N, 2)``.
+    def plan(self, starts: np.ndarray, goals) -> list[np.ndarray]:
+        """Waypoints ``(K, 2)`` (ending at the goal) from each of ``starts (N, 2)`` to ``goals (N, 2)``.
 
-        A start outside the free space (pushed there by a neighbour) plans from the nearest free
-        point. ``SceneError`` if the goal cannot be reached from a start.
+        ``goals`` may be one point for all. A start outside the free space (pushed there by a
+        neighbour) plans from the nearest free point. ``SceneError`` if a goal cannot be reached.
         """
-        goal = np.asarray(goal_xy, float)
         starts = self._into_free(np.atleast_2d(np.asarray(starts, float)))
-        out: list[np.ndarray] = [goal[None].copy() for _ in range(len(starts))]
-        direct = self.free.visible(starts, goal[None])
-        todo = np.flatnonzero(~direct)
+        goals = np.broadcast_to(np.asarray(goals, float), starts.shape)
+        out: list[np.ndarray] = [g[None].copy() for g in goals]
+        todo = np.flatnonzero(~self.free.visible(starts, goals))
         if len(todo) == 0:
             return out
         nodes = self.free.nodes
-        dist, nxt = self.tree(goal)
-        vis = self.free.visible(starts[todo, None, :], nodes[None]) if len(nodes) else np.zeros((len(todo), 0), bool)
-        cost = np.linalg.norm(starts[todo, None, :] - nodes[None], axis=-1) + dist[None]
+        keys, inverse = np.unique(goals[todo], axis=0, return_inverse=True)
+        trees = [self.tree(g) for g in keys]
+        dist = np.stack([d for d, _ in trees])[inverse.ravel()] if len(nodes) else np.zeros((len(todo), 0))
+        vis = self.free.visible(starts[todo, None, :], nodes[None]) if len(nodes) else dist.astype(bool)
+        cost = np.linalg.norm(starts[todo, None, :] - nodes[None], axis=-1) + dist
         cost[~vis] = np.inf
         first = np.argmin(cost, axis=1) if len(nodes) else np.zeros(len(todo), int)
-        for k, a in enumerate(todo):
+        for k, a in enumerate(todo.tolist()):
             if not len(nodes) or not np.isfinite(cost[k, first[k]]):
                 raise SceneError(f"no path from ({starts[a, 0]:.2f}, {starts[a, 1]:.2f}) to goal "
-                                 f"({goal[0]:.2f}, {goal[1]:.2f}) through the free space")
+                                 f"({goals[a, 0]:.2f}, {goals[a, 1]:.2f}) through the free space")
+            nxt = trees[int(inverse.ravel()[k])][1]
             hops, n = [], int(first[k])
             while n >= 0:
                 hops.append(nodes[n])
                 n = int(nxt[n])
-            out[a] = np.vstack(hops + [goal])
+            out[a] = np.vstack(hops + [goals[a]])
         return out
 
     def _into_free(self, xy: np.ndarray) -> np.ndarray:

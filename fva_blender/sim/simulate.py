@@ -26,6 +26,7 @@ WAYPOINT_SWITCH_M = 0.3
 FACE_NEAR_M = 0.3
 MOVING_M_S = 0.2
 ORCA_PADDING_M = 0.05
+REPLAN_S = 1.0
 TAIL_S = 0.5              # steps kept after every agent is in a final state
 
 
@@ -234,13 +235,13 @@ class Simulator:
         self.gesture_until[agents[starts]] = until
         self.orca.set_max_speeds(self.cues.speed_m_s[states], agents)
         # Entering a walking state is where an agent's goal changes: plan its path now.
-        replan = self.walking[states]
-        for s in np.unique(states[replan]).tolist():
-            for r in np.unique(self.radii[agents[replan & (states == s)]]).tolist():
-                who = agents[replan & (states == s) & (self.radii[agents] == r)]
-                for gxy in np.unique(self.goals.xy[s, who], axis=0):
-                    sel = who[np.all(self.goals.xy[s, who] == gxy, axis=1)]
-                    self.paths.set(sel, self.roadmaps[r].plan(self.xy[sel], gxy))
+        self._plan(agents[self.walking[states]])
+
+    def _plan(self, agents: np.ndarray) -> None:
+        """New paths for ``agents`` from where they are to their current state's goal."""
+        for r in np.unique(self.radii[agents]).tolist():
+            who = agents[self.radii[agents] == r]
+            self.paths.set(who, self.roadmaps[r].plan(self.xy[who], self.goals.xy[self.state[who], who]))
 
     def step(self) -> None:
         """B(t, E), then one navigation step; appends to the record when recording."""
@@ -254,6 +255,12 @@ class Simulator:
             self.state = new
             self._enter(changed)
         self.gesture[self.gesture_until <= t] = 0
+        # Neighbours can push an agent behind an obstacle corner, out of sight of its waypoint:
+        # walking agents re-plan once a second, all in one batched query.
+        if self.k % max(1, int(round(REPLAN_S / self.dt))) == 0:
+            due = np.flatnonzero(self.walking[self.state])
+            if len(due):
+                self._plan(due)
         if self.record is not None and self.k < len(self.record.t_s):
             self._write(t)
         self._move()

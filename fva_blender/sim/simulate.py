@@ -27,6 +27,7 @@ FACE_NEAR_M = 0.3
 MOVING_M_S = 0.2
 ORCA_PADDING_M = 0.05
 REPLAN_S = 1.0
+ALIGN_COS = math.cos(math.radians(70.0))   # no forward speed while facing further off the path
 TAIL_S = 0.5              # steps kept after every agent is in a final state
 
 
@@ -180,7 +181,7 @@ class Simulator:
         self.heading = np.radians([a.heading_deg for a in agents])
         self.state = np.full(n, self.machine.initial)
         self.entered = np.zeros(n)
-        self.pref = np.zeros((n, 2))
+        self.speed_cmd = np.zeros(n)
         self.speed = np.zeros(n)
         self.next_cmd, self.task, self.completed = np.zeros(n, int), np.full(n, -1), np.zeros(n, int)
         tasks = scenario.script.tasks if scenario.script else ()
@@ -270,26 +271,31 @@ class Simulator:
         sim, dt = self.sim, self.dt
         walking = self.walking[self.state]
         direction, remaining = self.paths.steer(self.xy, walking)
+        # Turn first, then walk: the speed grows as the body comes round to the path (no walking
+        # sideways), limited by the acceleration, and falls to stop at the goal.
+        facing = np.c_[np.sin(self.heading), -np.cos(self.heading)]
+        align = np.clip((np.sum(facing * direction, axis=1) - ALIGN_COS) / (1.0 - ALIGN_COS), 0.0, 1.0)
         v_max = self.cues.speed_m_s[self.state]
-        speed = np.minimum(v_max, np.sqrt(2.0 * sim.accel_m_s2 * np.maximum(remaining - 0.02, 0.0)))
-        desired = np.where(walking[:, None], direction * speed[:, None], 0.0)
-        change = desired - self.pref
-        norm = np.linalg.norm(change, axis=1, keepdims=True)
-        self.pref = self.pref + change * np.minimum(1.0, sim.accel_m_s2 * dt / np.maximum(norm, 1e-12))
-        jitter = self.rng.normal(0.0, sim.jitter_m_s, self.pref.shape) * (np.linalg.norm(self.pref, axis=1) > 0.05)[:, None]
+        target = np.minimum(v_max * align, np.sqrt(2.0 * sim.accel_m_s2 * np.maximum(remaining - 0.02, 0.0)))
+        target = np.where(walking, target, 0.0)
+        self.speed_cmd += np.clip(target - self.speed_cmd, -sim.accel_m_s2 * dt, sim.accel_m_s2 * dt)
+        pref = direction * self.speed_cmd[:, None]
+        jitter = self.rng.normal(0.0, sim.jitter_m_s, pref.shape) * (self.speed_cmd > 0.05)[:, None]
         others = self.people.pref(self.others_xy[:self.n_people]) if self.n_people else np.zeros((0, 2))
         tail = np.zeros((len(self.others_xy) - self.n_people, 2))
-        pos = self.orca.step(np.vstack([self.pref + jitter, others, tail]))
+        pos = self.orca.step(np.vstack([pref + jitter, others, tail]))
         velocity = (pos[:self.n] - self.xy) / dt
         self.xy, self.others_xy = pos[:self.n], pos[self.n:]
         self.speed = np.linalg.norm(velocity, axis=1)
-        self._turn(velocity)
+        self._turn(velocity, np.where(walking[:, None], direction, np.nan))
         if self.clearance:
             self._clearances()
 
-    def _turn(self, velocity: np.ndarray) -> None:
+    def _turn(self, velocity: np.ndarray, path_direction: np.ndarray) -> None:
         rows = np.arange(self.n)
         target = self.heading.copy()
+        starting = ~np.isnan(path_direction[:, 0]) & (self.speed < MOVING_M_S)
+        target[starting] = heading_of(path_direction[starting])
         face = self.goals.face[self.state, rows]
         near = np.linalg.norm(self.goals.xy[self.state, rows] - self.xy, axis=1) < FACE_NEAR_M
         standing = ~np.isnan(face) & near & (self.speed < MOVING_M_S)

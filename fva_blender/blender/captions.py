@@ -71,30 +71,31 @@ def _text_object(name: str, text: str, size: float, mat):
     return bpy.data.objects.new(name, curve)
 
 
-def add_captions(scene, camera, captions: list[Caption], *, height_frac: float = 0.06) -> list:
-    """Text objects under ``camera`` for ``captions``; returns them. height_frac : letter size
-    as a fraction of the picture height."""
-    w, h = scene.render.resolution_x, scene.render.resolution_y
-    half_w = DEPTH_M * camera.data.sensor_width / 2.0 / camera.data.lens
-    half_h = half_w * h / w
-    size = 2.0 * half_h * height_frac
+def add_captions(scene, parent, captions: list[Caption], tan_half_fov: tuple[float, float], *,
+                 height_frac: float = 0.055) -> list:
+    """Text objects under ``parent`` (the camera, or an object moving exactly as it does).
+
+    tan_half_fov : tan of half the horizontal and vertical field of view; height_frac : letter
+    size as a fraction of the picture height. Returns the objects made.
+    """
+    half_w, half_h = (DEPTH_M * t for t in tan_half_fov)
+    size = min(2.0 * half_h * height_frac, 2.0 * half_w / (0.55 * CHARS_PER_LINE))
     text_mat = material("CaptionText", TEXT_COLOUR, emission=1.0)
     card_mat = material("CaptionCard", CARD_COLOUR)
     made = []
-    for i, cap in enumerate(captions):
-        ob = _text_object(f"Caption{i:02d}", cap.text, size, text_mat)
-        scene.collection.objects.link(ob)
-        ob.parent = camera
-        lines = max(1, ob.data.body.count("\n") + 1)
-        bottom = -half_h + 0.5 * size
+    for i, c in enumerate(captions):
+        ob = _text_object(f"Caption{i:02d}", c.text, size, text_mat)
+        lines = ob.data.body.count("\n") + 1
+        bottom = -half_h + 0.7 * size           # baseline of the last line (align_y BOTTOM)
         ob.location = (0.0, bottom, -DEPTH_M)
-        card = _card(f"CaptionCard{i:02d}", 2.0 * half_w * 0.96, lines * size * LINE_SPACING + 0.6 * size, card_mat)
-        scene.collection.objects.link(card)
-        card.parent = camera
-        card.location = (0.0, bottom - 0.3 * size + 0.5 * (lines * size * LINE_SPACING + 0.6 * size) - 0.3 * size,
-                         -DEPTH_M - 0.002)
+        top = bottom + (lines - 1) * size * LINE_SPACING + 0.95 * size
+        low = bottom - 0.45 * size
+        card = _card(f"CaptionCard{i:02d}", 2.0 * half_w * 0.96, top - low, card_mat)
+        card.location = (0.0, 0.5 * (top + low), -DEPTH_M - 0.002)
         for o in (ob, card):
-            _key_visibility(o, cap, scene.frame_end)
+            scene.collection.objects.link(o)
+            o.parent = parent
+            _key_visibility(o, c, scene.frame_end)
         made += [ob, card]
     return made
 

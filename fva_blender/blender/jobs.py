@@ -59,6 +59,7 @@ class RenderOptions:
     denoise: bool = False
     max_frames: int | None = None
     verbose: bool = False
+    lens_mm: float = 50.0
 
     def check(self) -> None:
         """RenderError for any option that cannot work, before Blender does anything."""
@@ -197,7 +198,7 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     look = styles.check_style(options.style)
     spec = stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
                            follow=options.follow, eye_m=options.eye_m, background=look.background,
-                           floor=look.floor)
+                           floor=look.floor, lens_mm=options.lens_mm)
     stage.setup_stage(scene, spec, motion.fk()[0], character.height_m)
     figure = styles.apply_style(character, options.style)
     settings = _film(scene, figure, look, options, outputs, timings, t0)

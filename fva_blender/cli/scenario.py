@@ -89,3 +89,57 @@ def _print_summary(s: dict) -> None:
             click.echo(f"  {t['id']:<3} not done")
     c = s["min_clearance_m"]
     click.echo(f"minimum clearance: {c['static']:.3f} m to obstacles, {c['people']:.3f} m to people")
+
+
+@scenario.command()
+@_common
+@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="OUT.mp4",
+              help="Output video (one variant); OUT.json sidecar, OUT.sheet.png, OUT.timeline.json and "
+                   "OUT.trajectory.png are written beside it.")
+@click.option("--all-variants", is_flag=True,
+              help="Render every variant on both built-in characters (the paper's 4) into --out-dir, "
+                   "resumably, with manifest.json/.csv.")
+@click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
+              help="Folder for --all-variants.")
+@click.option("--resolution", default="640x480", show_default=True, metavar="WxH")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Video frame rate.")
+@click.option("--engine", type=click.Choice(("workbench", "cycles", "eevee")), default="workbench", show_default=True)
+@click.option("--quality", type=click.Choice(("preview", "final")), default="preview", show_default=True)
+@click.option("--frames", type=int, default=None, metavar="N", help="Render only the first N frames.")
+@click.option("--blend", type=click.Path(dir_okay=False), default=None, metavar="OUT.blend", help="Also save the scene.")
+@click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
+def render(scene, variant, rig, library, n_tasks, out, all_variants, out_dir, resolution, fps, engine, quality, frames,
+           blend, verbose) -> None:
+    """Render the scenario from the participant's seated viewpoint, with captions.
+
+    \b
+    The video shows the room (walls, door, furniture), the walking people and the agent doing
+    the task script; its text responses appear as captions while it says them. With
+    --all-variants: default and fva on the characters default and default-b (and --rig if it is
+    a file), one job each, skipped when already complete (sha256 in the manifest).
+    """
+    from fva_blender.cli.render import parse_resolution
+
+    res = parse_resolution(resolution)
+    if all_variants:
+        if out_dir is None:
+            raise SceneError("--all-variants writes into a folder: give --out-dir DIR")
+        from fva_blender.sim.variants import run_all_variants
+
+        run_all_variants(scene, out_dir, rig=rig, library=library, n_tasks=n_tasks, resolution=res, fps=fps,
+                         engine=engine, quality=quality, max_frames=frames, echo=click.echo)
+        return
+    if out is None:
+        raise SceneError("give -o OUT.mp4 (or --all-variants --out-dir DIR)")
+    from fva_blender.blender.scenario_job import render_scenario
+    from fva_blender.cli.render import report
+
+    result, facts = render_scenario(scene, variant=variant, rig=rig, out_mp4=out, resolution=res, fps=fps,
+                                    engine=engine, quality=quality, n_tasks=n_tasks, max_frames=frames,
+                                    library=library, blend=blend, verbose=verbose)
+    report(result)
+    fs = facts["motion"]["foot_slide"]
+    click.echo(f"timeline: {Path(result.mp4).with_suffix('.timeline.json')}")
+    click.echo(f"trajectory plot: {Path(result.mp4).with_suffix('.trajectory.png')}")
+    click.echo(f"captions: {len(facts['captions'])}; minimum clearance {facts['summary']['min_clearance_m']}; "
+               f"foot slide mean {fs['mean_slide_m']} m per stance (max {fs['max_slide_m']} m)")

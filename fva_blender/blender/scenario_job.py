@@ -117,3 +117,53 @@ def _resampled_people(tl, fps: float, n: int):
 
     idx = np.minimum(np.round(np.arange(n) * tl.fps / fps).astype(int), tl.n_steps - 1)
     return tl.record.people_xy[:, idx]
+
+
+def clip_ranges(tl, fps: float) -> list[dict]:
+    """The timeline's state visits as named frame ranges of the exported animation (0-based,
+    inclusive), e.g. ``A1.walk_out``, so a runtime can split the one baked clip into clips."""
+    out = []
+    col = tl.columns[0]
+    tasks = tl.scenario.script.tasks if tl.scenario.script else ()
+    for v in tl.summary["visits"]:
+        k = int(round(v["start_s"] * tl.fps))
+        task = int(col["task"][min(k, tl.n_steps - 1)])
+        name = (f"{tasks[task].id}." if task >= 0 and v["state"] not in ("introduction", "bye", "end") else "") + v["state"]
+        first = int(round(v["start_s"] * fps))
+        out.append({"name": name, "start_frame": first,
+                    "end_frame": max(first, int(round((v["start_s"] + v["duration_s"]) * fps)) - 1),
+                    "start_s": v["start_s"], "duration_s": v["duration_s"]})
+    return out
+
+
+def export_scenario(scene_path: str | Path, *, variant: str, rig: str | Path = "default", out: str | Path,
+                    fps: float = 30.0, n_tasks: int | None = None, library: str | Path | None = None,
+                    verbose: bool = False) -> dict:
+    """The scenario's whole motion on ``rig`` as an animated ``.glb``/``.fbx`` plus ``OUT.timeline.json``."""
+    from fva_blender.blender.animation import apply_motion
+    from fva_blender.blender.export import EXPORT_EXTENSIONS
+    from fva_blender.errors import FVAError
+    from fva_blender.io.atomic import check_writable_dir
+    from fva_blender.sim.timeline import to_dict
+
+    out = Path(out)
+    if out.suffix.lower() not in EXPORT_EXTENSIONS:
+        raise FVAError(f"unsupported export format '{out.suffix}'; expected .glb or .fbx", path=out)
+    check_writable_dir(out)
+    load_scenario(scene_path)                      # a bad file fails before Blender does any work
+    session.reset()
+    character = build_character(rig, verbose=verbose)
+    scenario, tl = _simulate_for(character, scene_path, variant, rig, library, n_tasks)
+    motion, facts = synthesis.agent_motion(tl, character.skeleton, character.rig_map, fps=fps)
+    apply_motion(character, motion)
+    path = export_character(character, out, fps, verbose=verbose)
+    doc = to_dict(tl)
+    doc["export"] = {"file": path.name, "fps": float(fps), "frames": motion.n_frames, "clip": "gait",
+                     "clips": clip_ranges(tl, fps), "character": character.name,
+                     "bones": len(character.skeleton.names)}
+    import json
+
+    timeline = out.with_suffix(".timeline.json")
+    write_text_atomic(timeline, json.dumps(doc, indent=1))
+    return {"path": path, "timeline": timeline.resolve(), "frames": motion.n_frames, "fps": float(fps),
+            "character": character.name, "clips": len(doc["export"]["clips"])}

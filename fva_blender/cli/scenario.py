@@ -143,3 +143,25 @@ def render(scene, variant, rig, library, n_tasks, out, all_variants, out_dir, re
     click.echo(f"trajectory plot: {Path(result.mp4).with_suffix('.trajectory.png')}")
     click.echo(f"captions: {len(facts['captions'])}; minimum clearance {facts['summary']['min_clearance_m']}; "
                f"foot slide mean {fs['mean_slide_m']} m per stance (max {fs['max_slide_m']} m)")
+
+
+@scenario.command()
+@_common
+@click.option("-o", "--out", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              metavar="agent.glb|agent.fbx", help="Output file; the extension picks the format.")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate of the exported animation.")
+@click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
+def export(scene, variant, rig, library, n_tasks, out, fps, verbose) -> None:
+    """Export the agent with the scenario's whole animation (.glb/.fbx) plus OUT.timeline.json.
+
+    \b
+    The file holds the armature, the skinned mesh and one clip baked at one key per frame; the
+    timeline JSON lists each state visit as a named frame range (A1.walk_out, ...) so a Unity or
+    HoloLens runtime can split it into clips and show the captions at the right times.
+    """
+    from fva_blender.blender.scenario_job import export_scenario
+
+    r = export_scenario(scene, variant=variant, rig=rig, out=out, fps=fps, n_tasks=n_tasks, library=library,
+                        verbose=verbose)
+    click.echo(f"exported: {r['path']}  ({r['character']}, {r['frames']} frames at {r['fps']:g} fps)")
+    click.echo(f"timeline: {r['timeline']}  ({r['clips']} named clip ranges)")

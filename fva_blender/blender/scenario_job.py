@@ -80,14 +80,15 @@ def render_scenario(scene_path: str | Path, *, variant: str, rig: str | Path = "
         job_facts["captions"] = _add_captions(scene, options, motion, ch, texts)
 
     sides = side_paths(outputs.mp4)
-    write_text_atomic(sides["timeline"], to_json(tl))
-    from fva_blender.sim.plot import trajectory_plot
-
-    trajectory_plot([tl], sides["plot"], title=f"{scenario.name}: {variant} on {rig}")
     job_facts.update(timeline=sides["timeline"].name, trajectory_plot=sides["plot"].name)
     result = render_motion(character, motion, options, outputs,
                            inputs={"scenario": Path(scene_path), "library": Path(tl.meta["library"])},
                            facts=job_facts, animate=animate)
+    # The companions only once the video exists (a failed render leaves nothing behind).
+    from fva_blender.sim.plot import trajectory_plot
+
+    write_text_atomic(sides["timeline"], to_json(tl))
+    trajectory_plot([tl], sides["plot"], title=f"{scenario.name}: {variant} on {rig}")
     return result, job_facts
 
 

@@ -204,3 +204,29 @@ def test_same_seed_same_run_and_cli_json(tmp_path):
 def test_parse_rejects_bad_types():
     with pytest.raises(SceneError, match="key 'format'"):
         parse_scenario({"format": 2})
+
+
+def test_two_agents_head_on_pass_each_other():
+    sc = crossing_scenario(2, pillar=False)          # exactly opposite: the seeded jitter breaks the tie
+    res = simulate(sc, state_cues(sc, sc.variants[0], None), record=False)
+    assert res.finished and res.min_dynamic_clearance_m > 0.0
+
+
+def test_variant_jobs_are_data_and_resume_by_hash(tmp_path):
+    from fva_blender.sim.variants import is_done, job_hash, sha256_of, variant_jobs
+
+    jobs = variant_jobs(AR_LAB, n_tasks=1, resolution=(320, 240))
+    assert [(j["variant"], j["rig"]) for j in jobs] == [("default", "default"), ("default", "default-b"),
+                                                        ("fva", "default"), ("fva", "default-b")]
+    job = json.loads(json.dumps(jobs[2]))                 # plain JSON round trip
+    assert job == jobs[2] and job["scene"]["sha256"] == sha256_of(AR_LAB)
+    video = tmp_path / f"{job['id']}.mp4"
+    video.write_bytes(b"not really a video")
+    (tmp_path / ".jobs").mkdir()
+    record = {"job": job, "job_sha256": job_hash(job), "entry": {"file": video.name, "sha256": sha256_of(video)}}
+    (tmp_path / ".jobs" / f"{job['id']}.json").write_text(json.dumps(record))
+    assert is_done(job, tmp_path) == record["entry"]
+    changed = dict(job, options=dict(job["options"], fps=15.0))
+    assert is_done(changed, tmp_path) is None              # other options: render again
+    video.write_bytes(b"truncated")
+    assert is_done(job, tmp_path) is None                  # the video changed: render again

@@ -230,3 +230,17 @@ def test_variant_jobs_are_data_and_resume_by_hash(tmp_path):
     assert is_done(changed, tmp_path) is None              # other options: render again
     video.write_bytes(b"truncated")
     assert is_done(job, tmp_path) is None                  # the video changed: render again
+
+
+def test_trajectory_plot_draws_the_paths(tmp_path, fva_timeline):
+    import matplotlib.image as mpimg
+
+    from fva_blender.sim.plot import trajectory_plot
+
+    out = trajectory_plot([fva_timeline], tmp_path / "paths.png")
+    img = (mpimg.imread(out)[..., :3] * 255).astype(int)
+    path_blue = (img[..., 2] - img[..., 0] > 80) & (img[..., 2] > 150)     # the alpha-blended path colour
+    wall_grey = np.all(np.abs(img - [85, 85, 85]) < 12, axis=-1)
+    assert path_blue.sum() > 300 and wall_grey.sum() > 2000
+    rows = np.flatnonzero(path_blue.any(axis=1))
+    assert rows.max() - rows.min() > 0.5 * img.shape[0]    # the path spans both rooms (top view)

@@ -154,11 +154,11 @@ class _Paths:
         """Unit directions ``(N, 2)`` to the current waypoints and remaining path lengths ``(N,)``."""
         rows = np.arange(len(xy))
         d = self.xy[rows, self.wp] - xy
-        dist = np.linalg.norm(d, axis=1)
+        dist = np.hypot(d[:, 0], d[:, 1])
         advance = walking & (dist < WAYPOINT_SWITCH_M) & (self.wp < self.n - 1)
         self.wp[advance] += 1
         d = self.xy[rows, self.wp] - xy
-        dist = np.linalg.norm(d, axis=1)
+        dist = np.hypot(d[:, 0], d[:, 1])
         return d / np.maximum(dist, 1e-9)[:, None], dist + self.suffix[rows, self.wp]
 
 
@@ -214,7 +214,7 @@ class Simulator:
     def env(self, t: float) -> Env:
         rows = np.arange(self.n)
         goal = self.goals.xy[self.state, rows]
-        dist = np.linalg.norm(goal - self.xy, axis=1)
+        dist = np.hypot(goal[:, 0] - self.xy[:, 0], goal[:, 1] - self.xy[:, 1])
         dist[np.isnan(dist)] = np.inf
         face = self.goals.face[self.state, rows]
         err = np.degrees(np.abs(wrap(self.heading - np.nan_to_num(face))))
@@ -286,7 +286,7 @@ class Simulator:
         pos = self.orca.step(np.vstack([pref + jitter, others, tail]))
         velocity = (pos[:self.n] - self.xy) / dt
         self.xy, self.others_xy = pos[:self.n], pos[self.n:]
-        self.speed = np.linalg.norm(velocity, axis=1)
+        self.speed = np.hypot(velocity[:, 0], velocity[:, 1])
         self._turn(velocity, np.where(walking[:, None], direction, np.nan))
         if self.clearance:
             self._clearances()
@@ -297,7 +297,8 @@ class Simulator:
         starting = ~np.isnan(path_direction[:, 0]) & (self.speed < MOVING_M_S)
         target[starting] = heading_of(path_direction[starting])
         face = self.goals.face[self.state, rows]
-        near = np.linalg.norm(self.goals.xy[self.state, rows] - self.xy, axis=1) < FACE_NEAR_M
+        goal = self.goals.xy[self.state, rows]
+        near = np.hypot(goal[:, 0] - self.xy[:, 0], goal[:, 1] - self.xy[:, 1]) < FACE_NEAR_M
         standing = ~np.isnan(face) & near & (self.speed < MOVING_M_S)
         target[standing] = face[standing]
         moving = self.speed >= MOVING_M_S

@@ -273,12 +273,13 @@ class Simulator:
         direction, remaining = self.paths.steer(self.xy, walking)
         # Turn first, then walk: the speed grows as the body comes round to the path (no walking
         # sideways), limited by the acceleration, and falls to stop at the goal.
-        facing = np.c_[np.sin(self.heading), -np.cos(self.heading)]
-        align = np.clip((np.sum(facing * direction, axis=1) - ALIGN_COS) / (1.0 - ALIGN_COS), 0.0, 1.0)
+        cos_off = np.sin(self.heading) * direction[:, 0] - np.cos(self.heading) * direction[:, 1]
+        align = np.minimum(np.maximum((cos_off - ALIGN_COS) / (1.0 - ALIGN_COS), 0.0), 1.0)
         v_max = self.cues.speed_m_s[self.state]
         target = np.minimum(v_max * align, np.sqrt(2.0 * sim.accel_m_s2 * np.maximum(remaining - 0.02, 0.0)))
         target = np.where(walking, target, 0.0)
-        self.speed_cmd += np.clip(target - self.speed_cmd, -sim.accel_m_s2 * dt, sim.accel_m_s2 * dt)
+        dv = sim.accel_m_s2 * dt
+        self.speed_cmd += np.minimum(np.maximum(target - self.speed_cmd, -dv), dv)
         pref = direction * self.speed_cmd[:, None]
         jitter = self.rng.normal(0.0, sim.jitter_m_s, pref.shape) * (self.speed_cmd > 0.05)[:, None]
         others = self.people.pref(self.others_xy[:self.n_people]) if self.n_people else np.zeros((0, 2))
@@ -292,20 +293,19 @@ class Simulator:
             self._clearances()
 
     def _turn(self, velocity: np.ndarray, path_direction: np.ndarray) -> None:
+        """Heading: along the velocity while moving; slow and walking: towards the path (turn
+        before walking off); standing at a goal with a facing: towards it; else unchanged."""
         rows = np.arange(self.n)
-        target = self.heading.copy()
-        starting = ~np.isnan(path_direction[:, 0]) & (self.speed < MOVING_M_S)
-        target[starting] = heading_of(path_direction[starting])
+        slow = self.speed < MOVING_M_S
         face = self.goals.face[self.state, rows]
         goal = self.goals.xy[self.state, rows]
         near = np.hypot(goal[:, 0] - self.xy[:, 0], goal[:, 1] - self.xy[:, 1]) < FACE_NEAR_M
-        standing = ~np.isnan(face) & near & (self.speed < MOVING_M_S)
-        target[standing] = face[standing]
-        moving = self.speed >= MOVING_M_S
-        target[moving] = heading_of(velocity[moving])
+        target = np.where(slow & ~np.isnan(path_direction[:, 0]), heading_of(path_direction), self.heading)
+        target = np.where(slow & near & ~np.isnan(face), face, target)
+        target = np.where(slow, target, heading_of(velocity))
         delta = wrap(target - self.heading)
         limit = math.radians(self.sim.turn_rate_deg_s) * self.dt
-        self.heading = wrap(self.heading + np.clip(delta * min(1.0, 8.0 * self.dt), -limit, limit))
+        self.heading = wrap(self.heading + np.minimum(np.maximum(delta * min(1.0, 8.0 * self.dt), -limit), limit))
 
     def _clearances(self) -> None:
         self.static_now = geometry.static_clearance(self.xy, self.radii, self.boxes)

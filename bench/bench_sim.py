@@ -13,8 +13,14 @@
     .venv/bin/python bench/bench_sim.py                       # simulation scaling only
     .venv/bin/python bench/bench_sim.py --render --frames 150 # plus the four variants' renders
 
-Figures measured on the shared 2-core machine are in the report; other processes only add time,
-so each figure is the best of ``--repeat`` runs.
+Measured 2026-12-15 on the shared 2-core machine (7 other engineers; load average 7-8), best of 3:
+simulation steps/s (bare pyrvo steps/s): 10 agents 4596 (20308), 100 agents 1370 (2506),
+1000 agents 215 (439), 10,000 agents 17.7 (21.1), over the first 600/300/30/30 steps; the whole
+100-agent crossing through the crowded middle (1500 steps, best of 2): 953 (1555). Preview render,
+640x480 Workbench, first 90 frames of a one-task scenario, best of 3 (load 5-8): job / bare s =
+31.4 / 37.2, 27.5 / 21.3, 30.3 / 22.4, 15.6 / 14.4 (default|fva x default|default-b), bare 2.4-6.3
+frames/s; with 90 frames the job's fixed cost (Python, import bpy, simulation, synthesis, room,
+captions, sheet, plot ~8 s) dominates and the bare renders of the same .blend varied 2.6x with load.
 """
 from __future__ import annotations
 
@@ -71,10 +77,10 @@ def time_bare_orca(n: int, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def bench_simulation(sizes: list[int], repeat: int) -> None:
+def bench_simulation(sizes: list[int], repeat: int, steps_override: int | None = None) -> None:
     rows = []
     for n in sizes:
-        steps = steps_for(n)
+        steps = steps_override or steps_for(n)
         best_sim, best_bare, setup = 0.0, 0.0, np.inf
         for _ in range(repeat):            # interleaved: both sides see the same machine load
             s, rate = time_sim(n, steps)
@@ -125,11 +131,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="10,100,1000,10000", help="agent counts, comma-separated")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=None,
+                    help="steps per run for every size (default: 30,000 / agents, 30 to 600); the crossing "
+                         "agents meet in the middle after ~ring radius / 1.3 m/s")
     ap.add_argument("--render", action="store_true", help="also time the four variants' preview renders")
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--resolution", default="640x480")
     args = ap.parse_args()
-    bench_simulation([int(s) for s in args.sizes.split(",")], args.repeat)
+    bench_simulation([int(s) for s in args.sizes.split(",")], args.repeat, args.steps)
     if args.render:
         bench_render(args.frames, args.repeat, args.resolution)
     return 0

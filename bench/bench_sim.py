@@ -21,6 +21,8 @@ simulation steps/s (bare pyrvo steps/s): 10 agents 4596 (20308), 100 agents 1370
 31.4 / 37.2, 27.5 / 21.3, 30.3 / 22.4, 15.6 / 14.4 (default|fva x default|default-b), bare 2.4-6.3
 frames/s; with 90 frames the job's fixed cost (Python, import bpy, simulation, synthesis, room,
 captions, sheet, plot ~8 s) dominates and the bare renders of the same .blend varied 2.6x with load.
+First 300 frames, one run each (load 7): 105.2 / 84.1, 81.2 / 108.7, 72.4 / 43.7, 89.7 / 84.8 s;
+summed over the four variants job / bare = 348.5 / 321.4 s = 1.08 (90 frames: 104.8 / 95.3 = 1.10).
 """
 from __future__ import annotations
 

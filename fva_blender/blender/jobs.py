@@ -59,6 +59,7 @@ class RenderOptions:
     denoise: bool = False
     max_frames: int | None = None
     verbose: bool = False
+    lens_mm: float = 50.0
 
     def check(self) -> None:
         """RenderError for any option that cannot work, before Blender does anything."""
@@ -220,7 +221,7 @@ def stage_spec(options: RenderOptions, look: styles.Look) -> stage.StageSpec:
     """The stage a job's options and style ask for."""
     return stage.StageSpec(resolution=options.resolution, fps=options.fps, camera=options.camera,
                            follow=options.follow, eye_m=options.eye_m, background=look.background,
-                           floor=look.floor)
+                           floor=look.floor, lens_mm=options.lens_mm)
 
 
 def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs, *,

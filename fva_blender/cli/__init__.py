@@ -108,6 +108,8 @@ def _register() -> None:
     main.add_command(export)
     from fva_blender.cli.study import study
     main.add_command(study)
+    from fva_blender.cli.scenario import scenario
+    main.add_command(scenario)
 
 
 _register()

@@ -62,6 +62,8 @@ def _register() -> None:
     render.add_command(gesture)
     from fva_blender.cli.export import export
     main.add_command(export)
+    from fva_blender.cli.stimuli import stimuli
+    main.add_command(stimuli)
 
 
 _register()

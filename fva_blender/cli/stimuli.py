@@ -1,0 +1,148 @@
+"""``fva stimuli``: render a study's stimulus set in batch (one machine or a Dask cluster).
+
+Thin: read the set (a scene file or a folder of gaits), expand it into jobs, hand them to
+``fva_blender.stimuli.batch``, print where the files are and how long it took.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+
+from fva_blender.errors import SceneError
+
+
+def executor_options(f):
+    for deco in reversed([
+        click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False), metavar="DIR",
+                     help="Output folder (shared by every worker): videos, contact sheets, sidecars, manifest."),
+        click.option("--jobs", "jobs_n", type=click.IntRange(1, 256), default=1, show_default=True,
+                     help="Worker processes on this machine (spawned; each task runs in a fresh interpreter)."),
+        click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
+                     help="Start a Dask LocalCluster of N worker processes (1 thread each) and run on it."),
+        click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="Submit to a running Dask scheduler; workers must see the output folder."),
+        click.option("--shard", default=None, metavar="i/N",
+                     help="Render only shard i of N (every N-th job), e.g. $SLURM_ARRAY_TASK_ID/N."),
+        click.option("--chunk", type=click.IntRange(1, 10000), default=None, metavar="K",
+                     help="Jobs per task (one interpreter start each); default: about 3 tasks per worker."),
+        click.option("--frames", "max_frames", type=click.IntRange(1), default=None, metavar="N",
+                     help="Render only the first N frames of each video (quick checks)."),
+    ]):
+        f = deco(f)
+    return f
+
+
+def _executor(jobs_n: int, dask_local: int | None, scheduler: str | None) -> tuple[str, int]:
+    if dask_local and scheduler:
+        raise SceneError("give either --dask-local N or --scheduler ADDRESS, not both")
+    if scheduler:
+        return "dask", 0
+    if dask_local:
+        return "dask", dask_local
+    return ("pool", jobs_n) if jobs_n > 1 else ("serial", 1)
+
+
+def _run(all_jobs, set_info, out, jobs_n, dask_local, scheduler, shard, chunk) -> None:
+    from fva_blender.stimuli.batch import run_batch
+    from fva_blender.stimuli.expand import parse_shard, shard as take_shard
+
+    executor, workers = _executor(jobs_n, dask_local, scheduler)
+    jobs, label = all_jobs, None
+    if shard:
+        i, n = parse_shard(shard)
+        jobs, label = take_shard(all_jobs, i, n), f"{i}-of-{n}"
+    where = scheduler or (f"Dask LocalCluster of {workers}" if executor == "dask" else f"{workers} process(es)")
+    click.echo(f"{len(jobs)} stimuli{f' (shard {shard} of {len(all_jobs)})' if shard else ''} -> {out} on {where}",
+               err=True)
+    s = run_batch(jobs, all_jobs, out, set_info, executor=executor, workers=workers, scheduler=scheduler,
+                  chunk=chunk, shard_label=label)
+    _summary(s)
+
+
+def _summary(s) -> None:
+    m, sec = divmod(s.wall_s, 60)
+    click.echo(f"rendered {s.rendered}, already done {s.skipped}, failed {len(s.failed)} of {s.total} "
+               f"in {int(m)} min {sec:.1f} s")
+    click.echo(f"videos, contact sheets, sidecars: {s.out_dir}{os.sep}<id>.mp4 / .sheet.png / .json")
+    click.echo(f"manifest: {s.manifest} and {s.manifest.with_suffix('.csv')}"
+               + ("" if s.complete else f" (incomplete: {len(s.missing)} stimuli missing)"))
+    if (s.out_dir / "confounds.csv").is_file():
+        click.echo(f"confounds: {s.out_dir / 'confounds.csv'} and {s.out_dir / 'confounds.png'}")
+    for sid, err in sorted(s.failed.items()):
+        click.echo(f"failed: {sid}: {err}", err=True)
+    if s.failed:
+        raise SystemExit(1)
+
+
+@click.group()
+def stimuli() -> None:
+    """Render a study's stimuli in batch: resumable, sharded, on one machine or a Dask cluster."""
+
+
+@stimuli.command()
+@click.argument("set_file", type=click.Path(dir_okay=False), metavar="SET.toml")
+@executor_options
+@click.option("--quality", type=click.Choice(("preview", "final")), default=None,
+              help="preview (the set's default: Workbench 640x480) or final (Cycles).")
+@click.option("--duration", type=click.FloatRange(0.1, 600), default=None, metavar="S",
+              help="Override every stimulus's duration (seconds).")
+def render(set_file, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, quality, duration) -> None:
+    """Render every stimulus of SET.toml into DIR (see docs/scenes.md for the format).
+
+    \b
+    Each stimulus becomes DIR/<id>.mp4, <id>.sheet.png and <id>.json; the run writes
+    DIR/manifest.json + manifest.csv and DIR/confounds.csv + confounds.png. A rerun renders only
+    what is missing or changed (sha256-checked), so an interrupted run is resumed by running the
+    same command again; results are byte-identical whatever the executor.
+    \b
+    Examples:
+      fva stimuli render scenes/validation.toml -o renders/validation
+      fva stimuli render scenes/validation.toml -o renders/validation --jobs 2
+      fva stimuli render scenes/validation.toml -o /shared/val --quality final --scheduler tcp://head:8786
+    """
+    from fva_blender.stimuli.expand import expand_set, sha256_file
+    from fva_blender.stimuli.scenes import load_set
+
+    s = load_set(set_file)
+    jobs = expand_set(s, out, quality=quality, max_frames=max_frames, duration_s=duration)
+    info = {"name": s.name, "file": _shown(set_file), "sha256": sha256_file(set_file)}
+    _run(jobs, info, out, jobs_n, dask_local, scheduler, shard, chunk)
+
+
+def _shown(path) -> str:
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(Path.cwd()))
+    except ValueError:
+        return str(p)
+
+
+@stimuli.command()
+@click.argument("bvh_dir", type=click.Path(file_okay=False), metavar="DIR_OF_BVH")
+@executor_options
+@click.option("--style", type=click.Choice(("skeleton", "points")), default="skeleton", show_default=True,
+              help="skeleton = capsule bones (the paper's look); points = point-light display.")
+@click.option("--engine", type=click.Choice(("fast", "workbench")), default="fast", show_default=True,
+              help="fast = OpenCV drawing (~10x Workbench); workbench = Blender's OpenGL renderer.")
+@click.option("--duration", type=click.FloatRange(0.5, 120), default=4.0, show_default=True, metavar="S",
+              help="Every video's length: longer walks are trimmed, shorter ones looped stride by stride.")
+@click.option("--across", is_flag=True, help="Walk across the frame (fixed camera) instead of in place.")
+@click.option("--rig", default="default", show_default=True, help="Figure whose proportions the skeleton has.")
+@click.option("--fps", type=float, default=30.0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def skeletons(bvh_dir, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, style, engine, duration,
+              across, rig, fps, seed) -> None:
+    """One skeleton-only video per gait in DIR_OF_BVH (paper Section 4.1), same camera for all.
+
+    \b
+    rating_id = the BVH's stem, so `fva model fit RATINGS.csv --gaits DIR_OF_BVH` reads the study.
+    Example:
+      fva stimuli skeletons ~/cmu_walks -o renders/gait_study --jobs 2
+    """
+    from fva_blender.stimuli.skeletons import skeleton_jobs
+
+    jobs, info = skeleton_jobs(bvh_dir, out, style=style, engine=engine, duration_s=duration, in_place=not across,
+                               rig=rig, fps=fps, seed=seed, max_frames=max_frames)
+    _run(jobs, info, out, jobs_n, dask_local, scheduler, shard, chunk)

@@ -1,0 +1,100 @@
+"""Confounds: what differs between stimuli besides the intended cues.
+
+Per stimulus: duration, mean walking speed (of the gait, from its BVH), on-screen figure height
+(pixels, from the rendered frames) and mean luminance (Rec. 709 luma of the rendered frames, 0-255).
+A researcher checks in ``confounds.csv`` / ``confounds.png`` that, say, the three gait videos do not
+also differ in how large or how bright the figure is. Pure Python (PyAV/OpenCV via ``io.video``).
+"""
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from fva_blender.io import video
+from fva_blender.io.atomic import atomic_path, write_text_atomic
+
+SAMPLES = 12                       # frames examined per video (evenly spaced, like the contact sheet)
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+COLUMNS = ("id", "group", "duration_s", "walking_speed_m_s", "figure_height_px", "figure_height_frac",
+           "mean_luminance")
+
+
+def walking_speed_m_s(bvh: str | Path | None) -> float:
+    """The gait's mean walking speed (m/s, from its BVH's hips path); 0.0 for a standing agent."""
+    if bvh is None:
+        return 0.0
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.features import gait_features
+
+    return round(float(gait_features(read_bvh(bvh))["speed_m_s"]), 4)
+
+
+def frame_confounds(frames: np.ndarray) -> dict:
+    """Figure height (median over frames of the foreground's bounding-box height) and mean luma.
+
+    frames : (N, H, W, 3) uint8 RGB. The foreground is whatever differs from the frame's top and
+    bottom rows (the studio background and the floor in front of the figure).
+    """
+    heights = []
+    for f in frames:
+        box = video.bounding_box(video.foreground_mask(f, video.border_colours(f)))
+        heights.append(0 if box is None else box[3] - box[1] + 1)
+    h = int(frames.shape[1])
+    height_px = float(np.median(heights))
+    return {"figure_height_px": round(height_px, 1), "figure_height_frac": round(height_px / h, 4),
+            "mean_luminance": round(float((frames.reshape(-1, 3) @ LUMA).mean()), 3)}
+
+
+def video_confounds(mp4: str | Path, n_frames: int) -> dict:
+    picks = np.unique(np.linspace(0, n_frames - 1, SAMPLES).round().astype(int))
+    return frame_confounds(video.read_frames(mp4, list(picks)))
+
+
+def write_confounds(folder: str | Path, stimuli: list[dict]) -> tuple[Path, Path | None]:
+    """``confounds.csv`` (one row per stimulus) and the chart ``confounds.png`` beside it."""
+    folder = Path(folder)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    rows = []
+    for st in sorted(stimuli, key=lambda s: s["id"]):
+        c = st.get("confounds", {})
+        row = [st["id"], st["group"], st["duration_s"]] + [c.get(k, "") for k in COLUMNS[3:]]
+        rows.append(row)
+        w.writerow(row)
+    table = write_text_atomic(folder / "confounds.csv", buf.getvalue())
+    chart = plot_confounds(folder / "confounds.png", rows) if rows else None
+    return table, chart
+
+
+def plot_confounds(out_png: Path, rows: list[list]) -> Path:
+    """Four bar panels (duration, speed, figure height, luminance), stimuli coloured by group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ids = [r[0] for r in rows]
+    groups = sorted({r[1] for r in rows})
+    colours = {g: plt.cm.tab10(i % 10) for i, g in enumerate(groups)}
+    panels = (("duration (s)", 2), ("mean walking speed (m/s)", 3), ("figure height (px)", 4),
+              ("mean luminance (0-255)", 6))
+    fig, axes = plt.subplots(1, 4, figsize=(16, max(3.0, 0.28 * len(ids) + 1.2)), sharey=True)
+    for ax, (title, col) in zip(axes, panels):
+        vals = [float(r[col]) if r[col] != "" else 0.0 for r in rows]
+        ax.barh(range(len(ids)), vals, color=[colours[r[1]] for r in rows])
+        ax.set_title(title, fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(range(len(ids)), ids, fontsize=8)
+    axes[0].invert_yaxis()
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[g]) for g in groups]
+    fig.legend(handles, groups, loc="lower center", ncol=min(len(groups), 8), fontsize=8, frameon=False)
+    fig.suptitle("Confounds per stimulus: conditions should differ only in the intended cues", fontsize=11)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    return out_png

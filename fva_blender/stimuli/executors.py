@@ -1,0 +1,111 @@
+"""Where tasks run: in this process's thread, a spawn-context process pool, or a Dask cluster.
+
+A task (a few jobs) always runs in a *fresh* interpreter, ``python -m fva_blender.stimuli.worker``,
+whichever executor hands it out, so Blender is never forked after a render and one crash costs one
+task. Executors only decide where that child is started; they return each task's per-job results.
+This module imports neither bpy nor Dask at import time, so spawned pool processes and Dask
+workers unpickle ``run_task`` cheaply.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+
+from fva_blender.errors import FVAError
+
+_ONE_RENDER_AT_A_TIME = threading.Lock()     # per process: a Dask worker with several threads renders one task at a time
+
+
+class ExecutorError(FVAError):
+    """An executor that cannot start (no Dask scheduler at that address, ...)."""
+
+
+def run_task(jobs: list[dict]) -> list[dict]:
+    """Run ``jobs`` (job dicts) in a fresh ``python -m fva_blender.stimuli.worker``; per-job results."""
+    payload = json.dumps({"jobs": jobs})
+    env = dict(os.environ, FVA_NO_PROGRESS="1")
+    with _ONE_RENDER_AT_A_TIME:
+        proc = subprocess.run([sys.executable, "-m", "fva_blender.stimuli.worker", "-"], input=payload,
+                              capture_output=True, text=True, env=env)
+    done = {}
+    for line in proc.stdout.splitlines():
+        if line.startswith("{"):
+            try:
+                r = json.loads(line)
+                done[r["id"]] = r
+            except (json.JSONDecodeError, KeyError):
+                continue
+    tail = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+    return [done.get(j["id"], {"id": j["id"], "ok": False, "error": f"worker died ({proc.returncode}): {tail}"})
+            for j in jobs]
+
+
+Poll = Callable[[], None]
+
+
+def _drain(futures: list[Future], poll: Poll, interval_s: float = 0.5) -> list[dict]:
+    """Wait for every future, calling ``poll`` between waits (the progress bar); flat results."""
+    pending, results = set(futures), []
+    while pending:
+        done, pending = wait(pending, timeout=interval_s, return_when=FIRST_COMPLETED)
+        for f in done:
+            results.extend(f.result())
+        poll()
+    return results
+
+
+def run_serial(tasks: Iterable[list[dict]], poll: Poll) -> list[dict]:
+    """One task after the other, each in its own child interpreter (``--jobs 1``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as pool:      # a thread, so the bar keeps moving
+        return _drain([pool.submit(run_task, t) for t in tasks], poll)
+
+
+def run_pool(tasks: Iterable[list[dict]], n: int, poll: Poll) -> list[dict]:
+    """``n`` spawned (never forked) pool processes, each starting one child per task (``--jobs N``)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return _drain([pool.submit(run_task, t) for t in tasks], poll)
+
+
+def run_dask(tasks: list[list[dict]], poll: Poll, *, scheduler: str | None = None, local_workers: int = 0) -> list[dict]:
+    """Submit every task to Dask: a running scheduler (``tcp://HOST:PORT``) or a new LocalCluster."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ExecutorError("Dask is not installed: pip install 'dask[distributed]'") from None
+    cluster = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        else:
+            cluster = LocalCluster(n_workers=local_workers, processes=True, threads_per_worker=1,
+                                   dashboard_address=None, silence_logs=50)
+            client = Client(cluster)
+        with client:
+            futures = [client.submit(run_task, t, pure=False, key=f"fva-task-{i}-{t[0]['id']}")
+                       for i, t in enumerate(tasks)]
+            pending, results = set(futures), []
+            while pending:
+                done = [f for f in pending if f.done()]
+                for f in done:
+                    results.extend(f.result())
+                    pending.discard(f)
+                poll()
+                if pending:
+                    threading.Event().wait(0.5)
+            return results
+    finally:
+        if cluster is not None:
+            cluster.close()

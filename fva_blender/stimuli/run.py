@@ -1,0 +1,118 @@
+"""``run_job(job) -> manifest entry``: the one function that turns a stimulus job into files.
+
+Every executor (in-process, spawned pool, Dask) ends up here, inside a fresh interpreter
+(:mod:`fva_blender.stimuli.worker`). The job renders into a private staging folder inside the
+output folder; only when the MP4, contact sheet and sidecar are complete are they renamed to their
+final names, and then the job's *record* (``.fva/jobs/<id>.json``: job key, entry, hashes,
+timings) is written atomically. The record is what "done" means: a ``kill -9`` at any moment
+leaves at worst a staging folder (removed by the next run) and finished files without a record
+(rendered again, byte-identically). The sidecar keeps no timings, so it is reproducible too.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import time
+from pathlib import Path
+
+from fva_blender.errors import RenderError
+from fva_blender.io.atomic import write_text_atomic
+from fva_blender.stimuli import confounds
+from fva_blender.stimuli.expand import sha256_file
+from fva_blender.stimuli.job import Job
+
+STATE_DIR = ".fva"
+
+
+def record_path(out_dir: str | Path, job_id: str) -> Path:
+    return Path(out_dir) / STATE_DIR / "jobs" / f"{job_id}.json"
+
+
+def staging_dir(out_dir: str | Path, job_id: str) -> Path:
+    return Path(out_dir) / STATE_DIR / "staging" / f"{job_id}.{socket.gethostname()}.{os.getpid()}"
+
+
+def file_names(job_id: str) -> dict[str, str]:
+    return {"file": f"{job_id}.mp4", "contact_sheet": f"{job_id}.sheet.png", "sidecar": f"{job_id}.json"}
+
+
+def run_job(job: Job) -> dict:
+    """Render ``job`` into ``job.out_dir`` and return its manifest entry (also saved in its record)."""
+    t0 = time.perf_counter()
+    out = Path(job.out_dir)
+    stage = staging_dir(out, job.id)
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir(parents=True)
+    try:
+        names = file_names(job.id)
+        result = _render(job, stage / names["file"])
+        t1 = time.perf_counter()
+        _clean_sidecar(result.sidecar, job)
+        entry = _entry(job, result, stage)
+        hashes = {k: sha256_file(stage / names[k]) for k in ("contact_sheet", "sidecar")}
+        entry.update(sha256=sha256_file(stage / names["file"]), contact_sheet_sha256=hashes["contact_sheet"],
+                     sidecar_sha256=hashes["sidecar"])
+        for k in ("contact_sheet", "sidecar", "file"):             # the video last: it is what readers look for
+            os.replace(stage / names[k], out / names[k])
+        timings = {k: round(v, 3) for k, v in result.timings_s.items()}
+        timings.update(job_s=round(time.perf_counter() - t0, 3), after_render_s=round(time.perf_counter() - t1, 3))
+        from fva_blender.blender.session import BLENDER_VERSION
+
+        record = {"job_key": job.key, "entry": entry, "timings_s": timings, "blender": BLENDER_VERSION,
+                  "host": socket.gethostname(), "pid": os.getpid()}
+        write_text_atomic(record_path(out, job.id), json.dumps(record, indent=1) + "\n")
+        return entry
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _clean_sidecar(sidecar: Path, job: Job) -> None:
+    """Drop what differs between two runs (timings) and add the job's own description."""
+    doc = json.loads(sidecar.read_text(encoding="utf-8"))
+    doc.pop("timings_s", None)
+    doc["stimulus"] = {k: v for k, v in job.to_dict().items() if k not in ("out_dir", "format")}
+    write_text_atomic(sidecar, json.dumps(doc, indent=2, default=str) + "\n")
+
+
+def _entry(job: Job, result, stage: Path) -> dict:
+    """The manifest entry of a rendered job (MANIFEST.md), confounds included."""
+    names = file_names(job.id)
+    n, fps = int(result.n_frames), float(result.fps)
+    walkers = [a.bvh for a in job.agents if a.action == "walk"]
+    conf = {"walking_speed_m_s": round(sum(confounds.walking_speed_m_s(b) for b in walkers) / len(walkers), 4)
+            if walkers else 0.0, **confounds.video_confounds(stage / names["file"], n)}
+    agents = [{"rating_id": a.rating_id, "side": a.side,
+               "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
+               "cues": dict(a.cues), "rig": a.rig, "description": a.label, "action": a.action,
+               **({"openness": a.openness} if a.openness else {}),
+               **({"contact": a.contact} if a.contact is not None else {}),
+               "position_m": list(a.position_m), "decision": a.decision, "provenance": a.provenance,
+               **({"override": True} if a.override else {})} for a in job.agents]
+    r = job.render
+    return {"id": job.id, "group": job.group, "kind": job.kind, **names, "frames": n, "fps": fps,
+            "resolution": list(r.resolution), "duration_s": round(n / fps, 4), "description": job.description,
+            "seed": job.seed, "agents": agents, "inputs": job.inputs,
+            "render": {"style": r.style, "engine": r.engine, "quality": r.quality, "camera": r.camera,
+                       "framing": r.framing}, "confounds": {"duration_s": round(n / fps, 4), **conf}}
+
+
+def _render(job: Job, mp4: Path):
+    """Dispatch: one agent on the single-character path, several on the group driver."""
+    if len(job.agents) > 1 or job.render.framing != "full":
+        return _render_group(job, mp4)
+    from fva_blender.stimuli import single
+
+    return single.render_single(job, mp4)
+
+
+def _render_group(job: Job, mp4: Path):
+    try:
+        from fva_blender.blender import group
+    except ImportError:
+        raise RenderError(f"stimulus '{job.id}' shows {len(job.agents)} agents (framing '{job.render.framing}'): "
+                          f"that needs the group driver (fva_blender.blender.group), not installed here") from None
+    from fva_blender.stimuli import single
+
+    return single.render_with_group(group, job, mp4)

@@ -16,6 +16,7 @@ import numpy as np
 from fva_blender.io import video
 from fva_blender.io.atomic import atomic_path, write_text_atomic
 
+STEP = 2                           # examine every STEP-th row and column
 SAMPLES = 12                       # frames examined per video (evenly spaced, like the contact sheet)
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 COLUMNS = ("id", "group", "duration_s", "walking_speed_m_s", "figure_height_px", "figure_height_frac",
@@ -36,16 +37,28 @@ def frame_confounds(frames: np.ndarray) -> dict:
     """Figure height (median over frames of the foreground's bounding-box height) and mean luma.
 
     frames : (N, H, W, 3) uint8 RGB. The foreground is whatever differs from the frame's top and
-    bottom rows (the studio background and the floor in front of the figure).
+    bottom rows (the studio background and the floor in front of the figure). Every second row
+    and column is examined (heights are good to 2 px), which keeps this cheap beside a render.
     """
+    h = int(frames.shape[1])
+    frames = frames[:, ::STEP, ::STEP]
     heights = []
     for f in frames:
-        box = video.bounding_box(video.foreground_mask(f, video.border_colours(f)))
-        heights.append(0 if box is None else box[3] - box[1] + 1)
-    h = int(frames.shape[1])
+        rows = _foreground_rows(f)
+        heights.append(0 if len(rows) == 0 else int(rows[-1] - rows[0] + 1) * STEP)
     height_px = float(np.median(heights))
     return {"figure_height_px": round(height_px, 1), "figure_height_frac": round(height_px / h, 4),
             "mean_luminance": round(float((frames.reshape(-1, 3) @ LUMA).mean()), 3)}
+
+
+def _foreground_rows(frame: np.ndarray, tol: int = 24) -> np.ndarray:
+    """Row indices holding a pixel unlike both stage colours (``video.foreground_mask``'s rule,
+    largest channel difference > ``tol``, computed per colour to stay cheap)."""
+    f = frame.astype(np.int16)
+    fg = np.ones(f.shape[:2], bool)
+    for c in video.border_colours(frame).astype(np.int16):
+        fg &= np.abs(f - c).max(axis=-1) > tol
+    return np.flatnonzero(fg.any(axis=1))
 
 
 def video_confounds(mp4: str | Path, n_frames: int) -> dict:

@@ -49,8 +49,8 @@ def run_job(job: Job) -> dict:
         names = file_names(job.id)
         result = _render(job, stage / names["file"])
         t1 = time.perf_counter()
-        _clean_sidecar(result.sidecar, job)
-        entry = _entry(job, result, stage)
+        facts = _clean_sidecar(result.sidecar, job)
+        entry = _entry(job, result, stage, facts)
         hashes = {k: sha256_file(stage / names[k]) for k in ("contact_sheet", "sidecar")}
         entry.update(sha256=sha256_file(stage / names["file"]), contact_sheet_sha256=hashes["contact_sheet"],
                      sidecar_sha256=hashes["sidecar"])
@@ -68,21 +68,30 @@ def run_job(job: Job) -> dict:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _clean_sidecar(sidecar: Path, job: Job) -> None:
+def _clean_sidecar(sidecar: Path, job: Job) -> dict:
     """Drop what differs between two runs (timings) and add the job's own description."""
     doc = json.loads(sidecar.read_text(encoding="utf-8"))
     doc.pop("timings_s", None)
     doc["stimulus"] = {k: v for k, v in job.to_dict().items() if k not in ("out_dir", "format")}
     write_text_atomic(sidecar, json.dumps(doc, indent=2, default=str) + "\n")
+    return doc
 
 
-def _entry(job: Job, result, stage: Path) -> dict:
+def _walking_speed(job: Job, facts: dict) -> float:
+    """Mean gait speed of the walking agents (the single-agent path measured it already)."""
+    walkers = [a.bvh for a in job.agents if a.action == "walk"]
+    if not walkers:
+        return 0.0
+    if "walking_speed_m_s" in facts:
+        return float(facts["walking_speed_m_s"])
+    return round(sum(confounds.walking_speed_m_s(b) for b in walkers) / len(walkers), 4)
+
+
+def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     """The manifest entry of a rendered job (MANIFEST.md), confounds included."""
     names = file_names(job.id)
     n, fps = int(result.n_frames), float(result.fps)
-    walkers = [a.bvh for a in job.agents if a.action == "walk"]
-    conf = {"walking_speed_m_s": round(sum(confounds.walking_speed_m_s(b) for b in walkers) / len(walkers), 4)
-            if walkers else 0.0, **confounds.video_confounds(stage / names["file"], n)}
+    conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.video_confounds(stage / names["file"], n)}
     agents = [{"rating_id": a.rating_id, "side": a.side,
                "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
                "cues": dict(a.cues), "rig": a.rig, "description": a.label, "action": a.action,

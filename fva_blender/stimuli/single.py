@@ -49,11 +49,13 @@ def walk_motion(agent: AgentJob, character, fps: float, n_frames: int | None) ->
     source = load_bvh(agent.bvh)
     canon = face_heading(to_canonical(resample(source, fps)), agent.heading_deg)
     motion = from_canonical(canon, character.skeleton, character.rig_map, in_place=agent.in_place)
-    facts = {"source": {"frames": source.n_frames, "fps": source.fps, "tpose_dropped": source.meta.get("tpose_dropped")}}
+    features = gait_features(source)
+    facts = {"source": {"frames": source.n_frames, "fps": source.fps, "tpose_dropped": source.meta.get("tpose_dropped")},
+             "walking_speed_m_s": round(float(features["speed_m_s"]), 4)}
     if n_frames is not None and n_frames != motion.n_frames:
         period = None
         if n_frames > motion.n_frames:
-            period = stride_period_frames(gait_features(source)["cadence_steps_s"], fps)
+            period = stride_period_frames(features["cadence_steps_s"], fps)
         motion = fit_length(motion, n_frames, period)
         facts["fitted"] = motion.meta.get("looped", {"trimmed_to": n_frames})
     if not agent.in_place:          # the path's middle at the agent's position: same camera for every gait

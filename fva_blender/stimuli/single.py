@@ -110,8 +110,9 @@ def render_single(job: Job, mp4: Path):
 
 def render_with_group(group, job: Job, mp4: Path):
     """Several agents (or upper-body framing) through the group driver ``fva_blender.blender.group``."""
-    specs = [group.AgentSpec(rig=a.rig, action=a.action, bvh=a.bvh, openness=a.openness, contact=a.contact,
-                             look_at_m=a.look_at_m, position_m=tuple(a.position_m), heading_deg=a.heading_deg,
+    specs = [group.AgentSpec(rig=a.rig, action=a.action, bvh=a.bvh, openness=a.openness or "open",
+                             contact=True if a.contact is None else a.contact,
+                             look_at_m=a.look_at_m if a.action == "gaze" and a.contact is False else None, position_m=tuple(a.position_m), heading_deg=a.heading_deg,
                              in_place=a.in_place, repeats=a.repeats, start_s=a.start_s, label=a.rating_id)
              for a in job.agents]
     inputs = {k: Path(v["path"]) for k, v in job.inputs.items() if k != "library"}

@@ -206,8 +206,8 @@ def merge_lock(out: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def merge(out_dir: str | Path, all_jobs: list[Job], set_info: dict) -> tuple[Path, list[str]]:
-    """Write the set's manifest and confounds from every job record (atomic, under a lock)."""
+def merge(out_dir: str | Path, all_jobs: list[Job], set_info: dict, *, chart: bool = True) -> tuple[Path, list[str]]:
+    """Write the set's manifest and confounds (+ chart) from every job record (atomic, under a lock)."""
     out = Path(out_dir).resolve()
     with merge_lock(out):
         for stray in list(out.glob(".manifest.*")) + list(out.glob(".confounds.*")):
@@ -215,7 +215,7 @@ def merge(out_dir: str | Path, all_jobs: list[Job], set_info: dict) -> tuple[Pat
         doc, missing = _document(out, all_jobs, set_info)
         js, _ = write_manifest(out, doc)
         if doc["stimuli"]:
-            confounds.write_confounds(out, doc["stimuli"])
+            confounds.write_confounds(out, doc["stimuli"], chart=chart)
     return js, missing
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from fva_blender.io import video
 from fva_blender.io.atomic import atomic_path, write_text_atomic
 
-STEP = 2                           # examine every STEP-th row and column
+TILE_MAX_W = 480                   # io.video.contact_sheet's default largest tile width
+LABEL_BOX = (52, 24)               # (w, h) px of a tile's frame-number label, top-left
 SAMPLES = 12                       # frames examined per video (evenly spaced, like the contact sheet)
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 COLUMNS = ("id", "group", "duration_s", "walking_speed_m_s", "figure_height_px", "figure_height_frac",
@@ -33,40 +34,77 @@ def walking_speed_m_s(bvh: str | Path | None) -> float:
     return round(float(gait_features(read_bvh(bvh))["speed_m_s"]), 4)
 
 
-def frame_confounds(frames: np.ndarray) -> dict:
+def frame_confounds(frames: np.ndarray, step: int = 2) -> dict:
     """Figure height (median over frames of the foreground's bounding-box height) and mean luma.
 
     frames : (N, H, W, 3) uint8 RGB. The foreground is whatever differs from the frame's top and
     bottom rows (the studio background and the floor in front of the figure). Every second row
-    and column is examined (heights are good to 2 px), which keeps this cheap beside a render.
+    and column (``step``) is examined (heights are good to 2 px), which keeps this cheap.
     """
+    import cv2
+
     h = int(frames.shape[1])
-    frames = frames[:, ::STEP, ::STEP]
+    frames = frames[:, ::step, ::step]
     heights = []
     for f in frames:
         rows = _foreground_rows(f)
-        heights.append(0 if len(rows) == 0 else int(rows[-1] - rows[0] + 1) * STEP)
+        heights.append(0 if len(rows) == 0 else int(rows[-1] - rows[0] + 1) * step)
     height_px = float(np.median(heights))
     return {"figure_height_px": round(height_px, 1), "figure_height_frac": round(height_px / h, 4),
-            "mean_luminance": round(float((frames.reshape(-1, 3) @ LUMA).mean()), 3)}
+            "mean_luminance": round(float(np.mean([cv2.mean(np.ascontiguousarray(f))[:3] for f in frames], axis=0)
+                                          @ LUMA), 3)}
 
 
 def _foreground_rows(frame: np.ndarray, tol: int = 24) -> np.ndarray:
     """Row indices holding a pixel unlike both stage colours (``video.foreground_mask``'s rule,
     largest channel difference > ``tol``, computed per colour to stay cheap)."""
-    f = frame.astype(np.int16)
-    fg = np.ones(f.shape[:2], bool)
-    for c in video.border_colours(frame).astype(np.int16):
-        fg &= np.abs(f - c).max(axis=-1) > tol
-    return np.flatnonzero(fg.any(axis=1))
+    import cv2
+
+    frame = np.ascontiguousarray(frame)
+    background = np.zeros(frame.shape[:2], np.uint8)
+    for c in video.border_colours(frame):
+        lo, hi = np.clip(c - tol, 0, 255), np.clip(c + tol, 0, 255)
+        background |= cv2.inRange(frame, lo, hi)          # every channel within tol of the colour
+    return np.flatnonzero((background == 0).any(axis=1))
 
 
 def video_confounds(mp4: str | Path, n_frames: int) -> dict:
+    """Confounds from ``SAMPLES`` decoded frames of ``mp4`` (see :func:`frame_confounds`)."""
     picks = np.unique(np.linspace(0, n_frames - 1, SAMPLES).round().astype(int))
     return frame_confounds(video.read_frames(mp4, list(picks)))
 
 
-def write_confounds(folder: str | Path, stimuli: list[dict]) -> tuple[Path, Path | None]:
+def sheet_tiles(sheet_png: str | Path, size: tuple[int, int], n_frames: int, cols: int = 4, rows: int = 3) -> np.ndarray:
+    """The frames of a contact sheet (``io.video.contact_sheet``'s layout) as ``(N, h, w, 3)`` RGB.
+
+    The sheet already holds ``cols x rows`` evenly spaced frames, so the confounds need no second
+    decode of the video. Each tile's frame-number label (top-left corner) is painted over with
+    the tile's background colour. size : the video's (width, height); tiles may be scaled down.
+    """
+    import cv2
+
+    img = cv2.imread(str(sheet_png), cv2.IMREAD_COLOR)[:, :, ::-1]
+    w, h = size
+    tile_w = min(w, TILE_MAX_W)
+    tile_h = img.shape[0] // rows
+    n = len(np.unique(np.linspace(0, n_frames - 1, cols * rows).round().astype(int)))
+    tiles = np.stack([img[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w]
+                      for r, c in (divmod(k, cols) for k in range(n))])
+    for t in tiles:
+        t[:LABEL_BOX[1], :LABEL_BOX[0]] = np.median(t[:2].reshape(-1, 3), axis=0).astype(np.uint8)
+    return tiles
+
+
+def sheet_confounds(sheet_png: str | Path, size: tuple[int, int], n_frames: int) -> dict:
+    """Figure height and luminance from the contact sheet, in the video's own pixels."""
+    tiles = sheet_tiles(sheet_png, size, n_frames)
+    out = frame_confounds(tiles, step=1)
+    scale = size[1] / tiles.shape[1]
+    out["figure_height_px"] = round(out["figure_height_px"] * scale, 1)
+    return out
+
+
+def write_confounds(folder: str | Path, stimuli: list[dict], *, chart: bool = True) -> tuple[Path, Path | None]:
     """``confounds.csv`` (one row per stimulus) and the chart ``confounds.png`` beside it."""
     folder = Path(folder)
     buf = io.StringIO()
@@ -79,8 +117,8 @@ def write_confounds(folder: str | Path, stimuli: list[dict]) -> tuple[Path, Path
         rows.append(row)
         w.writerow(row)
     table = write_text_atomic(folder / "confounds.csv", buf.getvalue())
-    chart = plot_confounds(folder / "confounds.png", rows) if rows else None
-    return table, chart
+    png = plot_confounds(folder / "confounds.png", rows) if rows and chart else None
+    return table, png
 
 
 def plot_confounds(out_png: Path, rows: list[list]) -> Path:

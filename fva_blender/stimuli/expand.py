@@ -118,6 +118,8 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
     if rig not in ("default", "default-b"):
         inputs[f"rig:{a.rating_id}" if len(st.agents) > 1 else "rig"] = rig
     look = a.look_at_m
+    if look is not None and not (action == "gaze" and not extra["contact"]):
+        raise SceneError(f"key '{where}.look_at_m': only for a gaze agent without eye contact", path=s.path)
     if action == "gaze" and not extra["contact"] and look is None:
         look = floor_point_ahead(x, 0.0, a.heading_deg)
     return AgentJob(rating_id=a.rating_id, action=action, rig=rig, side=_side(x, xs), bvh=bvh,

@@ -60,8 +60,8 @@ def format_csv(doc: dict) -> str:
 def write_manifest(folder: str | Path, doc: dict) -> tuple[Path, Path]:
     """Check ``doc`` and write ``folder/manifest.json`` and ``folder/manifest.csv`` atomically."""
     folder = Path(folder)
-    doc = dict(doc, stimuli=sorted(doc["stimuli"], key=lambda s: s["id"]))
     check_manifest(doc, folder / "manifest.json")
+    doc = dict(doc, stimuli=sorted(doc["stimuli"], key=lambda s: s["id"]))
     js = write_text_atomic(folder / "manifest.json", json.dumps(doc, indent=2, sort_keys=False) + "\n")
     cs = write_text_atomic(folder / "manifest.csv", format_csv(doc))
     return js, cs

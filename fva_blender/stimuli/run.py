@@ -91,7 +91,7 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     """The manifest entry of a rendered job (MANIFEST.md), confounds included."""
     names = file_names(job.id)
     n, fps = int(result.n_frames), float(result.fps)
-    conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.video_confounds(stage / names["file"], n)}
+    conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n)}
     agents = [{"rating_id": a.rating_id, "side": a.side,
                "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
                "cues": dict(a.cues), "rig": a.rig, "description": a.label, "action": a.action,

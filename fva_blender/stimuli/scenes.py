@@ -28,6 +28,7 @@ ANSWERS = ("yes", "no")
 QUALITIES = ("preview", "final")
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
+DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"   # as `fva model pick`
 _ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -205,6 +206,8 @@ def _stimulus(t: _Table, base: Path) -> StimulusDecl:
     if counter and len(agents) != 2:
         raise t.bad("counterbalance", "false unless the stimulus has exactly two agents")
     sides = [a.side for a in agents if a.side is not None]
+    if 0 < len(sides) < len(agents):
+        raise SceneError(f"key '{t.key('agent')}': give every agent a side, or none", path=t.path)
     if len(sides) != len(set(sides)):
         raise SceneError(f"key '{t.key('agent')}': two agents on the same side", path=t.path)
     rig = t.get("rig", str)
@@ -240,7 +243,8 @@ def load_set(path: str | Path) -> SetDecl:
     s = _Table(top.get("set", dict, required=True, expected="a [set] table"), "set", p)
     s.check_keys(_SET_KEYS)
     base = p.resolve().parent
-    library = (base / s.get("library", str, "../mocap/gaits.toml")).resolve()
+    name = s.get("name", str, p.stem)
+    library = (base / s.get("library", str, str(DEFAULT_LIBRARY))).resolve()
     if not library.is_file():
         raise SceneError(f"key 'set.library': no gait library at {library}", path=p)
     resolution = s.vector("resolution", 2) or (640.0, 480.0)
@@ -255,7 +259,7 @@ def load_set(path: str | Path) -> SetDecl:
     if rig not in ("default", "default-b"):
         rig = str((base / rig).resolve()) if not Path(rig).is_absolute() else rig
     return SetDecl(
-        name=s.get("name", str, p.stem), description=s.get("description", str, ""), path=p.resolve(),
+        name=name, description=s.get("description", str, ""), path=p.resolve(),
         library=library, seed=s.get("seed", int, 0), rig=rig, style=s.get("style", str, "character", choices=STYLES),
         engine=s.get("engine", str, "workbench", choices=ENGINES),
         quality=s.get("quality", str, "preview", choices=QUALITIES),

@@ -117,5 +117,9 @@ def render_with_group(group, job: Job, mp4: Path):
              for a in job.agents]
     inputs = {k: Path(v["path"]) for k, v in job.inputs.items() if k != "library"}
     facts = {"job": "group", "agents": [a.rating_id for a in job.agents]}
-    return group.render_group(specs, options_of(job), Outputs(mp4=mp4), framing=job.render.framing,
+    r = job.render
+    options = options_of(job)
+    if r.duration_s is not None:            # exactly duration x fps frames, as on the single-agent path
+        options = replace(options, max_frames=target_frames(job, 0))
+    return group.render_group(specs, options, Outputs(mp4=mp4), framing=job.render.framing,
                               duration_s=job.render.duration_s, inputs=inputs, facts=facts)

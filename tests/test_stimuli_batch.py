@@ -12,6 +12,7 @@ from hypothesis import given, settings, strategies as st
 
 from fva_blender.stimuli import batch
 from fva_blender.stimuli.expand import parse_shard, sha256_file, shard
+from fva_blender.behavior.agents import AgentSpec
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec
 from fva_blender.stimuli.manifest import CSV_HEADER, ManifestError, read_manifest, write_manifest
 from fva_blender.stimuli.run import file_names, record_path
@@ -21,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def make_job(i: int, out: Path, duration: float = 2.0, agents: int = 1) -> Job:
-    ag = tuple(AgentJob(rating_id=f"r{i}.{k}", action="idle", rig="default", side="center" if agents == 1 else
+    ag = tuple(AgentJob(rating_id=f"r{i}.{k}", spec=AgentSpec(), side="center" if agents == 1 else
                         ("left", "right")[k], f_pred=(0.2, 0.2), cues={"f": 0.2, "gait": "tired", "hand": "absent",
                         "head": "absent", "xi": 0}) for k in range(agents))
     return Job(id=f"s{i:03d}", group=f"g{i % 3}", kind="scene", description=f"stimulus {i}", seed=i, agents=ag,
@@ -37,8 +38,8 @@ def fake_done(job: Job, out: Path, payload: bytes = b"video") -> dict:
              "contact_sheet_sha256": sha256_file(out / names["contact_sheet"]),
              "sidecar_sha256": sha256_file(out / names["sidecar"]), "frames": 60, "fps": 30.0,
              "resolution": [640, 480], "duration_s": 2.0, "description": job.description, "seed": job.seed,
-             "agents": [{"rating_id": a.rating_id, "side": a.side, "f_pred": 0.2, "cues": a.cues, "rig": a.rig,
-                         "description": ""} for a in job.agents],
+             "agents": [{"rating_id": a.rating_id, "side": a.side, "f_pred": 0.2, "cues": a.cues, "rig": a.spec.rig,
+                         "description": a.description} for a in job.agents],
              "inputs": {}, "confounds": {"duration_s": 2.0, "walking_speed_m_s": 0.0, "figure_height_px": 300.0,
                                          "figure_height_frac": 0.625, "mean_luminance": 120.0}}
     p = record_path(out, job.id)

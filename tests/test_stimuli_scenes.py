@@ -58,34 +58,34 @@ def test_gaits_are_model_picks(validation_jobs):
     for sid, f in (("gait_1", 0.2), ("gait_2", 0.5), ("gait_3", 0.9)):
         (agent,) = by_id[sid].agents
         d = decide(f, lib)
-        assert agent.action == "walk" and agent.cues["gait"] == d.gait
-        assert Path(agent.bvh) == lib.resolve(lib.get(d.gait))
+        assert agent.spec.action == "walk" and agent.cues["gait"] == d.gait
+        assert Path(agent.spec.bvh) == lib.resolve(lib.get(d.gait))
         assert agent.decision == d.to_dict()
         assert agent.provenance["gait_source"] == d.gait_source and agent.provenance["library_sha256"]
-        assert by_id[sid].inputs["motion"] == {"path": agent.bvh, "sha256": sha256_file(agent.bvh)}
+        assert by_id[sid].inputs["motion"] == {"path": agent.spec.bvh, "sha256": sha256_file(agent.spec.bvh)}
 
 
 def test_pairs_resolve_answers_and_counterbalance(validation_jobs):
     by_id = {j.id: j for j in validation_jobs}
     for base, gesture in (("nodding", "nod"), ("shaking", "shake")):
         lr, rl = by_id[f"{base}_lr"], by_id[f"{base}_rl"]
-        assert [a.action for a in lr.agents] == [gesture, "idle"]      # listed left to right
-        assert [a.action for a in rl.agents] == ["idle", gesture]
+        assert [a.spec.action for a in lr.agents] == [gesture, "idle"]      # listed left to right
+        assert [a.spec.action for a in rl.agents] == ["idle", gesture]
         assert [a.side for a in lr.agents] == ["left", "right"]
         assert lr.group == rl.group == base
-        assert [a.position_m[0] < 0 for a in lr.agents] == [True, False]   # screen left = world -X
-        nodder = next(a for a in lr.agents if a.action == gesture)
+        assert [a.spec.position_m[0] < 0 for a in lr.agents] == [True, False]   # screen left = world -X
+        nodder = next(a for a in lr.agents if a.spec.action == gesture)
         assert nodder.cues["head"] == "present" and nodder.f_pred == (0.5, 1.0)
     gaze = by_id["gazing_lr"].agents
-    assert [a.contact for a in gaze] == [True, False]
+    assert [a.spec.contact for a in gaze] == [True, False]
     away = gaze[1]
-    assert away.look_at_m[2] == 0.0 and away.look_at_m[1] < -1.0      # on the floor, ahead of it (-Y)
-    assert abs(away.look_at_m[0] - away.position_m[0]) < 1e-9
+    assert away.spec.look_at_m[2] == 0.0 and away.spec.look_at_m[1] < -1.0      # on the floor, ahead of it (-Y)
+    assert abs(away.spec.look_at_m[0] - away.spec.position_m[0]) < 1e-9
 
 
 def test_waving_levels(validation_jobs):
     by_id = {j.id: j for j in validation_jobs}
-    assert [by_id[f"waving_{i}"].agents[0].openness for i in (1, 2, 3)] == ["closed", "slight", "open"]
+    assert [by_id[f"waving_{i}"].agents[0].spec.openness for i in (1, 2, 3)] == ["closed", "slight", "open"]
     assert by_id["waving_1"].agents[0].cues["hand"] == "closed"
     assert by_id["waving_3"].agents[0].cues["hand"] == "open"
 
@@ -129,7 +129,7 @@ def test_model_contradictions_are_errors_unless_overridden(tmp_path):
         expand_set(load_set(write(tmp_path, text)), tmp_path)
     ok = expand_set(load_set(write(tmp_path, text.replace("f_pred = 0.3", "f_pred = 0.3\n  override = true"))),
                     tmp_path)
-    assert ok[0].agents[0].action == "nod" and ok[0].agents[0].override
+    assert ok[0].agents[0].spec.action == "nod" and ok[0].agents[0].override
     wave = MINIMAL.replace('action = "walk"', 'action = "wave"\n  openness = "open"').replace("0.3", "0.5")
     with pytest.raises(SceneError, match="openness 'open', but m_hand = closed"):
         expand_set(load_set(write(tmp_path, wave)), tmp_path)
@@ -145,8 +145,8 @@ def test_own_bvh_other_rig_and_more_agents(tmp_path):
 ''' for i in range(2))
     (job,) = expand_set(load_set(write(tmp_path, text)), tmp_path)
     assert [a.side for a in job.agents] == ["left", "center", "right"]
-    walker = next(a for a in job.agents if a.action == "walk")
-    assert walker.bvh.endswith("brisk.bvh") and walker.rig == "default-b"
+    walker = next(a for a in job.agents if a.spec.action == "walk")
+    assert walker.spec.bvh.endswith("brisk.bvh") and walker.spec.rig == "default-b"
     assert "motion:a" in job.inputs
 
 

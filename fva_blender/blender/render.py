@@ -9,7 +9,6 @@ Workbench frames and MP4 files. Blender's own log lines are kept out of the term
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import shutil
@@ -28,6 +27,7 @@ import bpy
 from fva_blender import __version__
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import atomic_path, check_writable_dir, write_text_atomic
+from fva_blender.io.digest import sha256_file  # noqa: F401  (re-exported: rd.sha256_file)
 
 ENGINES = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
 QUALITIES = ("preview", "final")
@@ -246,14 +246,6 @@ def save_blend(path: str | Path) -> Path:
         tmp.unlink()        # an existing file would be kept as a ".blend1" backup beside it
         bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, check_existing=False, compress=True)
     return path
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def sidecar_path(video: str | Path) -> Path:

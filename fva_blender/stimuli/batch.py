@@ -22,7 +22,7 @@ from pathlib import Path
 from fva_blender import __version__
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.stimuli import confounds, executors
-from fva_blender.stimuli.expand import sha256_file
+from fva_blender.io.digest import sha256_file
 from fva_blender.stimuli.job import Job
 from fva_blender.stimuli.manifest import FORMAT, write_manifest
 from fva_blender.stimuli.run import STATE_DIR, file_names, record_path

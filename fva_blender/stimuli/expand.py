@@ -8,27 +8,20 @@ says ``override = true``.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import re
 from dataclasses import replace
 from pathlib import Path
 
+from fva_blender.behavior.agents import AgentSpec
 from fva_blender.errors import SceneError
+from fva_blender.io.digest import sha256_file
 from fva_blender.friendliness.library import GaitLibrary, load_library
 from fva_blender.friendliness.model import CueDecision, HandGesture, HeadGesture, decide
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec, derive_seed
 from fva_blender.stimuli.scenes import AgentDecl, SetDecl, StimulusDecl
 
 FLOOR_LOOK_AHEAD_M = 1.5      # an agent without eye contact looks at the floor this far ahead
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def cues_of(d: CueDecision) -> dict:
@@ -122,11 +115,13 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
         raise SceneError(f"key '{where}.look_at_m': only for a gaze agent without eye contact", path=s.path)
     if action == "gaze" and not extra["contact"] and look is None:
         look = floor_point_ahead(x, 0.0, a.heading_deg)
-    return AgentJob(rating_id=a.rating_id, action=action, rig=rig, side=_side(x, xs), bvh=bvh,
-                    openness=extra.get("openness"), contact=extra.get("contact"), look_at_m=look,
-                    position_m=(x, 0.0), heading_deg=a.heading_deg, in_place=a.in_place, repeats=a.repeats,
-                    start_s=a.start_s, label=a.description, f_pred=a.f_pred, cues=cues_of(d),
-                    decision=d.to_dict(), provenance=provenance, override=a.override)
+    spec = AgentSpec(rig=rig, action=action, bvh=bvh, openness=extra.get("openness", "open"),
+                     contact=extra.get("contact", True), look_at_m=look, position_m=(x, 0.0),
+                     heading_deg=a.heading_deg, in_place=a.in_place, repeats=a.repeats, start_s=a.start_s,
+                     label=a.rating_id)
+    return AgentJob(rating_id=a.rating_id, spec=spec, side=_side(x, xs), description=a.description,
+                    f_pred=a.f_pred, cues=cues_of(d), decision=d.to_dict(), provenance=provenance,
+                    override=a.override)
 
 
 def _render_spec(s: SetDecl, st: StimulusDecl, quality: str | None, max_frames: int | None,
@@ -157,7 +152,7 @@ def expand_set(s: SetDecl, out_dir: str | Path, *, quality: str | None = None, m
             paths: dict[str, str] = {}
             agents = tuple(_agent_job(a, st, s, lib, x, order, _where(i, j), paths)
                            for j, (a, x) in enumerate(zip(st.agents, order)))
-            agents = tuple(sorted(agents, key=lambda ag: ag.position_m[0]))     # left to right on screen
+            agents = tuple(sorted(agents, key=lambda ag: ag.spec.position_m[0]))     # left to right on screen
             paths["library"] = str(lib.path)
             jobs.append(Job(id=sid, group=st.group, kind="scene", description=st.description,
                             seed=st.seed if st.seed is not None else derive_seed(s.seed, sid), agents=agents,

@@ -13,34 +13,26 @@ import json
 from dataclasses import asdict, dataclass, field, fields
 
 from fva_blender import __version__
+from fva_blender.behavior.agents import AgentSpec
 
 JOB_FORMAT = "fva-stimulus-job/1"
 
 
 @dataclass(frozen=True)
 class AgentJob:
-    """One agent, resolved: what it does, where it stands, and what the manifest says about it.
+    """One agent, resolved: what it does and where (``spec``, the group driver's ``AgentSpec``),
+    and what the manifest says about it.
 
-    action : walk | idle | wave | nod | shake | folded-arms | gaze (``answer`` is resolved already).
-    position_m : (x, y) world metres; heading_deg : body facing about +Z from -Y (towards the camera).
-    side : left | center | right as seen on screen. f_pred : (lo, hi). cues : the model's decision
-    in the manifest's short form; decision / provenance : ``fva model pick``'s full answer.
+    side : left | center | right as seen on screen. f_pred : (lo, hi), or None (skeleton studies).
+    cues : the model's decision in the manifest's short form; decision / provenance : ``fva model
+    pick``'s full answer and where its gait's f came from. override : explicit cues kept against
+    the model.
     """
 
     rating_id: str
-    action: str
-    rig: str
+    spec: AgentSpec
     side: str = "center"
-    bvh: str | None = None
-    openness: str | None = None
-    contact: bool | None = None
-    look_at_m: tuple[float, float, float] | None = None
-    position_m: tuple[float, float] = (0.0, 0.0)
-    heading_deg: float = 0.0
-    in_place: bool = False
-    repeats: int | None = None
-    start_s: float = 0.5
-    label: str = ""
+    description: str = ""
     f_pred: tuple[float, float] | None = None
     cues: dict = field(default_factory=dict)
     decision: dict | None = None
@@ -110,7 +102,7 @@ def job_from_dict(d: dict) -> Job:
     """Inverse of ``Job.to_dict`` (lists become tuples again, so the round trip is equal)."""
     if d.get("format") != JOB_FORMAT:
         raise ValueError(f"not a stimulus job (format {d.get('format')!r}, expected {JOB_FORMAT!r})")
-    agents = tuple(_make(AgentJob, a) for a in d["agents"])
+    agents = tuple(_make(AgentJob, dict(a, spec=_make(AgentSpec, a["spec"]))) for a in d["agents"])
     render = _make(RenderSpec, d["render"])
     rest = {k: v for k, v in d.items() if k not in ("format", "agents", "render")}
     return Job(**rest, agents=agents, render=render)

@@ -20,7 +20,7 @@ from pathlib import Path
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.stimuli import confounds
-from fva_blender.stimuli.expand import sha256_file
+from fva_blender.io.digest import sha256_file
 from fva_blender.stimuli.job import Job
 
 STATE_DIR = ".fva"
@@ -79,7 +79,7 @@ def _clean_sidecar(sidecar: Path, job: Job) -> dict:
 
 def _walking_speed(job: Job, facts: dict) -> float:
     """Mean gait speed of the walking agents (the single-agent path measured it already)."""
-    walkers = [a.bvh for a in job.agents if a.action == "walk"]
+    walkers = [a.spec.bvh for a in job.agents if a.spec.action == "walk"]
     if not walkers:
         return 0.0
     if "walking_speed_m_s" in facts:
@@ -94,10 +94,10 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n)}
     agents = [{"rating_id": a.rating_id, "side": a.side,
                "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
-               "cues": dict(a.cues), "rig": a.rig, "description": a.label, "action": a.action,
-               **({"openness": a.openness} if a.openness else {}),
-               **({"contact": a.contact} if a.contact is not None else {}),
-               "position_m": list(a.position_m), "decision": a.decision, "provenance": a.provenance,
+               "cues": dict(a.cues), "rig": a.spec.rig, "description": a.description, "action": a.spec.action,
+               **({"openness": a.spec.openness} if a.spec.action == "wave" else {}),
+               **({"contact": a.spec.contact} if a.spec.action == "gaze" else {}),
+               "position_m": list(a.spec.position_m), "decision": a.decision, "provenance": a.provenance,
                **({"override": True} if a.override else {})} for a in job.agents]
     r = job.render
     return {"id": job.id, "group": job.group, "kind": job.kind, **names, "frames": n, "fps": fps,

@@ -19,7 +19,8 @@ from fva_blender.blender.jobs import Outputs, RenderOptions, load_bvh, render_mo
 from fva_blender.core.motion import Motion
 from fva_blender.errors import RenderError
 from fva_blender.stimuli.cycles import face_heading, fit_length, stride_period_frames
-from fva_blender.stimuli.job import AgentJob, Job
+from fva_blender.behavior.agents import AgentSpec
+from fva_blender.stimuli.job import Job
 
 GESTURE_ACTIONS = ("wave", "nod", "shake", "folded-arms")
 
@@ -40,7 +41,7 @@ def target_frames(job: Job, natural: int) -> int:
     return max(1, n if r.max_frames is None else min(n, r.max_frames))
 
 
-def walk_motion(agent: AgentJob, character, fps: float, n_frames: int | None) -> tuple[Motion, dict]:
+def walk_motion(agent: AgentSpec, character, fps: float, n_frames: int | None) -> tuple[Motion, dict]:
     """The agent's BVH on ``character`` at ``fps``, looped/trimmed to ``n_frames`` (None: as is)."""
     from fva_blender.core.motion import resample
     from fva_blender.retarget.features import gait_features
@@ -64,7 +65,7 @@ def walk_motion(agent: AgentJob, character, fps: float, n_frames: int | None) ->
     return motion, facts
 
 
-def standing_motion(agent: AgentJob, character, fps: float, duration_s: float | None) -> tuple[Motion, dict]:
+def standing_motion(agent: AgentSpec, character, fps: float, duration_s: float | None) -> tuple[Motion, dict]:
     """A standing agent: idle, a gesture over the idle, or gaze (Section 4.5's standing stimuli)."""
     from fva_blender.behavior import idle
     from fva_blender.behavior.stimulus import gaze_motion, gesture_motion
@@ -72,7 +73,7 @@ def standing_motion(agent: AgentJob, character, fps: float, duration_s: float | 
 
     sk, rig_map = character.skeleton, character.rig_map
     if agent.action in GESTURE_ACTIONS:
-        kw = dict(openness=agent.openness or "open", repeats=agent.repeats, fps=fps, lead_s=agent.start_s)
+        kw = dict(openness=agent.openness, repeats=agent.repeats, fps=fps, lead_s=agent.start_s)
         motion, facts = gesture_motion(agent.action, sk, rig_map, tail_s=0.0, **kw)
         if duration_s is not None and duration_s > motion.duration_s:
             motion, facts = gesture_motion(agent.action, sk, rig_map, tail_s=duration_s - motion.duration_s, **kw)
@@ -89,7 +90,7 @@ def standing_motion(agent: AgentJob, character, fps: float, duration_s: float | 
 
 def render_single(job: Job, mp4: Path):
     """One agent: build the character, make its motion, film it with ``render_motion``."""
-    (agent,) = job.agents
+    agent = job.agents[0].spec
     session.reset()
     character = build_character(agent.rig)
     fps = float(job.render.fps)
@@ -110,11 +111,7 @@ def render_single(job: Job, mp4: Path):
 
 def render_with_group(group, job: Job, mp4: Path):
     """Several agents (or upper-body framing) through the group driver ``fva_blender.blender.group``."""
-    specs = [group.AgentSpec(rig=a.rig, action=a.action, bvh=a.bvh, openness=a.openness or "open",
-                             contact=True if a.contact is None else a.contact,
-                             look_at_m=a.look_at_m if a.action == "gaze" and a.contact is False else None, position_m=tuple(a.position_m), heading_deg=a.heading_deg,
-                             in_place=a.in_place, repeats=a.repeats, start_s=a.start_s, label=a.rating_id)
-             for a in job.agents]
+    specs = [a.spec for a in job.agents]
     inputs = {k: Path(v["path"]) for k, v in job.inputs.items() if k != "library"}
     facts = {"job": "group", "agents": [a.rating_id for a in job.agents]}
     r = job.render

@@ -14,6 +14,7 @@ import math
 import re
 from pathlib import Path
 
+from fva_blender.behavior.agents import AgentSpec
 from fva_blender.errors import SceneError
 from fva_blender.stimuli.expand import hashed_inputs
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec, derive_seed
@@ -83,8 +84,8 @@ def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skel
     out = str(Path(out_dir).resolve())
     jobs = []
     for sid, f in sorted(ids.items()):
-        agent = AgentJob(rating_id=f.stem, action="walk", rig=rig, bvh=str(f.resolve()), in_place=in_place,
-                         label=f"skeleton walk of {f.name}", heading_deg=0.0)
+        spec = AgentSpec(rig=rig, action="walk", bvh=str(f.resolve()), in_place=in_place, label=f.stem)
+        agent = AgentJob(rating_id=f.stem, spec=spec, description=f"skeleton walk of {f.name}")
         jobs.append(Job(id=sid, group="gaits", kind="gait", description=f"gait {f.stem} ({style}, "
                         f"{'in place' if in_place else 'across the frame'})", seed=derive_seed(seed, sid),
                         agents=(agent,), render=spec, inputs=hashed_inputs({"motion": str(f)}), out_dir=out))

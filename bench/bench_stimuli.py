@@ -1,0 +1,119 @@
+"""Batch speed: the validation set on each executor, a 49-gait skeleton set, and the batch overhead.
+
+Runs, in one go, the real CLI in fresh processes (timed from outside):
+
+1. ``fva stimuli render scenes/validation.toml`` at preview quality (Workbench, 640x480) with
+   ``--jobs 1``, ``--jobs 2`` and ``--dask-local 2``, each into its own empty folder; reports the
+   wall time, the speed-up over ``--jobs 1``, whether the three runs are byte-identical, and the
+   per-stimulus breakdown (frames, agents, Blender's render seconds, the whole job's seconds);
+2. ``fva stimuli skeletons`` over 49 BVH files (the CMU fixtures repeated under 49 names) with
+   ``--engine fast --jobs 2``.
+
+Batch overhead = everything but Blender's own rendering (``render_s`` in each job record: the
+``render(animation=True)`` call, or the fast path's drawing + encoding), as a share of the time the
+workers were busy: ``1 - sum(render_s) / (workers * wall)``. Targets: validation <= 5 min,
+skeletons <= 60 s, overhead <= 10 %.
+
+    .venv/bin/python bench/bench_stimuli.py                   # everything (~10 min on an idle 2-core box)
+    .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
+    .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+FIXTURES = REPO.parent / "shared" / "fixtures" / "cmu"
+FVA = [sys.executable, "-m", "fva_blender.cli"]
+
+
+def run(args: list[str]) -> float:
+    env = dict(os.environ, FVA_NO_PROGRESS="1")
+    t0 = time.perf_counter()
+    res = subprocess.run(FVA + args, cwd=REPO, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        sys.exit(f"failed: fva {' '.join(args)}\n{res.stderr[-3000:]}")
+    return wall
+
+
+def records(out: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted((out / ".fva" / "jobs").glob("*.json"))]
+
+
+def digest(out: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(out.glob("*")):
+        if p.is_file() and p.name != "confounds.png":
+            h.update(p.name.encode() + p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def overhead(recs: list[dict], wall: float, workers: int) -> float:
+    return 1.0 - sum(r["timings_s"]["render_s"] for r in recs) / (workers * wall)
+
+
+def bench_validation(tmp: Path, frames: int | None) -> None:
+    extra = [] if frames is None else ["--frames", str(frames)]
+    print(f"validation set, preview 640x480{'' if frames is None else f', first {frames} frames'}")
+    rows = []
+    for label, opts, workers in (("--jobs 1", ["--jobs", "1"], 1), ("--jobs 2", ["--jobs", "2"], 2),
+                                 ("--dask-local 2", ["--dask-local", "2"], 2)):
+        out = tmp / label.replace(" ", "").replace("-", "")
+        wall = run(["stimuli", "render", "scenes/validation.toml", "-o", str(out), *opts, *extra])
+        recs = records(out)
+        rows.append((label, wall, overhead(recs, wall, workers), digest(out), recs))
+    base = rows[0][1]
+    print(f"{'executor':<16} {'wall s':>8} {'speed-up':>8} {'overhead':>8}  outputs")
+    for label, wall, ovh, dig, _ in rows:
+        print(f"{label:<16} {wall:8.1f} {base / wall:8.2f} {ovh:8.1%}  {dig}")
+    print("byte-identical across executors:", len({r[3] for r in rows}) == 1)
+    print(f"\nper stimulus (--jobs 1): {'id':<12} {'frames':>6} {'agents':>6} {'render s':>9} {'job s':>7}")
+    for r in rows[0][4]:
+        e, t = r["entry"], r["timings_s"]
+        print(f"{'':<24} {e['id']:<12} {e['frames']:>6} {len(e['agents']):>6} {t['render_s']:9.2f} {t['job_s']:7.2f}")
+
+
+def bench_skeletons(tmp: Path) -> None:
+    files = sorted(FIXTURES.glob("*.bvh"))
+    if not files:
+        print(f"skeleton set skipped: no fixtures at {FIXTURES}")
+        return
+    gaits = tmp / "gaits49"
+    gaits.mkdir()
+    for i in range(49):
+        src = files[i % len(files)]
+        (gaits / f"g{i:02d}_{src.stem}.bvh").symlink_to(src)
+    out = tmp / "skeletons"
+    wall = run(["stimuli", "skeletons", str(gaits), "-o", str(out), "--engine", "fast", "--jobs", "2"])
+    recs = records(out)
+    render = sum(r["timings_s"]["render_s"] for r in recs)
+    print(f"\n49-gait skeleton set, fast engine, 4 s each, --jobs 2: {wall:.1f} s wall "
+          f"({len(recs)} videos, drawing+encoding {render:.1f} s, overhead {overhead(recs, wall, 2):.1%})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=None, help="validation: render only the first N frames")
+    ap.add_argument("--skip-validation", action="store_true")
+    ap.add_argument("--skip-skeletons", action="store_true")
+    a = ap.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
+    with tempfile.TemporaryDirectory(prefix="bench_stimuli.") as d:
+        if not a.skip_skeletons:
+            bench_skeletons(Path(d))
+        if not a.skip_validation:
+            bench_validation(Path(d), a.frames)
+    print(f"load average at end: {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -194,3 +194,41 @@ def test_cli_bad_set_is_one_line_exit_2(tmp_path):
     res = CliRunner().invoke(main, ["stimuli", "render", str(REPO / "scenes" / "validation.toml"), "-o",
                                     str(tmp_path / "o"), "--shard", "5/4"])
     assert res.exit_code == 2 and "--shard" in res.output
+
+
+def test_skeleton_jobs_share_one_camera(tmp_path):
+    from fva_blender.stimuli.skeletons import skeleton_jobs
+
+    gaits = tmp_path / "g"
+    gaits.mkdir()
+    for name in ("b.bvh", "a.bvh"):
+        (gaits / name).symlink_to(REPO / "mocap" / "brisk.bvh")
+    (gaits / "notes.txt").write_text("ignored")
+    jobs, info = skeleton_jobs(gaits, tmp_path / "o", duration_s=3.0)
+    assert [j.id for j in jobs] == ["a", "b"] and [j.agents[0].rating_id for j in jobs] == ["a", "b"]
+    assert len({j.render for j in jobs}) == 1 and jobs[0].render.camera == "viewer"
+    assert jobs[0].render.duration_s == 3.0 and jobs[0].agents[0].spec.in_place
+    across, _ = skeleton_jobs(gaits, tmp_path / "o", duration_s=3.0, in_place=False)
+    assert across[0].render.eye_m[0] > jobs[0].render.eye_m[0]       # farther back for a 5 m walk
+    with pytest.raises(SceneError, match="no .bvh files"):
+        skeleton_jobs(tmp_path / "o2" if (tmp_path / "o2").mkdir() is None else None, tmp_path)
+
+
+def test_looped_real_walk_has_no_jump_at_the_seams():
+    from fva_blender.core.motion import BVH_TO_WORLD, change_basis, resample
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.features import gait_features
+    from fva_blender.stimuli.cycles import fit_length, stride_period_frames
+
+    walk = change_basis(resample(read_bvh(REPO / "mocap" / "tired.bvh"), 30.0), BVH_TO_WORLD)   # Z-up
+    short = walk.slice(0, 45)                                          # 1.5 s
+    period = stride_period_frames(gait_features(walk)["cadence_steps_s"], 30.0)
+    looped = fit_length(short, 150, period)
+    k = looped.meta["looped"]["loop_frames"]
+    pos = looped.fk()[0]
+    pos = pos - pos[:, :1] * np.array([1.0, 1.0, 0.0])                # the body relative to its hips path
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=2).max(axis=1)    # largest joint move per frame
+    seams = [i - 1 for i in range(k, 150, k)]
+    assert step[seams].max() < 3.0 * np.median(step)
+    travel = np.diff(looped.root_positions[:, :2], axis=0)
+    assert np.linalg.norm(travel, axis=1).max() < 3.0 * np.median(np.linalg.norm(travel, axis=1))

@@ -27,7 +27,7 @@ from fva_blender.stimuli.job import Job
 from fva_blender.stimuli.manifest import FORMAT, write_manifest
 from fva_blender.stimuli.run import STATE_DIR, file_names, record_path
 
-EXECUTORS = ("serial", "pool", "dask")
+EXECUTORS = ("inline", "serial", "pool", "dask")   # inline: in this process (library use, debugging)
 
 
 @dataclass
@@ -76,13 +76,18 @@ def plan(jobs: list[Job], out_dir: Path) -> tuple[list[Job], list[Job]]:
 
 
 def _pid_alive(pid: int) -> bool:
+    """True if ``pid`` runs on this host; a zombie (killed, not yet reaped) counts as gone."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat[stat.rindex(")") + 2] != "Z"
+    except (OSError, ValueError, IndexError):
+        return True
 
 
 def clean_staging(out_dir: Path) -> int:
@@ -145,6 +150,10 @@ def execute(todo: list[Job], out_dir: Path, *, executor: str = "serial", workers
     poll = progress or (lambda: None)
     if not tasks:
         return []
+    if executor == "inline":            # imports bpy here: never fork this process afterwards
+        from fva_blender.stimuli.worker import run_task
+
+        return [r for t in tasks for r in run_task(t)]
     if executor == "serial":
         return executors.run_serial(tasks, poll)
     if executor == "pool":
@@ -170,6 +179,7 @@ def run_batch(jobs: list[Job], all_jobs: list[Job], out_dir: str | Path, set_inf
     finally:
         bar.close()
     failed = {r["id"]: r["error"] for r in results if not r["ok"]}
+    clean_staging(out)
     if shard_label:
         write_partial(out, jobs, set_info, shard_label)
     manifest, missing = merge(out, all_jobs, set_info)

@@ -84,8 +84,8 @@ def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skel
     out = str(Path(out_dir).resolve())
     jobs = []
     for sid, f in sorted(ids.items()):
-        spec = AgentSpec(rig=rig, action="walk", bvh=str(f.resolve()), in_place=in_place, label=f.stem)
-        agent = AgentJob(rating_id=f.stem, spec=spec, description=f"skeleton walk of {f.name}")
+        walk = AgentSpec(rig=rig, action="walk", bvh=str(f.resolve()), in_place=in_place, label=f.stem)
+        agent = AgentJob(rating_id=f.stem, spec=walk, description=f"skeleton walk of {f.name}")
         jobs.append(Job(id=sid, group="gaits", kind="gait", description=f"gait {f.stem} ({style}, "
                         f"{'in place' if in_place else 'across the frame'})", seed=derive_seed(seed, sid),
                         agents=(agent,), render=spec, inputs=hashed_inputs({"motion": str(f)}), out_dir=out))

@@ -160,7 +160,7 @@ def test_skeleton_study_on_cmu_walks(cmu_dir, tmp_path):
     eyes = {tuple(json.loads((out / s["sidecar"]).read_text())["options"]["eye_m"]) for s in doc["stimuli"]}
     assert len(eyes) == 1
     looped = json.loads((out / "xia_old_13_000.json").read_text())
-    assert looped["fitted"]["laps"] == 2                             # 1.6 s walk looped to 2 s
+    assert looped["fitted"]["laps"] >= 2 and looped["fitted"]["loop_frames"] < 48   # 1.6 s walk looped by strides
     pts = out / "points"
     fva("stimuli", "skeletons", str(gaits), "-o", str(pts), "--duration", "1.0", "--style", "points",
         "--frames", "4")

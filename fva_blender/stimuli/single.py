@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fva_blender.blender import session
+from fva_blender.blender import reuse, session
 from fva_blender.blender.character import build_character
 from fva_blender.blender.jobs import Outputs, RenderOptions, load_bvh, render_motion
 from fva_blender.core.motion import Motion
@@ -91,8 +91,12 @@ def standing_motion(agent: AgentSpec, character, fps: float, duration_s: float |
 def render_single(job: Job, mp4: Path):
     """One agent: build the character, make its motion, film it with ``render_motion``."""
     agent = job.agents[0].spec
-    session.reset()
-    character = build_character(agent.rig)
+    if job.render.engine == "fast":         # skeleton studies: one figure for the worker's jobs
+        character = reuse.reused_character(agent.rig)
+    else:
+        reuse.forget()
+        session.reset()
+        character = build_character(agent.rig)
     fps = float(job.render.fps)
     eye = None
     if agent.action == "walk":

@@ -159,6 +159,9 @@ def test_skeleton_study_on_cmu_walks(cmu_dir, tmp_path):
             "eye_m", side["options"]["eye_m"])
     eyes = {tuple(json.loads((out / s["sidecar"]).read_text())["options"]["eye_m"]) for s in doc["stimuli"]}
     assert len(eyes) == 1
+    one_process = tmp_path / "chunked"           # all three in one interpreter, one after the other
+    fva("stimuli", "skeletons", str(gaits), "-o", str(one_process), "--duration", "2.0", "--chunk", "3")
+    assert outputs(one_process) == outputs(out)
     looped = json.loads((out / "xia_old_13_000.json").read_text())
     assert looped["fitted"]["laps"] >= 2 and looped["fitted"]["loop_frames"] < 48   # 1.6 s walk looped by strides
     pts = out / "points"

@@ -232,3 +232,13 @@ def test_looped_real_walk_has_no_jump_at_the_seams():
     assert step[seams].max() < 3.0 * np.median(step)
     travel = np.diff(looped.root_positions[:, :2], axis=0)
     assert np.linalg.norm(travel, axis=1).max() < 3.0 * np.median(np.linalg.norm(travel, axis=1))
+
+
+def test_measured_sides_must_match_the_manifest():
+    from fva_blender.errors import RenderError
+    from fva_blender.stimuli.run import check_sides
+
+    job = make_job(1, Path("/x"), agents=2)
+    check_sides(job, {"agents": [{"label": "r1.0", "side": "left"}, {"label": "r1.1", "side": "right"}]})
+    with pytest.raises(RenderError, match="should stand left but was rendered right"):
+        check_sides(job, {"agents": [{"label": "r1.0", "side": "right"}]})

@@ -26,7 +26,7 @@ def executor_options(f):
         click.option("--shard", default=None, metavar="i/N",
                      help="Render only shard i of N (every N-th job), e.g. $SLURM_ARRAY_TASK_ID/N."),
         click.option("--chunk", type=click.IntRange(1, 10000), default=None, metavar="K",
-                     help="Jobs per task (one interpreter start each); default: about 3 tasks per worker."),
+                     help="Jobs per task (one interpreter start each); default: 2 tasks per worker."),
         click.option("--frames", "max_frames", type=click.IntRange(1), default=None, metavar="N",
                      help="Render only the first N frames of each video (quick checks)."),
     ]):

@@ -27,6 +27,7 @@ from fva_blender.stimuli.job import Job
 from fva_blender.stimuli.manifest import FORMAT, write_manifest
 from fva_blender.stimuli.run import STATE_DIR, file_names, record_path
 
+TASKS_PER_WORKER = 2
 EXECUTORS = ("inline", "serial", "pool", "dask")   # inline: in this process (library use, debugging)
 
 
@@ -107,12 +108,13 @@ def clean_staging(out_dir: Path) -> int:
 def make_tasks(jobs: list[Job], workers: int, chunk: int | None) -> list[list[dict]]:
     """Jobs grouped into tasks (one child interpreter each), longest first for load balance.
 
-    chunk : jobs per task; None picks about three tasks per worker, so the interpreter start
-    (~1-2 s) is paid a few times per worker while the last tasks still balance the load.
+    chunk : jobs per task; None picks ``TASKS_PER_WORKER`` tasks per worker, so the interpreter
+    start (import bpy, the first character: ~2-3 s) is paid twice per worker while the second
+    round of tasks still balances the load.
     """
     if not jobs:
         return []
-    size = chunk or max(1, math.ceil(len(jobs) / (3 * max(1, workers))))
+    size = chunk or max(1, math.ceil(len(jobs) / (TASKS_PER_WORKER * max(1, workers))))
     cost = sorted(jobs, key=lambda j: (-(j.render.duration_s or 0.0) * len(j.agents), j.id))
     n_tasks = math.ceil(len(jobs) / size)
     tasks = [[] for _ in range(n_tasks)]

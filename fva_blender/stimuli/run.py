@@ -87,8 +87,19 @@ def _walking_speed(job: Job, facts: dict) -> float:
     return round(sum(confounds.walking_speed_m_s(b) for b in walkers) / len(walkers), 4)
 
 
+def check_sides(job: Job, facts: dict) -> None:
+    """The side each agent was *seen* on (measured in the rendered scene by the group driver)
+    must be the side the manifest will state; RenderError otherwise."""
+    seen = {a.get("label"): a.get("side") for a in facts.get("agents", []) if isinstance(a, dict)}
+    for a in job.agents:
+        if a.rating_id in seen and seen[a.rating_id] != a.side:
+            raise RenderError(f"stimulus '{job.id}': agent '{a.rating_id}' should stand {a.side} but was "
+                              f"rendered {seen[a.rating_id]}")
+
+
 def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     """The manifest entry of a rendered job (MANIFEST.md), confounds included."""
+    check_sides(job, facts)
     names = file_names(job.id)
     n, fps = int(result.n_frames), float(result.fps)
     conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n)}

@@ -99,6 +99,11 @@ def test_jobs_round_trip_json_and_keys_are_stable(validation_jobs, tmp_path):
     assert len({j.seed for j in validation_jobs}) == len(validation_jobs)
 
 
+def test_final_quality_means_cycles(tmp_path):
+    (job,) = expand_set(load_set(write(tmp_path, MINIMAL)), tmp_path, quality="final", max_frames=5)
+    assert (job.render.engine, job.render.quality, job.render.max_frames) == ("cycles", "final", 5)
+
+
 def test_seed_change_changes_the_key(tmp_path):
     a = expand_set(load_set(write(tmp_path, MINIMAL)), tmp_path)[0]
     b = expand_set(load_set(write(tmp_path, MINIMAL.replace('name = "mini"', 'name = "mini"\nseed = 5'))), tmp_path)[0]

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fva_blender.io import video
@@ -40,6 +41,7 @@ duration_s = 2.0
   rating_id = "pair.nod"
   action = "answer"
   f_pred = [0.5, 1.0]
+  start_s = 0.0
   [[stimulus.agent]]
   rating_id = "pair.still"
   action = "answer"
@@ -94,6 +96,15 @@ def test_reference_run_is_complete_and_valid(reference):
         assert (info.n_frames, info.width, info.height) == (int(FRAMES), 640, 480) == (st["frames"], *st["resolution"])
         assert info.codec == "h264" and "timings_s" not in json.loads((reference / st["sidecar"]).read_text())
     assert (reference / "confounds.csv").read_text().count("\n") == 3
+
+
+def test_the_nodder_moves_its_head_the_other_does_not(reference):
+    """What a viewer sees in the pair: only the left (nodding) agent's head moves."""
+    frames = video.read_frames(reference / "pair.mp4").astype(float)
+    h, w = frames.shape[1:3]
+    motion = np.abs(np.diff(frames[:, : h // 3], axis=0)).mean(axis=(0, 1, 3))   # (W,) head band
+    left, right = motion[: w // 2].mean(), motion[w // 2:].mean()
+    assert left > 3 * right and left > 0.2
 
 
 def test_rerun_skips_everything(reference, tiny_set):
@@ -166,6 +177,22 @@ def test_skeleton_study_on_cmu_walks(cmu_dir, tmp_path):
     assert looped["fitted"]["laps"] >= 2 and looped["fitted"]["loop_frames"] < 48   # 1.6 s walk looped by strides
     pts = out / "points"
     fva("stimuli", "skeletons", str(gaits), "-o", str(pts), "--duration", "1.0", "--style", "points",
-        "--frames", "4")
+        "--engine", "workbench", "--frames", "4")
     frame = video.read_frames(pts / "02_01_mb.mp4", [0])[0]
     assert frame.mean() < 30                                         # white dots on black
+
+
+@pytest.mark.cluster
+def test_submit_to_a_running_dask_scheduler(reference, tiny_set, tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        res = fva("stimuli", "render", str(tiny_set), "-o", str(tmp_path), "--frames", FRAMES,
+                  "--scheduler", cluster.scheduler_address, "--shard", "1/2")
+        assert "incomplete: 1 stimuli missing" in res.stdout              # shard 1 of 2: one job
+        assert read_manifest(tmp_path)["missing"] == ["walker"]
+        fva("stimuli", "render", str(tiny_set), "-o", str(tmp_path), "--frames", FRAMES,
+            "--scheduler", cluster.scheduler_address, "--shard", "2/2")
+    assert outputs(tmp_path) == outputs(reference)                         # merged shards = one run
+    assert sorted(p.name for p in (tmp_path / ".fva" / "shards").iterdir()) == ["shard-1-of-2.json",
+                                                                             "shard-2-of-2.json"]

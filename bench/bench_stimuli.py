@@ -17,6 +17,19 @@ skeletons <= 60 s, overhead <= 10 %.
     .venv/bin/python bench/bench_stimuli.py                   # everything (~10 min on an idle 2-core box)
     .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
     .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
+
+Measured 2026-12-15 on the 2-core dev machine while 7 other engineers used it (load average 6-11,
+so every wall time is 2-5x an idle machine's; ratios are the meaningful part):
+- 49-gait skeleton set, fast, --jobs 2: 77.9 s wall (load 6.1-6.7), overhead 28 %; a second run
+  86.0 s wall with 84.9 s user + 3.4 s sys CPU in all processes, i.e. ~44 s of work per core.
+  Inside the jobs: drawing+encoding 124.9 s, contact sheets 13.3 s, stage 4.3 s, outputs after
+  the render 4.4 s, motion + scene restore ~10.8 s; ~14 s outside jobs (4 interpreter starts).
+  Before reusing the figure across a worker's jobs (blender/reuse.py) the same set took 195 s
+  (load 9-12), overhead 36 %.
+- validation set, first 30 frames of each video (load 7-8): --jobs 1 171.6 s, --jobs 2 132.1 s
+  (x1.30), --dask-local 2 122.0 s (x1.41); overhead 11.9 % / 16.7 % / 17.0 %; byte-identical.
+- validation set, full length, --jobs 2 (the README command with --jobs 2): 6 min 2 s wall
+  (load 5.6-7.3), 5 min 12 s user CPU in all processes.
 """
 from __future__ import annotations
 

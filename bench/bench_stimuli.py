@@ -18,8 +18,16 @@ skeletons <= 60 s, overhead <= 10 %.
     .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
     .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
 
-Measured 2026-12-15 on the 2-core dev machine while 7 other engineers used it (load average 6-11,
-so every wall time is 2-5x an idle machine's; ratios are the meaningful part):
+Measured 2026-12-15 on the 2-core dev machine, shared with 7 other engineers. A whole run of this
+script at 16:33-16:44 (load average 1.0 at the start, 3.9-4.1 later):
+- 49-gait skeleton set, fast, --jobs 2: 49.7 s wall, drawing+encoding 74.3 s, overhead 25.2 %.
+- validation set, full length, preview 640x480: --jobs 1 253.5 s, --jobs 2 155.9 s (x1.63),
+  --dask-local 2 177.3 s (x1.43); overhead 4.1 % / 5.6 % / 6.0 %; byte-identical outputs.
+  Per stimulus (--jobs 1, render s / job s): gait_1 12.9/13.2, gait_2 23.1/23.5, gait_3 13.2/13.5,
+  gazing_lr 20.6/21.9, gazing_rl 22.0/23.6, nodding_lr 22.7/23.3, nodding_rl 16.1/17.3,
+  shaking_lr 23.3/23.9, shaking_rl 15.4/15.9, waving_1 29.6/29.9, waving_2 15.8/16.1,
+  waving_3 28.5/29.0 (120-150 frames; pairs have two characters).
+Earlier runs under heavier load (load average 6-11, wall times 2-5x longer):
 - 49-gait skeleton set, fast, --jobs 2: 77.9 s wall (load 6.1-6.7), overhead 28 %; a second run
   86.0 s wall with 84.9 s user + 3.4 s sys CPU in all processes, i.e. ~44 s of work per core.
   Inside the jobs: drawing+encoding 124.9 s, contact sheets 13.3 s, stage 4.3 s, outputs after

@@ -31,6 +31,7 @@ from fva_blender.blender.character import Character, build_character
 from fva_blender.errors import RenderError, SceneError
 
 __all__ = ["AgentSpec", "agent_motion", "render_group", "default_framing", "check_agents"]
+MIN_GAP_M = 0.3            # hips closer than this at the start: two bodies in one place
 
 
 def check_agents(agents) -> tuple[AgentSpec, ...]:
@@ -41,7 +42,14 @@ def check_agents(agents) -> tuple[AgentSpec, ...]:
     for k, a in enumerate(agents):
         if not isinstance(a, AgentSpec):
             raise SceneError(f"agents[{k}]: expected an AgentSpec, got {type(a).__name__}")
-    return tuple(a.check(where=f"agents[{k}]") for k, a in enumerate(agents))
+    agents = tuple(a.check(where=f"agents[{k}]") for k, a in enumerate(agents))
+    for i in range(len(agents)):
+        for j in range(i):
+            gap = float(np.hypot(*np.subtract(agents[i].position_m, agents[j].position_m)))
+            if gap < MIN_GAP_M:
+                raise SceneError(f"agents[{i}].position_m: {gap:.2f} m from agents[{j}]; agents must start at "
+                                 f"least {MIN_GAP_M} m apart (they would stand inside each other)")
+    return agents
 
 
 def default_framing(agents) -> str:
@@ -58,7 +66,8 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
 
     framing : ``full``, ``upper`` or ``auto`` (``default_framing``). duration_s : the clip length;
     None = the longest action's own length (walks and gestures), else 4 s. inputs : extra files to
-    hash into the sidecar; facts : extra sidecar facts (stimulus id, cue decisions...).
+    hash into the sidecar; facts : extra sidecar facts (stimulus id, cue decisions...), written
+    after ``job``; the keys ``framing``, ``agents`` and ``characters`` are the driver's own.
     ``options.camera`` is relative to the group's mean facing; the camera is static (``follow``
     does not apply); ``options.eye_m`` with camera ``viewer``.
     """
@@ -88,14 +97,28 @@ def render_group(agents, options: jobs.RenderOptions, outputs: jobs.Outputs, *, 
     stage_joints = np.concatenate([np.mean([j[:, 0] for j in joints], axis=0)[:, None], *joints], axis=1)
     stage.setup_stage(scene, spec, stage_joints, max(c.height_m for c in characters), camera_m=camera)
     figures = [styles.apply_style(c, options.style) for c in characters]
-    seen = onscreen.measure(scene, characters)
+    seen = onscreen.measure(scene, characters, meshes=[f.objects or c.meshes for f, c in zip(figures, characters)])
+    warnings = _small_heads(framing, seen, options.resolution[1])
+    framing_facts["warnings"] = list(warnings)
+    framing_facts["left_to_right"] = sorted(range(len(seen)), key=lambda k: seen[k]["hips_px"][0])
     doc = {"job": "group"}
     doc.update(facts or {})
     doc.update({"framing": framing_facts,
                 "agents": [{**p.facts, **s} for p, s in zip(planned, seen)],
                 "characters": [{"name": c.name, "source": c.source, "height_m": c.height_m} for c in characters]})
     return jobs.film_and_record(scene, figures[0], look, options, outputs, n_frames=motions[0].n_frames, doc=doc,
-                                inputs=_inputs(agents, characters, inputs), timings=timings, t0=t0)
+                                inputs=_inputs(agents, characters, inputs), timings=timings, t0=t0,
+                                warnings=warnings)
+
+
+def _small_heads(framing: str, seen: list[dict], height_px: int) -> tuple[str, ...]:
+    """A warning when an upper-body shot leaves a head below a sixth of the frame height."""
+    small = [f"agent {k} ({s['head_px']:.0f} px)" for k, s in enumerate(seen)
+             if s["head_px"] < frm.MIN_HEAD_FRACTION * height_px]
+    if framing != "upper" or not small:
+        return ()
+    return (f"framing 'upper': the head of {', '.join(small)} spans less than a sixth of the "
+            f"{height_px} px frame height; stand the agents closer together (within about 1 m)",)
 
 
 def _plan(agents, characters, spec, fps, duration_s, framing) -> tuple[list[AgentMotion], tuple, dict]:

@@ -110,6 +110,8 @@ def _register() -> None:
     main.add_command(study)
     from fva_blender.cli.scenario import scenario
     main.add_command(scenario)
+    from fva_blender.cli.stimuli import stimuli
+    main.add_command(stimuli)
 
 
 _register()

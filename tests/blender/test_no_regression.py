@@ -1,7 +1,10 @@
-"""Issue 7 changed nothing for the built-in characters and Xbot: their MP4s are byte-identical.
+"""A change that alters the default render of the built-in characters or Xbot must be deliberate.
 
-The golden SHA-256 values were rendered by the code at commit 3f0d303 (before issue 7) with bpy
-5.0.1 on the project's machine (llvmpipe); the same clips rendered by this code must match them.
+Issue 7 (automatic mapping, textures) was checked byte-identical against commit 3f0d303. The
+golden SHA-256 values below were then rendered again after the intended changes of issues 12
+(rest frames on every mapped bone), 13 (feet locked by default) and 9 (faces on the built-ins),
+with bpy 5.0.1 on the project's machine (llvmpipe). A failure here means the default output
+changed: if that was intended, render again and update the values (and say why in the commit).
 Other Blender builds may encode differently, so the test only runs on that version.
 """
 from __future__ import annotations
@@ -18,9 +21,9 @@ os.environ.setdefault("FVA_NO_PROGRESS", "1")
 from conftest import CMU_DIR, XBOT  # noqa: E402
 
 GOLDEN = {   # rig -> sha256 of 02_01_mb, character style, Workbench preview, 160x120, 10 fps, 8 frames
-    "default": "816a43a08d2111370378344281d400d1527cbd6eed8dcef3281653d08dcb72ac",
-    "default-b": "18f1fbad91ae2035cd0370ab668b2a4496aad5d2f2791875ef587ca4b81cf3ea",
-    "xbot": "bb73aa785f7646d6d31cf816989a12e225d40e237ed28afaa0b538adc7bc631e",
+    "default": "14a9c92747615293ed498b48c3cfd0ffd33288c4a585f3192299d4b460933ffd",
+    "default-b": "ab1e1313e93e75a4739825aa78261f78b989bdf2406596ba7502cb07b81de9a6",
+    "xbot": "5838d240f24c88031a8c757a269223c49b87cdd0f073f5efdd4ff99cfdf2b10c",
 }
 
 

@@ -18,19 +18,12 @@ from pathlib import Path
 
 from fva_blender import __version__
 from fva_blender.io.atomic import write_text_atomic
+from fva_blender.io.digest import sha256_file as sha256_of
 
 FORMAT = "fva-stimuli-manifest/1"
 BUILTIN_RIGS = ("default", "default-b")
 CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,f_pred_hi,"
               "gait,hand,head,xi,rig,description").split(",")
-
-
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def job_hash(job: dict) -> str:

@@ -385,7 +385,9 @@ def test_issue_reproducers(path, out_dir, rigs_with_broken_map):
     if path.name in WELL_FORMED:
         assert res.exit_code == 0 and "Traceback" not in res.output, res.output
     else:
-        assert_one_error(res, str(path))
+        line = assert_one_error(res)
+        # the error names the file, as given or resolved (../shared may be reached through a link)
+        assert str(path) in line or str(path.resolve()) in line, (str(path), line)
     assert sha(path) == before and list(out_dir.iterdir()) == []
 
 

@@ -233,8 +233,9 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """(F,) heading in radians of a bone turned by ``q (F, 4)`` from its ``rest (4,)`` world rotation:
     the twist about world Z of the change from rest (swing-twist decomposition). Taken on the change,
     not on ``q`` itself, so a bone whose rest frame lies on its side is not near the singularity."""
-    d = rot.mul(q, rot.conj(rest)[None])
-    return 2.0 * np.arctan2(d[:, 3], d[:, 0])
+    rw, rx, ry, rz = rest       # w and z of rot.mul(q, rot.conj(rest)), as two dot products
+    d = q @ np.array([[rw, rz], [-rx, ry], [-ry, -rx], [-rz, rw]])
+    return 2.0 * np.arctan2(d[:, 1], d[:, 0])
 
 
 def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -294,19 +295,24 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, tu
     if len(f) == 0:
         return out
     g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
+    moved = pivot[g] != pivot[g - 1]
+    h = g[moved]
+    # One batch: each owned frame's pivot on that frame, then (where the pivot changes at h) the new
+    # pivot on the frame before and the old pivot on the frame itself.
+    frames = np.concatenate([f, h - 1, h])
+    offsets = _turn_xy(turn[frames], _candidate_offsets(leg, q_foot, q_toe, frames,
+                                                        np.concatenate([pivot[f], pivot[h], pivot[h - 1]])))
     current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
-    current[f] = _turn_xy(turn[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
+    current[f] = offsets[:len(f)]
     previous = current[g - 1]                        # ... on the frame before, where the pivot changed
     step = previous - current[g]
-    moved = pivot[g] != pivot[g - 1]
-    if moved.any():
+    if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
-        h = g[moved]
-        new = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h])) - current[h]
-        old = previous[moved] - _turn_xy(turn[h], _candidate_offsets(leg, q_foot, q_toe, h, pivot[h - 1]))
-        keep_old = np.linalg.norm(old, axis=1) < np.linalg.norm(new, axis=1)
+        new = offsets[len(f):len(f) + len(h)] - current[h]
+        old = previous[moved] - offsets[len(f) + len(h):]
+        keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
         step[moved] = np.where(keep_old[:, None], old, new)
     inc = np.zeros((len(ankle_xy), 2))
     inc[g] = step
@@ -356,6 +362,24 @@ def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return rot.normalize(np.concatenate([(lengths + np.sum(u * v, axis=-1))[:, None], np.cross(u, v)], axis=-1))
 
 
+def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``rot.mul(_arc(u, v), q)`` for ``(F, 3)``, ``(F, 3)``, ``(F, 4)``, written out (np.cross, the
+    concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
+    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    aw = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)) + np.einsum("ij,ij->i", u, v)
+    ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
+    aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
+    bw, bx, by, bz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((len(q), 4))
+    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
 def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
     """Thigh and shin world rotations ``q[:, 0:2]`` (in place) that put the ankles on ``target``.
 
@@ -372,8 +396,8 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     forward_bend = np.sum(perp * front, axis=-1, keepdims=True) > 0
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
     knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
-    q[:, 0] = rot.mul(_arc(thigh, knee - hip), q[:, 0])
-    q[:, 1] = rot.mul(_arc(ankle_src - knee_src, ankle - knee), q[:, 1])
+    q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
+    q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,

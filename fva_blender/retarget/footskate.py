@@ -210,6 +210,16 @@ def _z_row(q: np.ndarray) -> np.ndarray:
     return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
 
 
+def _matrix(q: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) rotation matrices of unit ``q (F, 4)`` (bottom row as ``_z_row``)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    m = np.empty((len(q), 3, 3))
+    m[:, 0, 0], m[:, 0, 1], m[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    m[:, 2] = _z_row(q)
+    return m
+
+
 def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarray:
     """(F, N + M) heights of the sole points (foot's, then toe's) relative to the ankle joint.
 
@@ -250,16 +260,15 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     A stance owns its frames and ``k`` frames either side, weighted by a smoothstep ramp (1 inside);
     where two ramps overlap the larger weight wins. Frames of no stance get weight 0.
     """
-    w, first = np.zeros(n), np.zeros(n, int)
+    if not stances:
+        return np.zeros(n), np.zeros(n, int)
+    a, b = np.array(stances).T[:, :, None]          # all stances at once: (S, F) ramps
     f = np.arange(n)
-    for a, b in stances:
-        lo, hi = max(0, a - k), min(n, b + k)
-        t = np.clip(np.minimum((f[lo:hi] - (a - k) + 1) / (k + 1), (b + k - f[lo:hi]) / (k + 1)), 0.0, 1.0)
-        ws = t * t * (3 - 2 * t)
-        take = ws > w[lo:hi]
-        w[lo:hi][take] = ws[take]
-        first[lo:hi][take] = a
-    return w, first
+    t = np.clip(np.minimum((f - (a - k) + 1) / (k + 1), (b + k - f) / (k + 1)), 0.0, 1.0)
+    ws = t * t * (3 - 2 * t)
+    best = np.argmax(ws, axis=0)                     # the first of equal weights wins
+    w = ws[best, f]
+    return w, np.where(w > 0, a[best, 0], 0)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
@@ -430,7 +439,7 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None] + rot.rotate(d.q[:, 2, None], d.leg.pivots_local[None])
+        points[s] = d.p[:, 2, None] + np.swapaxes(_matrix(d.q[:, 2]) @ d.leg.pivots_local.T, 1, 2)
     return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
 
 

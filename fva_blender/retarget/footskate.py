@@ -205,9 +205,11 @@ def _legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Le
 
 
 def _z_row(q: np.ndarray) -> np.ndarray:
-    """(F, 3) bottom row of the rotation matrices of ``q (F, 4)``: ``z of rotate(q, v) = row . v``."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    """(..., 3) bottom row of the rotation matrices of ``q (..., 4)``: ``z of rotate(q, v) = row . v``."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0], out[..., 1], out[..., 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return out
 
 
 def _matrix(q: np.ndarray) -> np.ndarray:
@@ -225,11 +227,17 @@ def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarr
 
     Turning a foot about the vertical changes none of them, so a yaw lock keeps them.
     """
-    zf = _z_row(q_foot)
-    heel = zf @ leg.foot_local.T
-    if q_toe is None or len(leg.toe_local) == 0:
-        return heel
-    return np.concatenate([heel, (zf @ leg.toe_offset)[:, None] + _z_row(q_toe) @ leg.toe_local.T], axis=1)
+    return _sole_z_rows(leg, _z_row(q_foot), None if q_toe is None else _z_row(q_toe))
+
+
+def _sole_z_rows(leg: _Leg, zf: np.ndarray, zt: np.ndarray | None) -> np.ndarray:
+    """``_sole_z`` from the foot's and toe's ``_z_row`` ``(F, 3)``."""
+    if zt is None or len(leg.toe_local) == 0:
+        return zf @ leg.foot_local.T
+    out = np.empty((len(zf), len(leg.foot_local) + len(leg.toe_local)))
+    out[:, :len(leg.foot_local)] = zf @ leg.foot_local.T
+    out[:, len(leg.foot_local):] = (zf @ leg.toe_offset)[:, None] + zt @ leg.toe_local.T
+    return out
 
 
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
@@ -249,9 +257,12 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
 
 
 def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, 4)``."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, ..., 4)``."""
+    c, s = (a.reshape(a.shape + (1,) * (q.ndim - 2)) for a in (c, s))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape)
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+    return out
 
 
 def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -331,25 +342,25 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, tu
     return out
 
 
-def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
-                  ankle: np.ndarray, pivot: np.ndarray, mode: str):
+def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_ends: np.ndarray, ankle: np.ndarray,
+                  pivot: np.ndarray, mode: str):
     """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
     n = len(ankle)
+    q_foot, q_toe = q_ends[:, 0], (q_ends[:, 1] if q_ends.shape[1] > 1 else None)
     w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
     if mode != "lock":
-        return ankle[:, :2], q_foot, q_toe, w
+        return ankle[:, :2], q_ends, w
     yaw = _yaw_angle(q_foot, leg.foot_rest)
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    qf = _turned(c, s, q_foot)
-    qt = None if q_toe is None else _turned(c, s, q_toe)
+    q_ends = _turned(c, s, q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
     pinned = _pinned_ankle_xy(leg, q_foot, q_toe, turn, ankle[:, :2], first, w > 0, pivot)
-    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
+    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
@@ -399,10 +410,10 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     thigh_m, shin_m = (np.repeat([getattr(g, k) for g in legs], n) for k in ("thigh_m", "shin_m"))
     hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
     reach, thigh = ankle_src - hip, knee_src - hip
-    perp = thigh - np.sum(thigh * reach, axis=-1, keepdims=True) * reach / np.maximum(
-        np.sum(reach * reach, axis=-1, keepdims=True), 1e-12)
+    perp = thigh - (np.einsum("ij,ij->i", thigh, reach) / np.maximum(np.einsum("ij,ij->i", reach, reach),
+                                                                     1e-12))[:, None] * reach
     front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
-    forward_bend = np.sum(perp * front, axis=-1, keepdims=True) > 0
+    forward_bend = (np.einsum("ij,ij->i", perp, front) > 0)[:, None]
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
     knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
     q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
@@ -449,12 +460,9 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
     targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
     for s, d in sides.items():
         pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
-        xy, qf, qt, w = _foot_targets(d.leg, contacts, s, d.q[:, 2], d.q_toe, d.p[:, 2], pivot, mode)
+        xy, d.q[:, 2:], w = _foot_targets(d.leg, contacts, s, d.q[:, 2:], d.p[:, 2], pivot, mode)
         lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
         targets[s] = (xy, w, lock_z)
-        d.q[:, 2] = qf
-        if qt is not None:
-            d.q[:, 3] = qt
         planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
         need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
         drop = np.maximum(drop, np.where(w > 0, need, 0.0))

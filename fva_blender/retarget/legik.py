@@ -37,10 +37,11 @@ def solve_two_bone(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndarray, 
     The ankle equals the target whenever the distance lies in [|thigh - shin|, max_reach].
     """
     reach = ankle_target - hip
-    d_raw = np.linalg.norm(reach, axis=-1)
+    d_raw = np.sqrt(np.einsum("ij,ij->i", reach, reach))
     d = np.clip(d_raw, abs(thigh_m - shin_m) + 1e-6, max_reach(thigh_m, shin_m, min_knee_deg))
     u = reach / np.maximum(d_raw, 1e-12)[:, None]
-    v = _unit(pole - np.sum(pole * u, axis=-1, keepdims=True) * u)
+    v = pole - np.einsum("ij,ij->i", pole, u)[:, None] * u
+    v /= np.maximum(np.sqrt(np.einsum("ij,ij->i", v, v)), 1e-12)[:, None]
     cos_a = np.clip((thigh_m ** 2 + d ** 2 - shin_m ** 2) / (2 * thigh_m * d), -1.0, 1.0)
     sin_a = np.sqrt(1.0 - cos_a ** 2)
     knee = hip + (thigh_m * cos_a)[:, None] * u + (thigh_m * sin_a)[:, None] * v

@@ -212,32 +212,47 @@ def _z_row(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _matrix(q: np.ndarray) -> np.ndarray:
-    """(F, 3, 3) rotation matrices of unit ``q (F, 4)`` (bottom row as ``_z_row``)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    m = np.empty((len(q), 3, 3))
-    m[:, 0, 0], m[:, 0, 1], m[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    m[:, 2] = _z_row(q)
-    return m
-
-
 def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarray:
     """(F, N + M) heights of the sole points (foot's, then toe's) relative to the ankle joint.
 
     Turning a foot about the vertical changes none of them, so a yaw lock keeps them.
     """
-    return _sole_z_rows(leg, _z_row(q_foot), None if q_toe is None else _z_row(q_toe))
+    zf = _z_row(q_foot)
+    heel = zf @ leg.foot_local.T
+    if q_toe is None or len(leg.toe_local) == 0:
+        return heel
+    return np.concatenate([heel, (zf @ leg.toe_offset)[:, None] + _z_row(q_toe) @ leg.toe_local.T], axis=1)
 
 
-def _sole_z_rows(leg: _Leg, zf: np.ndarray, zt: np.ndarray | None) -> np.ndarray:
-    """``_sole_z`` from the foot's and toe's ``_z_row`` ``(F, 3)``."""
-    if zt is None or len(leg.toe_local) == 0:
-        return zf @ leg.foot_local.T
-    out = np.empty((len(zf), len(leg.foot_local) + len(leg.toe_local)))
-    out[:, :len(leg.foot_local)] = zf @ leg.foot_local.T
-    out[:, len(leg.foot_local):] = (zf @ leg.toe_offset)[:, None] + zt @ leg.toe_local.T
-    return out
+def _matrices(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of unit ``q (..., 4)`` (``rot.to_matrix`` without its normalizing)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    x2, y2, z2 = 2 * x, 2 * y, 2 * z
+    xx, yy, zz, xy, xz, yz = x * x2, y * y2, z * z2, x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0], m[..., 0, 1], m[..., 0, 2] = 1 - (yy + zz), xy - wz, xz + wy
+    m[..., 1, 0], m[..., 1, 1], m[..., 1, 2] = xy + wz, 1 - (xx + zz), yz - wx
+    m[..., 2, 0], m[..., 2, 1], m[..., 2, 2] = xz - wy, yz + wx, 1 - (xx + yy)
+    return m
+
+
+def _times_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(F, K, 3) points ``(K, 3)`` turned by each of the matrices ``m (F, 3, 3)`` (one 2-D product:
+    numpy's stacked matmul is several times slower on 3 x 3 blocks)."""
+    return np.swapaxes((m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)), 1, 2)
+
+
+def _sole_offsets(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets from the ankle ``(F, N + M, 3)`` of the sole points (as ``_candidate_offsets`` of every
+    point on every frame; their z are ``_sole_z``) and ``(F, 2, 3)`` of the heel and ball pivots,
+    from the foot's and toe's rotation matrices ``(F, 3, 3)``: one product per bone."""
+    n = len(leg.foot_local)
+    both = _times_points(m_foot, np.concatenate([leg.foot_local, leg.pivots_local, leg.toe_offset[None]]))
+    if m_toe is None or len(leg.toe_local) == 0:
+        return both[:, :n], both[:, n:n + 2]
+    toe = both[:, n + 2:] + _times_points(m_toe, leg.toe_local)
+    return np.concatenate([both[:, :n], toe], axis=1), both[:, n:n + 2]
 
 
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
@@ -300,10 +315,11 @@ def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
 
 
-def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, turn: np.ndarray,
-                     ankle_xy: np.ndarray, first: np.ndarray, owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
+                     owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(F, 2) ankle positions with the foot rolling on the floor without slipping.
 
+    offsets : (F, N + M, 3) the sole points' offsets from the ankle (``_sole_offsets``).
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
@@ -320,8 +336,7 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, tu
     # One batch: each owned frame's pivot on that frame, then (where the pivot changes at h) the new
     # pivot on the frame before and the old pivot on the frame itself.
     frames = np.concatenate([f, h - 1, h])
-    offsets = _turn_xy(turn[frames], _candidate_offsets(leg, q_foot, q_toe, frames,
-                                                        np.concatenate([pivot[f], pivot[h], pivot[h - 1]])))
+    offsets = _turn_xy(turn[frames], offsets[frames, np.concatenate([pivot[f], pivot[h], pivot[h - 1]])])
     current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
     current[f] = offsets[:len(f)]
     previous = current[g - 1]                        # ... on the frame before, where the pivot changed
@@ -343,14 +358,14 @@ def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, tu
 
 
 def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_ends: np.ndarray, ankle: np.ndarray,
-                  pivot: np.ndarray, mode: str):
+                  pivot: np.ndarray, offsets: np.ndarray, mode: str):
     """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
     n = len(ankle)
-    q_foot, q_toe = q_ends[:, 0], (q_ends[:, 1] if q_ends.shape[1] > 1 else None)
+    q_foot = q_ends[:, 0]
     w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
     if mode != "lock":
         return ankle[:, :2], q_ends, w
@@ -359,7 +374,7 @@ def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_ends: np.ndarray, 
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     q_ends = _turned(c, s, q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
-    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, turn, ankle[:, :2], first, w > 0, pivot)
+    pinned = _pinned_ankle_xy(offsets, turn, ankle[:, :2], first, w > 0, pivot)
     return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
 
 
@@ -430,13 +445,19 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 @dataclass
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
-    positions ``p (F, 3, 3)`` of hip, knee, ankle, and the sole points' heights ``sole_z (F, N+M)``."""
+    positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' offsets from the ankle ``offsets
+    (F, N+M, 3)`` (their heights ``sole_z``) and the heel and ball pivots' ``pivots (F, 2, 3)``."""
 
     leg: _Leg
     joints: list[int]
     q: np.ndarray
     p: np.ndarray
-    sole_z: np.ndarray
+    offsets: np.ndarray
+    pivots: np.ndarray
+
+    @property
+    def sole_z(self) -> np.ndarray:
+        return self.offsets[..., 2]
 
     @property
     def q_toe(self) -> np.ndarray | None:
@@ -450,7 +471,7 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None] + np.swapaxes(_matrix(d.q[:, 2]) @ d.leg.pivots_local.T, 1, 2)
+        points[s] = d.p[:, 2, None] + d.pivots
     return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
 
 
@@ -460,7 +481,7 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
     targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
     for s, d in sides.items():
         pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
-        xy, d.q[:, 2:], w = _foot_targets(d.leg, contacts, s, d.q[:, 2:], d.p[:, 2], pivot, mode)
+        xy, d.q[:, 2:], w = _foot_targets(d.leg, contacts, s, d.q[:, 2:], d.p[:, 2], pivot, d.offsets, mode)
         lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
         targets[s] = (xy, w, lock_z)
         planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
@@ -507,11 +528,17 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
     leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
-    sides = {}
-    for s, g in legs.items():
-        js = [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None]
-        q = world[:, js]                                             # fancy indexing: copies
-        sides[s] = _Side(g, js, q, positions[:, js[:3]], _sole_z(g, q[:, 2], q[:, 3] if len(js) > 3 else None))
+    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
+    q_all = world[:, [j for s in legs for j in js[s]]]                # fancy indexing: copies
+    p_all = positions[:, [j for s in legs for j in js[s][:3]]]
+    ends = np.cumsum([0] + [len(js[s]) for s in legs])        # each leg's slice of q_all
+    m_ends = _matrices(q_all[:, [i for a, b in zip(ends, ends[1:]) for i in range(a + 2, b)]])
+    sides, e = {}, 0
+    for k, (s, g) in enumerate(legs.items()):
+        n = len(js[s])
+        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3],
+                         *_sole_offsets(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None))
+        e += n - 2
     floor, contacts = _level_and_detect(sides, fps, leg_m)
     targets, drop = _plan(sides, contacts, mode, fps)
     _solve(sides, targets, drop)

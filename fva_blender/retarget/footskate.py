@@ -326,35 +326,26 @@ def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray
     frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
     sine of the yaw turn applied to the foot.
     """
-    out = ankle_xy.copy()
-    f = np.flatnonzero(owned)
-    if len(f) == 0:
-        return out
-    g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
-    moved = pivot[g] != pivot[g - 1]
-    h = g[moved]
-    # One batch: each owned frame's pivot on that frame, then (where the pivot changes at h) the new
-    # pivot on the frame before and the old pivot on the frame itself.
-    frames = np.concatenate([f, h - 1, h])
-    offsets = _turn_xy(turn[frames], offsets[frames, np.concatenate([pivot[f], pivot[h], pivot[h - 1]])])
-    current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
-    current[f] = offsets[:len(f)]
-    previous = current[g - 1]                        # ... on the frame before, where the pivot changed
-    step = previous - current[g]
+    n = len(ankle_xy)
+    inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
+    if not inside.any():
+        return ankle_xy.copy()
+    current = _turn_xy(turn, offsets[np.arange(n), pivot])            # each frame's pivot, on that frame
+    step = current[:-1] - current[1:]
+    h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
     if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
-        new = offsets[len(f):len(f) + len(h)] - current[h]
-        old = previous[moved] - offsets[len(f) + len(h):]
+        frames = np.concatenate([h - 1, h])
+        other = _turn_xy(turn[frames], offsets[frames, np.concatenate([pivot[h], pivot[h - 1]])])
+        new = other[:len(h)] - current[h]
+        old = current[h - 1] - other[len(h):]
         keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
-        step[moved] = np.where(keep_old[:, None], old, new)
-    inc = np.zeros((len(ankle_xy), 2))
-    inc[g] = step
-    total = np.cumsum(inc, axis=0)
-    a = first[f]
-    out[f] = ankle_xy[a] + total[f] - total[a]
-    return out
+        step[h - 1] = np.where(keep_old[:, None], old, new)
+    total = np.zeros((n, 2))
+    np.cumsum(np.where(inside[:, None], step, 0.0), axis=0, out=total[1:])
+    return np.where(owned[:, None], ankle_xy[first] + total - total[first], ankle_xy)
 
 
 def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_ends: np.ndarray, ankle: np.ndarray,

@@ -348,25 +348,33 @@ def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray
     return np.where(owned[:, None], ankle_xy[first] + total - total[first], ankle_xy)
 
 
-def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_ends: np.ndarray, ankle: np.ndarray,
+def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
                   pivot: np.ndarray, offsets: np.ndarray, mode: str):
-    """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
+    """Blended ankle xy ``(L*F, 2)``, foot and toe world rotations and the blend weight ``(L*F,)`` of
+    the legs ``names`` stacked along the first axis (F frames each).
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
-    n = len(ankle)
-    q_foot = q_ends[:, 0]
-    w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
+    n = len(ankle) // len(legs)
+    parts = [_ownership(contacts.stances(s), n, max(1, int(round(BLEND_S * contacts.fps)))) for s in names]
+    w = np.concatenate([p[0] for p in parts])
+    first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
     if mode != "lock":
         return ankle[:, :2], q_ends, w
-    yaw = _yaw_angle(q_foot, leg.foot_rest)
+    yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     q_ends = _turned(c, s, q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
     pinned = _pinned_ankle_xy(offsets, turn, ankle[:, :2], first, w > 0, pivot)
     return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
+
+
+def _padded(offsets: np.ndarray, k: int) -> np.ndarray:
+    """``offsets (F, K', 3)`` with copies of point 0 appended up to ``k`` points (argmin and min over
+    the points never pick a copy, so legs with different sole point counts can be stacked)."""
+    return offsets if offsets.shape[1] == k else offsets[:, [*range(offsets.shape[1])] + [0] * (k - offsets.shape[1])]
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
@@ -468,16 +476,29 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
 
 def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
     """Per side the ankle target ``(F, 3)`` (before the hips come down) and foot/toe rotations (set
-    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
-    targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
-    for s, d in sides.items():
-        pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
-        xy, d.q[:, 2:], w = _foot_targets(d.leg, contacts, s, d.q[:, 2:], d.p[:, 2], pivot, d.offsets, mode)
-        lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
-        targets[s] = (xy, w, lock_z)
-        planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
-        need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
-        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
+    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach. Both legs in one
+    batch when they have the same bones."""
+    n = len(contacts.stance[SIDES[0]])
+    targets, drop = {}, np.zeros(n)
+    order = list(sides)
+    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
+    for group in groups:
+        ds = [sides[s] for s in group]
+        k_pts = max(d.offsets.shape[1] for d in ds)
+        offsets = np.concatenate([_padded(d.offsets, k_pts) for d in ds])
+        p = np.concatenate([d.p for d in ds])
+        pivot = np.argmin(offsets[..., 2], axis=1)     # the yaw lock leaves these heights as they were
+        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
+                                      p[:, 2], pivot, offsets, mode)
+        lock_z = -offsets[np.arange(len(pivot)), pivot, 2]
+        planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
+        reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
+        need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
+        drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
+        for k, (s, d) in enumerate(zip(group, ds)):
+            rows = slice(k * n, (k + 1) * n)
+            targets[s] = (xy[rows], w[rows], lock_z[rows])
+            d.q[:, 2:] = q_ends[rows]
     return targets, _smooth_drop(drop, fps)
 
 

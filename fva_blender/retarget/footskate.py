@@ -128,7 +128,8 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
                            mode="nearest")
     h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
-    step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
+    dp = pts[1:] - pts[:-1]
+    step = np.sqrt(dp[..., 0] ** 2 + dp[..., 1] ** 2)
     speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
     touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
     n_pts = heights_m[SIDES[0]].shape[1]
@@ -539,7 +540,7 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     """
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
-    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
+    leg_m = sum(g.thigh_m + g.shin_m for g in legs.values()) / len(legs)
     js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
     q_all = world[:, [j for s in legs for j in js[s]]]                # fancy indexing: copies
     p_all = positions[:, [j for s in legs for j in js[s][:3]]]

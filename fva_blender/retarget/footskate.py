@@ -31,6 +31,7 @@ their source directions exactly; ``mode="off"`` returns the motion unchanged.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
@@ -158,6 +159,11 @@ class _Leg:
     thigh_m: float
     shin_m: float
 
+    @cached_property
+    def foot_carried(self) -> np.ndarray:
+        """(N + 3, 3) the points the foot bone carries: sole points, heel and ball pivots, toe joint."""
+        return np.concatenate([self.foot_local, self.pivots_local, self.toe_offset[None]])
+
 
 _LEGS_CACHE: dict = {}
 
@@ -249,7 +255,7 @@ def _sole_offsets(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tu
     point on every frame; their z are ``_sole_z``) and ``(F, 2, 3)`` of the heel and ball pivots,
     from the foot's and toe's rotation matrices ``(F, 3, 3)``: one product per bone."""
     n = len(leg.foot_local)
-    both = _times_points(m_foot, np.concatenate([leg.foot_local, leg.pivots_local, leg.toe_offset[None]]))
+    both = _times_points(m_foot, leg.foot_carried)
     if m_toe is None or len(leg.toe_local) == 0:
         return both[:, :n], both[:, n:n + 2]
     toe = both[:, n + 2:] + _times_points(m_toe, leg.toe_local)
@@ -476,7 +482,7 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
 
 
 def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
-    """Per side the ankle target ``(F, 3)`` (before the hips come down) and foot/toe rotations (set
+    """Per group of legs (a tuple of sides) the stacked ankle targets (before the hips come down) and foot/toe rotations (set
     in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach. Both legs in one
     batch when they have the same bones."""
     n = len(contacts.stance[SIDES[0]])
@@ -496,30 +502,26 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
         reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
         drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
-        for k, (s, d) in enumerate(zip(group, ds)):
-            rows = slice(k * n, (k + 1) * n)
-            targets[s] = (xy[rows], w[rows], lock_z[rows])
-            d.q[:, 2:] = q_ends[rows]
+        targets[tuple(group)] = (xy, w, lock_z)
+        for k, d in enumerate(ds):
+            d.q[:, 2:] = q_ends[k * n:(k + 1) * n]
     return targets, _smooth_drop(drop, fps)
 
 
 def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
     """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
-    ik_target = {}
-    for s, d in sides.items():
-        xy, w, lock_z = targets[s]
-        d.p[..., 2] -= drop[:, None]
-        z = d.p[:, 2, 2]
-        ik_target[s] = np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1)
-    order = list(sides)
-    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
-    for group in groups:        # both legs in one batch when they have the same bones
-        q_all = np.concatenate([sides[s].q for s in group])
-        _solve_legs([sides[s].leg for s in group], q_all, np.concatenate([sides[s].p for s in group]),
-                    np.concatenate([ik_target[s] for s in group]))
-        for k, s in enumerate(group):
-            n = len(drop)
-            sides[s].q = q_all[k * n:(k + 1) * n]
+    n = len(drop)
+    for group, (xy, w, lock_z) in targets.items():     # both legs in one batch when they have the same bones
+        ds = [sides[s] for s in group]
+        for d in ds:
+            d.p[..., 2] -= drop[:, None]
+        p = np.concatenate([d.p for d in ds])
+        z = p[:, 2, 2]
+        q_all = np.concatenate([d.q for d in ds])
+        _solve_legs([d.leg for d in ds], q_all, p,
+                    np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1))
+        for k, d in enumerate(ds):
+            d.q = q_all[k * n:(k + 1) * n]
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:

@@ -428,14 +428,15 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
     """
     n = len(p) // len(legs)
-    thigh_m, shin_m = (np.repeat([getattr(g, k) for g in legs], n) for k in ("thigh_m", "shin_m"))
+    thigh_m, shin_m = ((getattr(legs[0], k) if all(getattr(g, k) == getattr(legs[0], k) for g in legs)
+                        else np.repeat([getattr(g, k) for g in legs], n)) for k in ("thigh_m", "shin_m"))
     hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
     reach, thigh = ankle_src - hip, knee_src - hip
     perp = thigh - (np.einsum("ij,ij->i", thigh, reach) / np.maximum(np.einsum("ij,ij->i", reach, reach),
                                                                      1e-12))[:, None] * reach
     front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
     forward_bend = (np.einsum("ij,ij->i", perp, front) > 0)[:, None]
-    pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.reshape(thigh_m, (-1, 1)) * front
     knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
     q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
     q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])

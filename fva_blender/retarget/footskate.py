@@ -160,9 +160,12 @@ class _Leg:
     shin_m: float
 
     @cached_property
-    def foot_carried(self) -> np.ndarray:
-        """(N + 3, 3) the points the foot bone carries: sole points, heel and ball pivots, toe joint."""
-        return np.concatenate([self.foot_local, self.pivots_local, self.toe_offset[None]])
+    def carried(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N + M, 3) twice: each sole point's part carried by the foot bone (the point, or the toe
+        joint for a toe point) and by the toe bone (zero, or the point), in their bones' frames."""
+        m = len(self.toe_local)
+        return (np.concatenate([self.foot_local, np.repeat(self.toe_offset[None], m, axis=0)]),
+                np.concatenate([np.zeros_like(self.foot_local), self.toe_local]))
 
 
 _LEGS_CACHE: dict = {}
@@ -250,16 +253,17 @@ def _times_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.swapaxes((m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)), 1, 2)
 
 
-def _sole_offsets(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets from the ankle ``(F, N + M, 3)`` of the sole points (as ``_candidate_offsets`` of every
-    point on every frame; their z are ``_sole_z``) and ``(F, 2, 3)`` of the heel and ball pivots,
-    from the foot's and toe's rotation matrices ``(F, 3, 3)``: one product per bone."""
-    n = len(leg.foot_local)
-    both = _times_points(m_foot, leg.foot_carried)
+def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """``_sole_z`` ``(F, N + M)`` and the heel and ball pivots' offsets from the ankle ``(F, 2, 3)``,
+    from the foot's and toe's rotation matrices ``(F, 3, 3)``."""
+    n, zf = len(leg.foot_local), m_foot[:, 2]
+    pivots = _times_points(m_foot, leg.pivots_local)
     if m_toe is None or len(leg.toe_local) == 0:
-        return both[:, :n], both[:, n:n + 2]
-    toe = both[:, n + 2:] + _times_points(m_toe, leg.toe_local)
-    return np.concatenate([both[:, :n], toe], axis=1), both[:, n:n + 2]
+        return zf @ leg.foot_local.T, pivots
+    z = np.empty((len(zf), n + len(leg.toe_local)))
+    z[:, :n] = zf @ leg.foot_local.T
+    z[:, n:] = (zf @ leg.toe_offset)[:, None] + m_toe[:, 2] @ leg.toe_local.T
+    return z, pivots
 
 
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
@@ -322,11 +326,11 @@ def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
 
 
-def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
+def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
                      owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(F, 2) ankle positions with the foot rolling on the floor without slipping.
 
-    offsets : (F, N + M, 3) the sole points' offsets from the ankle (``_sole_offsets``).
+    at : ``at(frames, idx)`` the ``(n, 3)`` offsets from the ankle of sole points ``idx`` at ``frames``.
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
@@ -337,7 +341,7 @@ def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray
     inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
     if not inside.any():
         return ankle_xy.copy()
-    current = _turn_xy(turn, offsets[np.arange(n), pivot])            # each frame's pivot, on that frame
+    current = _turn_xy(turn, at(np.arange(n), pivot))            # each frame's pivot, on that frame
     step = current[:-1] - current[1:]
     h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
     if len(h):
@@ -345,7 +349,7 @@ def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
         frames = np.concatenate([h - 1, h])
-        other = _turn_xy(turn[frames], offsets[frames, np.concatenate([pivot[h], pivot[h - 1]])])
+        other = _turn_xy(turn[frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
         new = other[:len(h)] - current[h]
         old = current[h - 1] - other[len(h):]
         keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
@@ -356,7 +360,7 @@ def _pinned_ankle_xy(offsets: np.ndarray, turn: np.ndarray, ankle_xy: np.ndarray
 
 
 def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
-                  pivot: np.ndarray, offsets: np.ndarray, mode: str):
+                  pivot: np.ndarray, at, mode: str):
     """Blended ankle xy ``(L*F, 2)``, foot and toe world rotations and the blend weight ``(L*F,)`` of
     the legs ``names`` stacked along the first axis (F frames each).
 
@@ -374,14 +378,35 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     q_ends = _turned(c, s, q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
-    pinned = _pinned_ankle_xy(offsets, turn, ankle[:, :2], first, w > 0, pivot)
+    pinned = _pinned_ankle_xy(at, turn, ankle[:, :2], first, w > 0, pivot)
     return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
 
 
-def _padded(offsets: np.ndarray, k: int) -> np.ndarray:
-    """``offsets (F, K', 3)`` with copies of point 0 appended up to ``k`` points (argmin and min over
-    the points never pick a copy, so legs with different sole point counts can be stacked)."""
-    return offsets if offsets.shape[1] == k else offsets[:, [*range(offsets.shape[1])] + [0] * (k - offsets.shape[1])]
+def _padding(k_own: int, k: int) -> list[int]:
+    """Indices of ``k_own`` sole points followed by copies of point 0 up to ``k`` (the pivots index
+    each leg's own points, so the copies only let legs with different point counts be stacked)."""
+    return [*range(k_own)] + [0] * (k - k_own)
+
+
+def _sole_points_at(ds: list, k: int):
+    """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
+    offsets from the ankle ``(n, 3)`` of sole points ``idx`` on stacked ``rows``, from the legs'
+    foot and toe matrices (as ``_candidate_offsets``)."""
+    n = len(ds[0].m_ends)
+    m_foot = np.concatenate([d.m_ends[:, 0] for d in ds])
+    toes = all(d.m_ends.shape[1] > 1 for d in ds)
+    m_toe = np.concatenate([d.m_ends[:, 1] for d in ds]) if toes else None
+    pads = [_padding(d.sole_z.shape[1], k) for d in ds]
+    foot_part = np.stack([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
+    toe_part = np.stack([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+
+    def at(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        leg = rows // n
+        out = np.einsum("rij,rj->ri", m_foot[rows], foot_part[leg, idx])
+        if m_toe is not None:
+            out += np.einsum("rij,rj->ri", m_toe[rows], toe_part[leg, idx])
+        return out
+    return at
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
@@ -452,19 +477,16 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 @dataclass
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
-    positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' offsets from the ankle ``offsets
-    (F, N+M, 3)`` (their heights ``sole_z``) and the heel and ball pivots' ``pivots (F, 2, 3)``."""
+    positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' heights ``sole_z (F, N+M)``, the
+    heel and ball pivots' offsets ``pivots (F, 2, 3)`` and the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)``."""
 
     leg: _Leg
     joints: list[int]
     q: np.ndarray
     p: np.ndarray
-    offsets: np.ndarray
+    sole_z: np.ndarray
     pivots: np.ndarray
-
-    @property
-    def sole_z(self) -> np.ndarray:
-        return self.offsets[..., 2]
+    m_ends: np.ndarray
 
     @property
     def q_toe(self) -> np.ndarray | None:
@@ -492,13 +514,13 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
     groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
     for group in groups:
         ds = [sides[s] for s in group]
-        k_pts = max(d.offsets.shape[1] for d in ds)
-        offsets = np.concatenate([_padded(d.offsets, k_pts) for d in ds])
+        k_pts = max(d.sole_z.shape[1] for d in ds)
+        # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
+        pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
+        lock_z = -np.concatenate([d.sole_z[np.arange(n), pv] for d, pv in zip(ds, np.split(pivot, len(ds)))])
         p = np.concatenate([d.p for d in ds])
-        pivot = np.argmin(offsets[..., 2], axis=1)     # the yaw lock leaves these heights as they were
         xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
-                                      p[:, 2], pivot, offsets, mode)
-        lock_z = -offsets[np.arange(len(pivot)), pivot, 2]
+                                      p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
         planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
         reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
@@ -553,7 +575,7 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     for k, (s, g) in enumerate(legs.items()):
         n = len(js[s])
         sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3],
-                         *_sole_offsets(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None))
+                         *_sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None), m_ends[:, e:e + n - 2])
         e += n - 2
     floor, contacts = _level_and_detect(sides, fps, leg_m)
     targets, drop = _plan(sides, contacts, mode, fps)

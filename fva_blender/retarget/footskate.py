@@ -422,15 +422,10 @@ def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
     return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
 
 
-def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths, never opposite here)."""
-    lengths = np.sqrt(np.sum(u * u, axis=-1) * np.sum(v * v, axis=-1))
-    return rot.normalize(np.concatenate([(lengths + np.sum(u * v, axis=-1))[:, None], np.cross(u, v)], axis=-1))
-
-
 def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``rot.mul(_arc(u, v), q)`` for ``(F, 3)``, ``(F, 3)``, ``(F, 4)``, written out (np.cross, the
-    concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
+    """``rot.mul(a, q)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths,
+    never opposite here) for ``q (F, 4)``, written out (np.cross, a concatenation and the broadcasting
+    product cost more than the arithmetic on a clip's frames)."""
     ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
     vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
     aw = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)) + np.einsum("ij,ij->i", u, v)

@@ -31,6 +31,7 @@ their source directions exactly; ``mode="off"`` returns the motion unchanged.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d, percentile_filter, uniform_filter1d
@@ -128,7 +129,8 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
                            mode="nearest")
     h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
-    step = np.linalg.norm(np.diff(pts, axis=0), axis=-1)
+    dp = pts[1:] - pts[:-1]
+    step = np.sqrt(dp[..., 0] ** 2 + dp[..., 1] ** 2)
     speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
     touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
     n_pts = heights_m[SIDES[0]].shape[1]
@@ -156,6 +158,14 @@ class _Leg:
     foot_rest: np.ndarray       # (4,) the foot's rest world rotation
     thigh_m: float
     shin_m: float
+
+    @cached_property
+    def carried(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N + M, 3) twice: each sole point's part carried by the foot bone (the point, or the toe
+        joint for a toe point) and by the toe bone (zero, or the point), in their bones' frames."""
+        m = len(self.toe_local)
+        return (np.concatenate([self.foot_local, np.repeat(self.toe_offset[None], m, axis=0)]),
+                np.concatenate([np.zeros_like(self.foot_local), self.toe_local]))
 
 
 _LEGS_CACHE: dict = {}
@@ -205,9 +215,11 @@ def _legs(sk: Skeleton, found: dict[str, int], sole: SoleModel) -> dict[str, _Le
 
 
 def _z_row(q: np.ndarray) -> np.ndarray:
-    """(F, 3) bottom row of the rotation matrices of ``q (F, 4)``: ``z of rotate(q, v) = row . v``."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    """(..., 3) bottom row of the rotation matrices of ``q (..., 4)``: ``z of rotate(q, v) = row . v``."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0], out[..., 1], out[..., 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return out
 
 
 def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarray:
@@ -222,6 +234,38 @@ def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarr
     return np.concatenate([heel, (zf @ leg.toe_offset)[:, None] + _z_row(q_toe) @ leg.toe_local.T], axis=1)
 
 
+def _matrices(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of unit ``q (..., 4)`` (``rot.to_matrix`` without its normalizing)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    x2, y2, z2 = 2 * x, 2 * y, 2 * z
+    xx, yy, zz, xy, xz, yz = x * x2, y * y2, z * z2, x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0], m[..., 0, 1], m[..., 0, 2] = 1 - (yy + zz), xy - wz, xz + wy
+    m[..., 1, 0], m[..., 1, 1], m[..., 1, 2] = xy + wz, 1 - (xx + zz), yz - wx
+    m[..., 2, 0], m[..., 2, 1], m[..., 2, 2] = xz - wy, yz + wx, 1 - (xx + yy)
+    return m
+
+
+def _times_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(F, K, 3) points ``(K, 3)`` turned by each of the matrices ``m (F, 3, 3)`` (one 2-D product:
+    numpy's stacked matmul is several times slower on 3 x 3 blocks)."""
+    return np.swapaxes((m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)), 1, 2)
+
+
+def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """``_sole_z`` ``(F, N + M)`` and the heel and ball pivots' offsets from the ankle ``(F, 2, 3)``,
+    from the foot's and toe's rotation matrices ``(F, 3, 3)``."""
+    n, zf = len(leg.foot_local), m_foot[:, 2]
+    pivots = _times_points(m_foot, leg.pivots_local)
+    if m_toe is None or len(leg.toe_local) == 0:
+        return zf @ leg.foot_local.T, pivots
+    z = np.empty((len(zf), n + len(leg.toe_local)))
+    z[:, :n] = zf @ leg.foot_local.T
+    z[:, n:] = (zf @ leg.toe_offset)[:, None] + m_toe[:, 2] @ leg.toe_local.T
+    return z, pivots
+
+
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
     n = len(leg.foot_local)
@@ -233,14 +277,18 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """(F,) heading in radians of a bone turned by ``q (F, 4)`` from its ``rest (4,)`` world rotation:
     the twist about world Z of the change from rest (swing-twist decomposition). Taken on the change,
     not on ``q`` itself, so a bone whose rest frame lies on its side is not near the singularity."""
-    d = rot.mul(q, rot.conj(rest)[None])
-    return 2.0 * np.arctan2(d[:, 3], d[:, 0])
+    rw, rx, ry, rz = rest       # w and z of rot.mul(q, rot.conj(rest)), as two dot products
+    d = q @ np.array([[rw, rz], [-rx, ry], [-ry, -rx], [-rz, rw]])
+    return 2.0 * np.arctan2(d[:, 1], d[:, 0])
 
 
 def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, 4)``."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], axis=1)
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, ..., 4)``."""
+    c, s = (a.reshape(a.shape + (1,) * (q.ndim - 2)) for a in (c, s))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape)
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+    return out
 
 
 def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -249,16 +297,15 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     A stance owns its frames and ``k`` frames either side, weighted by a smoothstep ramp (1 inside);
     where two ramps overlap the larger weight wins. Frames of no stance get weight 0.
     """
-    w, first = np.zeros(n), np.zeros(n, int)
+    if not stances:
+        return np.zeros(n), np.zeros(n, int)
+    a, b = np.array(stances).T[:, :, None]          # all stances at once: (S, F) ramps
     f = np.arange(n)
-    for a, b in stances:
-        lo, hi = max(0, a - k), min(n, b + k)
-        t = np.clip(np.minimum((f[lo:hi] - (a - k) + 1) / (k + 1), (b + k - f[lo:hi]) / (k + 1)), 0.0, 1.0)
-        ws = t * t * (3 - 2 * t)
-        take = ws > w[lo:hi]
-        w[lo:hi][take] = ws[take]
-        first[lo:hi][take] = a
-    return w, first
+    t = np.clip(np.minimum((f - (a - k) + 1) / (k + 1), (b + k - f) / (k + 1)), 0.0, 1.0)
+    ws = t * t * (3 - 2 * t)
+    best = np.argmax(ws, axis=0)                     # the first of equal weights wins
+    w = ws[best, f]
+    return w, np.where(w > 0, a[best, 0], 0)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
@@ -279,62 +326,87 @@ def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
 
 
-def _pinned_ankle_xy(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, turn: np.ndarray,
-                     ankle_xy: np.ndarray, first: np.ndarray, owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
+                     owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(F, 2) ankle positions with the foot rolling on the floor without slipping.
 
+    at : ``at(frames, idx)`` the ``(n, 3)`` offsets from the ankle of sole points ``idx`` at ``frames``.
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
     frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
     sine of the yaw turn applied to the foot.
     """
-    out = ankle_xy.copy()
-    f = np.flatnonzero(owned)
-    if len(f) == 0:
-        return out
-    g = f[1:][(np.diff(f) == 1) & (first[f[1:]] == first[f[:-1]])]     # steps g-1 -> g inside a stance
-    current = np.zeros((len(ankle_xy), 2))          # each frame's pivot, on that frame
-    current[f] = _turn_xy(turn[f], _candidate_offsets(leg, q_foot, q_toe, f, pivot[f]))
-    previous = current[g - 1]                        # ... on the frame before, where the pivot changed
-    step = previous - current[g]
-    moved = pivot[g] != pivot[g - 1]
-    if moved.any():
+    n = len(ankle_xy)
+    inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
+    if not inside.any():
+        return ankle_xy.copy()
+    current = _turn_xy(turn, at(np.arange(n), pivot))            # each frame's pivot, on that frame
+    step = current[:-1] - current[1:]
+    h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
+    if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
-        h = g[moved]
-        new = _turn_xy(turn[h - 1], _candidate_offsets(leg, q_foot, q_toe, h - 1, pivot[h])) - current[h]
-        old = previous[moved] - _turn_xy(turn[h], _candidate_offsets(leg, q_foot, q_toe, h, pivot[h - 1]))
-        keep_old = np.linalg.norm(old, axis=1) < np.linalg.norm(new, axis=1)
-        step[moved] = np.where(keep_old[:, None], old, new)
-    inc = np.zeros((len(ankle_xy), 2))
-    inc[g] = step
-    total = np.cumsum(inc, axis=0)
-    a = first[f]
-    out[f] = ankle_xy[a] + total[f] - total[a]
-    return out
+        frames = np.concatenate([h - 1, h])
+        other = _turn_xy(turn[frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
+        new = other[:len(h)] - current[h]
+        old = current[h - 1] - other[len(h):]
+        keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
+        step[h - 1] = np.where(keep_old[:, None], old, new)
+    total = np.zeros((n, 2))
+    np.cumsum(np.where(inside[:, None], step, 0.0), axis=0, out=total[1:])
+    return np.where(owned[:, None], ankle_xy[first] + total - total[first], ankle_xy)
 
 
-def _foot_targets(leg: _Leg, contacts: Contacts, side: str, q_foot: np.ndarray, q_toe: np.ndarray | None,
-                  ankle: np.ndarray, pivot: np.ndarray, mode: str):
-    """Blended ankle xy ``(F, 2)``, foot and toe world rotations and the blend weight ``(F,)``.
+def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
+                  pivot: np.ndarray, at, mode: str):
+    """Blended ankle xy ``(L*F, 2)``, foot and toe world rotations and the blend weight ``(L*F,)`` of
+    the legs ``names`` stacked along the first axis (F frames each).
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
-    n = len(ankle)
-    w, first = _ownership(contacts.stances(side), n, max(1, int(round(BLEND_S * contacts.fps))))
+    n = len(ankle) // len(legs)
+    parts = [_ownership(contacts.stances(s), n, max(1, int(round(BLEND_S * contacts.fps)))) for s in names]
+    w = np.concatenate([p[0] for p in parts])
+    first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
     if mode != "lock":
-        return ankle[:, :2], q_foot, q_toe, w
-    yaw = _yaw_angle(q_foot, leg.foot_rest)
+        return ankle[:, :2], q_ends, w
+    yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    qf = _turned(c, s, q_foot)
-    qt = None if q_toe is None else _turned(c, s, q_toe)
+    q_ends = _turned(c, s, q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
-    pinned = _pinned_ankle_xy(leg, q_foot, q_toe, turn, ankle[:, :2], first, w > 0, pivot)
-    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), qf, qt, w
+    pinned = _pinned_ankle_xy(at, turn, ankle[:, :2], first, w > 0, pivot)
+    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
+
+
+def _padding(k_own: int, k: int) -> list[int]:
+    """Indices of ``k_own`` sole points followed by copies of point 0 up to ``k`` (the pivots index
+    each leg's own points, so the copies only let legs with different point counts be stacked)."""
+    return [*range(k_own)] + [0] * (k - k_own)
+
+
+def _sole_points_at(ds: list, k: int):
+    """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
+    offsets from the ankle ``(n, 3)`` of sole points ``idx`` on stacked ``rows``, from the legs'
+    foot and toe matrices (as ``_candidate_offsets``)."""
+    n = len(ds[0].m_ends)
+    m_foot = np.concatenate([d.m_ends[:, 0] for d in ds])
+    toes = all(d.m_ends.shape[1] > 1 for d in ds)
+    m_toe = np.concatenate([d.m_ends[:, 1] for d in ds]) if toes else None
+    pads = [_padding(d.sole_z.shape[1], k) for d in ds]
+    foot_part = np.stack([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
+    toe_part = np.stack([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+
+    def at(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        leg = rows // n
+        out = np.einsum("rij,rj->ri", m_foot[rows], foot_part[leg, idx])
+        if m_toe is not None:
+            out += np.einsum("rij,rj->ri", m_toe[rows], toe_part[leg, idx])
+        return out
+    return at
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
@@ -350,10 +422,23 @@ def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
     return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
 
 
-def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths, never opposite here)."""
-    lengths = np.sqrt(np.sum(u * u, axis=-1) * np.sum(v * v, axis=-1))
-    return rot.normalize(np.concatenate([(lengths + np.sum(u * v, axis=-1))[:, None], np.cross(u, v)], axis=-1))
+def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``rot.mul(a, q)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths,
+    never opposite here) for ``q (F, 4)``, written out (np.cross, a concatenation and the broadcasting
+    product cost more than the arithmetic on a clip's frames)."""
+    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    aw = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)) + np.einsum("ij,ij->i", u, v)
+    ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
+    aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
+    bw, bx, by, bz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((len(q), 4))
+    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
@@ -363,17 +448,18 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
     """
     n = len(p) // len(legs)
-    thigh_m, shin_m = (np.repeat([getattr(g, k) for g in legs], n) for k in ("thigh_m", "shin_m"))
+    thigh_m, shin_m = ((getattr(legs[0], k) if all(getattr(g, k) == getattr(legs[0], k) for g in legs)
+                        else np.repeat([getattr(g, k) for g in legs], n)) for k in ("thigh_m", "shin_m"))
     hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
     reach, thigh = ankle_src - hip, knee_src - hip
-    perp = thigh - np.sum(thigh * reach, axis=-1, keepdims=True) * reach / np.maximum(
-        np.sum(reach * reach, axis=-1, keepdims=True), 1e-12)
+    perp = thigh - (np.einsum("ij,ij->i", thigh, reach) / np.maximum(np.einsum("ij,ij->i", reach, reach),
+                                                                     1e-12))[:, None] * reach
     front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
-    forward_bend = np.sum(perp * front, axis=-1, keepdims=True) > 0
-    pole = np.where(forward_bend, perp, 0.0) + 0.05 * thigh_m[:, None] * front
+    forward_bend = (np.einsum("ij,ij->i", perp, front) > 0)[:, None]
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.reshape(thigh_m, (-1, 1)) * front
     knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
-    q[:, 0] = rot.mul(_arc(thigh, knee - hip), q[:, 0])
-    q[:, 1] = rot.mul(_arc(ankle_src - knee_src, ankle - knee), q[:, 1])
+    q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
+    q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,
@@ -386,13 +472,16 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 @dataclass
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
-    positions ``p (F, 3, 3)`` of hip, knee, ankle, and the sole points' heights ``sole_z (F, N+M)``."""
+    positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' heights ``sole_z (F, N+M)``, the
+    heel and ball pivots' offsets ``pivots (F, 2, 3)`` and the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)``."""
 
     leg: _Leg
     joints: list[int]
     q: np.ndarray
     p: np.ndarray
     sole_z: np.ndarray
+    pivots: np.ndarray
+    m_ends: np.ndarray
 
     @property
     def q_toe(self) -> np.ndarray | None:
@@ -406,45 +495,51 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None] + rot.rotate(d.q[:, 2, None], d.leg.pivots_local[None])
+        points[s] = d.p[:, 2, None] + d.pivots
     return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
 
 
 def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
-    """Per side the ankle target ``(F, 3)`` (before the hips come down) and foot/toe rotations (set
-    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
-    targets, drop = {}, np.zeros(len(contacts.stance[SIDES[0]]))
-    for s, d in sides.items():
-        pivot = np.argmin(d.sole_z, axis=1)     # the yaw lock leaves these heights as they were
-        xy, qf, qt, w = _foot_targets(d.leg, contacts, s, d.q[:, 2], d.q_toe, d.p[:, 2], pivot, mode)
-        lock_z = -d.sole_z[np.arange(len(pivot)), pivot]
-        targets[s] = (xy, w, lock_z)
-        d.q[:, 2] = qf
-        if qt is not None:
-            d.q[:, 3] = qt
-        planted = np.concatenate([xy, (d.p[:, 2, 2] + w * (lock_z - d.p[:, 2, 2]))[:, None]], axis=1)
-        need = legik.hips_drop_m(d.p[:, 0], planted, legik.max_reach(d.leg.thigh_m, d.leg.shin_m))
-        drop = np.maximum(drop, np.where(w > 0, need, 0.0))
+    """Per group of legs (a tuple of sides) the stacked ankle targets (before the hips come down) and foot/toe rotations (set
+    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach. Both legs in one
+    batch when they have the same bones."""
+    n = len(contacts.stance[SIDES[0]])
+    targets, drop = {}, np.zeros(n)
+    order = list(sides)
+    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
+    for group in groups:
+        ds = [sides[s] for s in group]
+        k_pts = max(d.sole_z.shape[1] for d in ds)
+        # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
+        pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
+        lock_z = -np.concatenate([d.sole_z[np.arange(n), pv] for d, pv in zip(ds, np.split(pivot, len(ds)))])
+        p = np.concatenate([d.p for d in ds])
+        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
+                                      p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
+        planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
+        reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
+        need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
+        drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
+        targets[tuple(group)] = (xy, w, lock_z)
+        for k, d in enumerate(ds):
+            d.q[:, 2:] = q_ends[k * n:(k + 1) * n]
     return targets, _smooth_drop(drop, fps)
 
 
 def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
     """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
-    ik_target = {}
-    for s, d in sides.items():
-        xy, w, lock_z = targets[s]
-        d.p[..., 2] -= drop[:, None]
-        z = d.p[:, 2, 2]
-        ik_target[s] = np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1)
-    order = list(sides)
-    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
-    for group in groups:        # both legs in one batch when they have the same bones
-        q_all = np.concatenate([sides[s].q for s in group])
-        _solve_legs([sides[s].leg for s in group], q_all, np.concatenate([sides[s].p for s in group]),
-                    np.concatenate([ik_target[s] for s in group]))
-        for k, s in enumerate(group):
-            n = len(drop)
-            sides[s].q = q_all[k * n:(k + 1) * n]
+    n = len(drop)
+    for group, (xy, w, lock_z) in targets.items():     # both legs in one batch when they have the same bones
+        ds = [sides[s] for s in group]
+        for d in ds:
+            d.p[..., 2] -= drop[:, None]
+        p = np.concatenate([d.p for d in ds])
+        z = p[:, 2, 2]
+        q_all = np.concatenate([d.q for d in ds])
+        _solve_legs([d.leg for d in ds], q_all, p,
+                    np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1))
+        for k, d in enumerate(ds):
+            d.q = q_all[k * n:(k + 1) * n]
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:
@@ -465,12 +560,18 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     """
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
-    leg_m = float(np.mean([g.thigh_m + g.shin_m for g in legs.values()]))
-    sides = {}
-    for s, g in legs.items():
-        js = [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None]
-        q = world[:, js]                                             # fancy indexing: copies
-        sides[s] = _Side(g, js, q, positions[:, js[:3]], _sole_z(g, q[:, 2], q[:, 3] if len(js) > 3 else None))
+    leg_m = sum(g.thigh_m + g.shin_m for g in legs.values()) / len(legs)
+    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
+    q_all = world[:, [j for s in legs for j in js[s]]]                # fancy indexing: copies
+    p_all = positions[:, [j for s in legs for j in js[s][:3]]]
+    ends = np.cumsum([0] + [len(js[s]) for s in legs])        # each leg's slice of q_all
+    m_ends = _matrices(q_all[:, [i for a, b in zip(ends, ends[1:]) for i in range(a + 2, b)]])
+    sides, e = {}, 0
+    for k, (s, g) in enumerate(legs.items()):
+        n = len(js[s])
+        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3],
+                         *_sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None), m_ends[:, e:e + n - 2])
+        e += n - 2
     floor, contacts = _level_and_detect(sides, fps, leg_m)
     targets, drop = _plan(sides, contacts, mode, fps)
     _solve(sides, targets, drop)

@@ -92,6 +92,21 @@ def _motion_checks(character, n_frames: int) -> dict:
             "widths": qm.width_ratios(heads, sk, found)}
 
 
+_RIGID_CACHE: dict = {}       # (mesh name, bones) -> result, for the one character kept by blender/reuse.py
+
+
+def _rigid_vertices_of(character, ob, bone_names: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``_rigid_vertices``, remembered for ``character`` (the same Python object: a figure reused
+    across jobs keeps its meshes and weights); a different character clears the memory."""
+    if _RIGID_CACHE.get("character") is not character:
+        _RIGID_CACHE.clear()
+        _RIGID_CACHE["character"] = character
+    key = (ob.name, tuple(sorted(bone_names.items())))
+    if key not in _RIGID_CACHE:
+        _RIGID_CACHE[key] = _rigid_vertices(ob, bone_names)
+    return _RIGID_CACHE[key]
+
+
 def _rigid_vertices(ob, bone_names: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
     """Indices of ``ob``'s vertices weighted mostly to one of ``bone_names`` and that bone's slot."""
     groups = {vg.index: bone_names[vg.name] for vg in ob.vertex_groups if vg.name in bone_names}
@@ -144,7 +159,7 @@ def mesh_follows_bones(character, n_frames: int) -> dict:
     worst, keep = {}, scene.frame_current
     try:
         for ob in character.meshes:
-            idx, owner = _rigid_vertices(ob, slots)
+            idx, owner = _rigid_vertices_of(character, ob, slots)
             if not len(idx):
                 continue
             mw = np.array(ob.matrix_world)

@@ -91,11 +91,34 @@ def iter_frames(path: str | Path) -> Iterator[np.ndarray]:
 
 def read_frames(path: str | Path, indices: list[int] | None = None) -> np.ndarray:
     """Frames of ``path`` as ``(N, H, W, 3) uint8`` RGB; all of them, or the 0-based ``indices``."""
-    wanted = None if indices is None else set(int(i) for i in indices)
-    frames = [f for i, f in enumerate(iter_frames(path)) if wanted is None or i in wanted]
+    if indices is None:
+        frames = list(iter_frames(path))
+    else:
+        frames = _decode_picks(path, sorted(set(int(i) for i in indices)))
     if not frames:
         raise RenderError("video has no decodable frames", path=path)
     return np.stack(frames)
+
+
+def _decode_picks(path: str | Path, picks: list[int]) -> list[np.ndarray]:
+    """The frames ``picks`` (sorted, 0-based): every frame is decoded, only these are converted
+    to RGB (``grab``/``retrieve``: the same pixels ``read`` gives, at a fraction of the cost)."""
+    import cv2
+
+    if not Path(path).is_file():
+        raise RenderError("no such video", path=path)
+    cap = cv2.VideoCapture(str(path))
+    frames, i, wanted = [], 0, set(picks)
+    try:
+        while picks and i <= picks[-1] and cap.grab():
+            if i in wanted:
+                ok, bgr = cap.retrieve()
+                if ok:
+                    frames.append(bgr[:, :, ::-1])
+            i += 1
+    finally:
+        cap.release()
+    return frames
 
 
 def border_colours(frame: np.ndarray, rows: int = 2) -> np.ndarray:

@@ -28,6 +28,7 @@ from fva_blender.stimuli.manifest import FORMAT, write_manifest
 from fva_blender.stimuli.run import STATE_DIR, file_names, record_path
 
 TASKS_PER_WORKER = 2
+FAST_TASKS_PER_WORKER = 1      # fast-path jobs are short and alike: one child per worker balances well enough
 EXECUTORS = ("inline", "serial", "pool", "dask")   # inline: in this process (library use, debugging)
 
 
@@ -110,11 +111,15 @@ def make_tasks(jobs: list[Job], workers: int, chunk: int | None) -> list[list[di
 
     chunk : jobs per task; None picks ``TASKS_PER_WORKER`` tasks per worker, so the interpreter
     start (import bpy, the first character: ~2-3 s) is paid twice per worker while the second
-    round of tasks still balances the load.
+    round of tasks still balances the load. A set of fast-path jobs only (skeleton studies: many
+    short, equal clips) gets ``FAST_TASKS_PER_WORKER`` tasks per worker, as the start is a larger
+    share of their time. A child never forks, so its later jobs still run in a fresh interpreter's
+    process that only drew with OpenCV (the fast path never calls Blender's renderer).
     """
     if not jobs:
         return []
-    size = chunk or max(1, math.ceil(len(jobs) / (TASKS_PER_WORKER * max(1, workers))))
+    per_worker = FAST_TASKS_PER_WORKER if all(j.render.engine == "fast" for j in jobs) else TASKS_PER_WORKER
+    size = chunk or max(1, math.ceil(len(jobs) / (per_worker * max(1, workers))))
     cost = sorted(jobs, key=lambda j: (-(j.render.duration_s or 0.0) * len(j.agents), j.id))
     n_tasks = math.ceil(len(jobs) / size)
     tasks = [[] for _ in range(n_tasks)]

@@ -295,7 +295,7 @@ def sample_world_pose(character, frames, names=None) -> tuple[np.ndarray, np.nda
     n_pb = len(rig.pose.bones)
     buf = np.empty(n_pb * 16, np.float32)
     heads = np.empty((len(frames), len(names), 3))
-    quats = np.empty((len(frames), len(names), 4))
+    frames_r = np.empty((len(frames), len(names), 3, 3))
     hidden = [ob.hide_viewport for ob in character.meshes]
     try:
         for ob in character.meshes:
@@ -308,10 +308,9 @@ def sample_world_pose(character, frames, names=None) -> tuple[np.ndarray, np.nda
             mats = buf.reshape(n_pb, 4, 4).transpose(0, 2, 1)[sel].astype(float)
             world = mw @ mats
             heads[k] = world[:, :3, 3]
-            r = world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True)
-            quats[k] = rot.from_matrix(r)
+            frames_r[k] = world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True)
     finally:
         for ob, h in zip(character.meshes, hidden):
             ob.hide_viewport = h
         scene.frame_set(keep)
-    return heads, quats
+    return heads, rot.from_matrix(frames_r)      # one call for every frame: same values, less overhead

@@ -180,6 +180,8 @@ def run_batch(jobs: list[Job], all_jobs: list[Job], out_dir: str | Path, set_inf
     clean_staging(out)
     todo, done = plan(jobs, out)
     bar = _Progress(out, todo, len(done), len(jobs))
+    if todo:
+        confounds.preload_chart()
     try:
         results = execute(todo, out, executor=executor, workers=workers, scheduler=scheduler, chunk=chunk,
                           progress=bar)

@@ -121,6 +121,20 @@ def write_confounds(folder: str | Path, stimuli: list[dict], *, chart: bool = Tr
     return table, png
 
 
+def preload_chart() -> None:
+    """Import matplotlib (Agg) in a background thread, while the workers render: the chart is
+    drawn after the last job, when every worker waits for it; its ~1 s import need not be then."""
+    import threading
+
+    def _load() -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+
+    threading.Thread(target=_load, name="fva-preload-matplotlib", daemon=True).start()
+
+
 def plot_confounds(out_png: Path, rows: list[list]) -> Path:
     """Four bar panels (duration, speed, figure height, luminance), stimuli coloured by group."""
     import matplotlib

@@ -94,15 +94,15 @@ def read_frames(path: str | Path, indices: list[int] | None = None) -> np.ndarra
     if indices is None:
         frames = list(iter_frames(path))
     else:
-        frames = _decode_picks(path, sorted(set(int(i) for i in indices)))
+        frames = [bgr[:, :, ::-1] for bgr in _decode_picks(path, sorted(set(int(i) for i in indices)))]
     if not frames:
         raise RenderError("video has no decodable frames", path=path)
     return np.stack(frames)
 
 
 def _decode_picks(path: str | Path, picks: list[int]) -> list[np.ndarray]:
-    """The frames ``picks`` (sorted, 0-based): every frame is decoded, only these are converted
-    to RGB (``grab``/``retrieve``: the same pixels ``read`` gives, at a fraction of the cost)."""
+    """The frames ``picks`` (sorted, 0-based) in OpenCV's **BGR** order: every frame is decoded,
+    only these are converted (``grab``/``retrieve``: the same pixels ``read`` gives, cheaper)."""
     import cv2
 
     if not Path(path).is_file():
@@ -114,7 +114,7 @@ def _decode_picks(path: str | Path, picks: list[int]) -> list[np.ndarray]:
             if i in wanted:
                 ok, bgr = cap.retrieve()
                 if ok:
-                    frames.append(bgr[:, :, ::-1])
+                    frames.append(bgr)
             i += 1
     finally:
         cap.release()
@@ -187,7 +187,10 @@ def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: in
     if n == 0:
         raise RenderError("video has no decodable frames", path=video)
     picks = np.unique(np.linspace(0, n - 1, cols * rows).round().astype(int))
-    frames = read_frames(video, list(picks))
+    decoded = _decode_picks(video, list(picks))              # BGR, as OpenCV draws and writes
+    if not decoded:
+        raise RenderError("video has no decodable frames", path=video)
+    frames = np.stack(decoded)
     if frames.shape[2] > max_tile_width:
         f = max_tile_width / frames.shape[2]
         frames = np.stack([cv2.resize(x, None, fx=f, fy=f, interpolation=cv2.INTER_AREA) for x in frames])
@@ -195,7 +198,7 @@ def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: in
     sheet = np.zeros((rows * h, cols * w, 3), np.uint8)
     for k, (idx, frame) in enumerate(zip(picks, frames)):
         r, c = divmod(k, cols)
-        tile = np.ascontiguousarray(frame[:, :, ::-1])        # BGR for OpenCV drawing and writing
+        tile = np.ascontiguousarray(frame)
         if label:
             cv2.putText(tile, str(idx + 1), (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
         sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,16 @@ def test_tasks_hold_every_job_once(n_jobs, workers, chunk):
     assert all(t for t in tasks)
     if chunk:
         assert max(len(t) for t in tasks) <= chunk
+
+
+def test_fast_path_sets_get_one_task_per_worker():
+    """Skeleton studies (fast engine only) start one child interpreter per worker; any Blender
+    engine in the set keeps TASKS_PER_WORKER tasks per worker."""
+    fast = [replace(make_job(i, Path("/x")), render=RenderSpec(engine="fast", style="skeleton", duration_s=4.0))
+            for i in range(49)]
+    assert len(batch.make_tasks(fast, 2, None)) == 2 * batch.FAST_TASKS_PER_WORKER == 2
+    mixed = fast[:48] + [make_job(99, Path("/x"))]
+    assert len(batch.make_tasks(mixed, 2, None)) == 2 * batch.TASKS_PER_WORKER
 
 
 @pytest.mark.parametrize("text", ["0/2", "3/2", "a/b", "", "2"])

@@ -82,6 +82,14 @@ def test_contact_sheet(clip, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet.png", "small.png"]   # no temporaries left
 
 
+def test_picked_frames_are_the_full_decodes_frames(clip):
+    """Only the picked frames are converted (grab/retrieve), with the very pixels of a full decode."""
+    full = video.read_frames(clip)
+    picks = [N - 1, 0, 5, 5, 7]
+    np.testing.assert_array_equal(video.read_frames(clip, picks), full[sorted(set(picks))])
+    assert video.read_frames(clip, [N - 1, N + 3]).shape == (1, H, W, 3)    # past the end: left out
+
+
 def test_missing_video_is_a_render_error(tmp_path):
     with pytest.raises(RenderError, match="no such video"):
         video.probe(tmp_path / "nope.mp4")

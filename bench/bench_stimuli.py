@@ -18,8 +18,19 @@ skeletons <= 60 s, overhead <= 10 %.
     .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
     .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
 
-Measured 2026-12-15 on the 2-core dev machine, shared with 7 other engineers. A whole run of this
-script at 16:33-16:44 (load average 1.0 at the start, 3.9-4.1 later):
+Measured 2026-12-15 17:04-17:11, 49-gait skeleton set only (``--skip-validation``), the code before
+(3807038) and after the overhead work (fewer child starts for fast-path sets, the contact sheet
+converts only its 12 frames, QA reuses a kept figure's rigid vertices, matplotlib imported while
+the workers render) run one after the other on the shared machine (CI load, load average 2.7-5.4);
+outputs byte-identical (every file but confounds.png, manifests included):
+- before: 49.8 s wall, drawing+encoding 67.8 s, overhead 31.9 %; 55.1 s, 72.6 s, 34.1 %.
+- after:  46.9 s wall, 67.3 s, 28.3 %; 55.6 s, 82.3 s, 25.9 %; 48.2 s, 72.4 s, 24.9 %.
+What is left (one after-run's records, per video): QA on the rig ~0.1-0.15 s and stage/style
+inside ``scene_s`` 0.22 s, the contact sheet (a full H.264 decode, needed for identical sheets)
+~0.15 s, hashing/confounds 0.05 s, motion ~0.05 s; ~6 s of the run outside the jobs (2 child
+interpreter starts, the CLI's planning and the merge/chart while workers wait).
+
+A whole run of this script at 16:33-16:44 (load average 1.0 at the start, 3.9-4.1 later):
 - 49-gait skeleton set, fast, --jobs 2: 49.7 s wall, drawing+encoding 74.3 s, overhead 25.2 %.
 - validation set, full length, preview 640x480: --jobs 1 253.5 s, --jobs 2 155.9 s (x1.63),
   --dask-local 2 177.3 s (x1.43); overhead 4.1 % / 5.6 % / 6.0 %; byte-identical outputs.

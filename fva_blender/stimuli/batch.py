@@ -113,8 +113,8 @@ def make_tasks(jobs: list[Job], workers: int, chunk: int | None) -> list[list[di
     start (import bpy, the first character: ~2-3 s) is paid twice per worker while the second
     round of tasks still balances the load. A set of fast-path jobs only (skeleton studies: many
     short, equal clips) gets ``FAST_TASKS_PER_WORKER`` tasks per worker, as the start is a larger
-    share of their time. A child never forks, so its later jobs still run in a fresh interpreter's
-    process that only drew with OpenCV (the fast path never calls Blender's renderer).
+    share of their time (a child runs its jobs one after the other and never forks, so a longer
+    task is as safe as a short one).
     """
     if not jobs:
         return []

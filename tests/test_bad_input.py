@@ -398,3 +398,15 @@ def test_issue_fit_inputs_still_fit(out_dir):
               "-o", out_dir / "gaits.toml")
     assert res.exit_code == 0, res.output
     assert [p.name for p in out_dir.iterdir()] == ["gaits.toml"]
+
+
+@pytest.mark.parametrize("command", [("stimuli", "render"), ("scenario", "simulate")])
+def test_scene_files_with_huge_integers_are_one_error(command, tmp_path):
+    """Stimulus sets and scenarios read through the same checked TOML loader as every other reader."""
+    bad = tmp_path / "set.toml"
+    bad.write_text('format = 1\n[set]\nname = "x"\nseed = ' + "9" * 5000 + "\n")
+    before = sha(bad)
+    extra = ("-o", str(tmp_path / "out")) if command[0] == "stimuli" else ()
+    res = run(*command, bad, *extra)
+    assert_one_error(res, f"{bad}:4:", "64-bit integer")
+    assert sha(bad) == before and not (tmp_path / "out").exists()

@@ -13,11 +13,11 @@ conventions: ``docs/scenario.md``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.errors import SceneError
+from fva_blender.io.checks import load_toml
 
 FORMAT_VERSION = 1
 CONDITION_TYPES = ("timer", "goal_reached", "event", "tasks_done", "all_of", "any_of")
@@ -302,15 +302,7 @@ def load_scenario(path: str | Path) -> Scenario:
     from fva_blender.sim.validate import validate
 
     p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise SceneError("scenario file not found", path=p) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"not valid TOML: {exc}", path=p) from None
-    except OSError as exc:
-        raise SceneError(f"cannot read: {exc.strerror}", path=p) from None
+    data = load_toml(p, error=SceneError, what="scenario file")   # bytes, syntax, huge ints, depth
     scenario = parse_scenario(data, p)
     validate(scenario)
     return scenario

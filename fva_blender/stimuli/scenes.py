@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from fva_blender.errors import SceneError
+from fva_blender.io.checks import load_toml
 
 FORMAT_VERSION = 1
 ACTIONS = ("walk", "idle", "wave", "nod", "shake", "folded-arms", "gaze", "answer")
@@ -228,14 +228,7 @@ _SET_KEYS = ("name", "description", "library", "seed", "rig", "style", "engine",
 def load_set(path: str | Path) -> SetDecl:
     """Read and check a stimulus-set TOML; ``SceneError`` naming the file and the key."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SceneError("stimulus set not found", path=p) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SceneError(f"not valid TOML: {exc}", path=p) from None
-    except OSError as exc:
-        raise SceneError(f"cannot read: {exc.strerror}", path=p) from None
+    data = load_toml(p, error=SceneError, what="stimulus set")      # bytes, syntax, huge ints, depth
     top = _Table(data, "", p)
     top.check_keys(("format", "set", "stimulus"))
     if data.get("format") != FORMAT_VERSION:

@@ -28,7 +28,6 @@ FLOOR_STRIP = -0.10                     # floor shown below the feet, in heights
 FLOOR_SIZE_M = 10_000.0
 FLOOR_LIT = (0.50, 0.50, 0.50)          # floor base colour for Cycles/EEVEE (sRGB)
 AMBIENT = 0.35                          # world light strength for non-camera rays
-EYE_HEIGHT = 0.52                       # where a "viewer" camera aims, as a fraction of character height
 FOLLOW_SMOOTH_S = 0.6                   # Gaussian sigma of the follow camera's path (seconds)
 
 
@@ -148,7 +147,7 @@ def camera_path(spec: StageSpec, joints: np.ndarray, height_m: float) -> tuple[n
             raise RenderError("camera 'viewer' needs an eye position (x, y, z) in metres")
         eye = np.broadcast_to(np.asarray(spec.eye_m, float), (n, 3)).copy()
         track = smooth_path(root_xy, spec.fps) if spec.follow else np.broadcast_to(root_xy.mean(0), (n, 2))
-        return eye, np.c_[track, np.full(n, EYE_HEIGHT * height_m)]
+        return eye, np.c_[track, viewer_aim_z(eye, track, height_m)]
     view = view_direction(spec.camera, walk_heading(root_xy))
     if spec.follow:
         track = smooth_path(root_xy, spec.fps)
@@ -161,6 +160,16 @@ def camera_path(spec: StageSpec, joints: np.ndarray, height_m: float) -> tuple[n
     d = fit_distance(joints, track, view, z_eye, 0.5 * (hi - lo) - MARGIN * height_m, height_m, t_h, t_v)
     eye = np.c_[track - d * view, np.full(n, z_eye)]
     return eye, np.c_[track, np.full(n, z_eye)]
+
+
+def viewer_aim_z(eye: np.ndarray, track_xy: np.ndarray, height_m: float) -> np.ndarray:
+    """``(F,)`` height a viewer camera aims at above ``track_xy``: the bisector of the directions to
+    the figure's feet and head top, so a close viewer (a seated participant) sees the face and the
+    feet equally far from the frame edges, not a fixed body height with the head cut off."""
+    dh = np.maximum(np.hypot(*(track_xy - eye[:, :2]).T), 1e-3)
+    lo = np.arctan2(-eye[:, 2], dh)
+    hi = np.arctan2(height_m - eye[:, 2], dh)
+    return eye[:, 2] + dh * np.tan(0.5 * (lo + hi))
 
 
 def look_at_quaternions(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

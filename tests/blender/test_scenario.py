@@ -74,7 +74,7 @@ def test_viewer_camera_sees_the_agent(rendered):
         mw = np.array(rig.matrix_world)
         proj = projection_matrices(scene, [f])[0]
         pixels = {}
-        for name in ("mixamorig:Spine2", "mixamorig:Head"):
+        for name in ("mixamorig:Spine2", "mixamorig:Head", "mixamorig:HeadTop_End"):   # the whole face in frame
             x, y, _, w = proj @ (mw @ np.r_[np.array(rig.pose.bones[name].head), 1.0])
             u, v = (x / w + 1) / 2 * W, (1 - y / w) / 2 * H
             assert 0 <= u < W and 0 <= v < H, f"frame {f}: {name} at pixel ({u:.0f}, {v:.0f}) is off screen"

@@ -24,6 +24,8 @@ frames and returns world joint positions/orientations for checks and fast skelet
 """
 from __future__ import annotations
 
+import contextlib
+
 from fva_blender.blender import session  # first: the one module that imports bpy itself
 
 import bpy
@@ -282,35 +284,62 @@ def local_offsets_from_world(character, world_offsets: dict, *, frame_start: int
 # ----------------------------------------------------------------------------- reading back
 
 
+class PoseReader:
+    """Reads the evaluated armature's world bone frames, one frame at a time, for ``names``
+    (default: ``character.skeleton.names``); ``sample_world_pose`` and the fast path's single
+    evaluation pass share it, so both give the same numbers."""
+
+    def __init__(self, character, names=None):
+        self.rig = character.rig
+        names = list(names or character.skeleton.names)
+        index = {pb.name: i for i, pb in enumerate(self.rig.pose.bones)}
+        self.sel = np.array([index[n] for n in names])
+        self.buf = np.empty(len(self.rig.pose.bones) * 16, np.float32)
+        self.heads, self.frames_r = [], []
+
+    def read(self) -> None:
+        """Append the pose of the frame the scene was last set to."""
+        mw = np.array(self.rig.matrix_world)
+        self.rig.pose.bones.foreach_get("matrix", self.buf)
+        # foreach_get flattens each 4x4 column by column
+        mats = self.buf.reshape(-1, 4, 4).transpose(0, 2, 1)[self.sel].astype(float)
+        world = mw @ mats
+        self.heads.append(world[:, :3, 3])
+        self.frames_r.append(world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True))
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """Heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` wxyz of the frames read."""
+        n = len(self.sel)
+        heads = np.array(self.heads).reshape(-1, n, 3)
+        frames_r = np.array(self.frames_r).reshape(-1, n, 3, 3)
+        return heads, rot.from_matrix(frames_r)      # one call for every frame: same values, less overhead
+
+
 def sample_world_pose(character, frames, names=None) -> tuple[np.ndarray, np.ndarray]:
     """Evaluate the armature at Blender ``frames`` and return world bone heads ``(F, J, 3)`` in
     metres and world orientations ``(F, J, 4)`` wxyz of the bone frames, for ``names``
     (default: ``character.skeleton.names``, i.e. the skeleton's joint order)."""
-    rig = character.rig
-    names = list(names or character.skeleton.names)
-    index = {pb.name: i for i, pb in enumerate(rig.pose.bones)}
-    sel = np.array([index[n] for n in names])
+    reader = PoseReader(character, names)
     scene = bpy.context.scene
     keep = scene.frame_current
-    n_pb = len(rig.pose.bones)
-    buf = np.empty(n_pb * 16, np.float32)
-    heads = np.empty((len(frames), len(names), 3))
-    frames_r = np.empty((len(frames), len(names), 3, 3))
-    hidden = [ob.hide_viewport for ob in character.meshes]
     try:
-        for ob in character.meshes:
-            ob.hide_viewport = True  # only the armature is read: skip skinning the meshes per frame
-        for k, f in enumerate(frames):
-            scene.frame_set(int(np.floor(f)), subframe=float(f - np.floor(f)))
-            mw = np.array(rig.matrix_world)
-            rig.pose.bones.foreach_get("matrix", buf)
-            # foreach_get flattens each 4x4 column by column
-            mats = buf.reshape(n_pb, 4, 4).transpose(0, 2, 1)[sel].astype(float)
-            world = mw @ mats
-            heads[k] = world[:, :3, 3]
-            frames_r[k] = world[:, :3, :3] / np.linalg.norm(world[:, :3, :3], axis=1, keepdims=True)
+        with meshes_hidden(character.meshes):      # only the armature is read: skip skinning the meshes
+            for f in frames:
+                scene.frame_set(int(np.floor(f)), subframe=float(f - np.floor(f)))
+                reader.read()
     finally:
-        for ob, h in zip(character.meshes, hidden):
-            ob.hide_viewport = h
         scene.frame_set(keep)
-    return heads, rot.from_matrix(frames_r)      # one call for every frame: same values, less overhead
+    return reader.result()
+
+
+@contextlib.contextmanager
+def meshes_hidden(meshes):
+    """``meshes`` hidden in the viewport (so the depsgraph does not skin them per frame), then restored."""
+    hidden = [ob.hide_viewport for ob in meshes]
+    try:
+        for ob in meshes:
+            ob.hide_viewport = True
+        yield
+    finally:
+        for ob, h in zip(meshes, hidden):
+            ob.hide_viewport = h

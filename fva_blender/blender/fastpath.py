@@ -10,6 +10,7 @@ temporary name and renamed; about ten times faster than a Workbench render here.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from fva_blender.blender import session  # noqa: F401  (first: imports bpy itsel
 import bpy
 import numpy as np
 
-from fva_blender.blender.scene import projection_matrices
+from fva_blender.blender.animation import PoseReader, meshes_hidden
 from fva_blender.blender.styles import Figure
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import atomic_path
@@ -26,29 +27,70 @@ from fva_blender.io.atomic import atomic_path
 SUBPIXEL_BITS = 4                     # cv2 drawing with 1/16-pixel coordinates
 
 
+@dataclass(frozen=True)
+class Evaluated:
+    """One evaluation pass over the scene's frames: what the drawing needs, and the armature's
+    pose for the QA checks (``qa.qa_block(..., poses=...)``), each frame evaluated once.
+
+    ends : ``(F, P, 2, 3)`` world ends of every part (a sphere's two ends coincide).
+    cameras : ``(F, 4, 4)`` world -> clip matrices (``scene.projection_matrices``).
+    poses : heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` of the character's skeleton joints.
+    seconds : wall time of the pass.
+    """
+
+    frames: list[int]
+    ends: np.ndarray
+    cameras: np.ndarray
+    poses: tuple[np.ndarray, np.ndarray] | None
+    seconds: float
+
+
+def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: list[int] | None = None) -> Evaluated:
+    """Set each frame once and read the style mesh's parts, the camera and (with ``character``)
+    the armature. The character's own meshes are hidden meanwhile (the style mesh is what is
+    drawn), so Blender does not skin them per frame; nothing drawn depends on them."""
+    t0 = time.perf_counter()
+    frames = list(range(scene.frame_start, scene.frame_end + 1)) if frames is None else list(frames)
+    ob, cam = figure.objects[0], scene.camera
+    w, h = scene.render.resolution_x, scene.render.resolution_y
+    buf = np.empty(len(ob.data.vertices) * 3, np.float32)
+    ends = np.empty((len(frames), len(figure.parts), 2, 3))
+    cameras = np.empty((len(frames), 4, 4))
+    reader = None if character is None else PoseReader(character)
+    keep = scene.frame_current
+    try:
+        with meshes_hidden([] if character is None else character.meshes):
+            for k, f in enumerate(frames):
+                scene.frame_set(int(f))
+                depsgraph = bpy.context.evaluated_depsgraph_get()
+                ends[k] = _part_ends(ob.evaluated_get(depsgraph), figure, buf)
+                cameras[k] = np.array(cam.calc_matrix_camera(depsgraph, x=w, y=h)) @ np.array(cam.matrix_world.inverted())
+                if reader is not None:
+                    reader.read()
+    finally:
+        scene.frame_set(keep)
+    return Evaluated(frames, ends, cameras, None if reader is None else reader.result(), time.perf_counter() - t0)
+
+
+def _part_ends(ev, figure: Figure, buf: np.ndarray) -> np.ndarray:
+    """``(P, 2, 3)`` world ends of the parts of the evaluated style mesh ``ev``."""
+    ev.data.vertices.foreach_get("co", buf)
+    mw = np.array(ev.matrix_world)
+    world = buf.reshape(-1, 3).astype(float) @ mw[:3, :3].T + mw[:3, 3]
+    out = np.empty((len(figure.parts), 2, 3))
+    for p, part in enumerate(figure.parts):
+        v = world[part.start:part.stop]
+        if part.kind == "cylinder":
+            half = len(v) // 2
+            out[p] = v[:half].mean(axis=0), v[half:].mean(axis=0)
+        else:
+            out[p] = v.mean(axis=0)
+    return out
+
+
 def part_positions(scene: bpy.types.Scene, figure: Figure, frames: list[int]) -> np.ndarray:
     """``(F, P, 2, 3)`` world ends of every part per Blender frame (a sphere's two ends coincide)."""
-    ob = figure.objects[0]
-    n_verts = len(ob.data.vertices)
-    buf = np.empty(n_verts * 3, np.float32)
-    out = np.empty((len(frames), len(figure.parts), 2, 3))
-    keep = scene.frame_current
-    for k, f in enumerate(frames):
-        scene.frame_set(int(f))
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        ev = ob.evaluated_get(depsgraph)
-        ev.data.vertices.foreach_get("co", buf)
-        local = buf.reshape(-1, 3).astype(float)
-        world = local @ np.array(ev.matrix_world)[:3, :3].T + np.array(ev.matrix_world)[:3, 3]
-        for p, part in enumerate(figure.parts):
-            v = world[part.start:part.stop]
-            if part.kind == "cylinder":
-                half = len(v) // 2
-                out[k, p] = v[:half].mean(axis=0), v[half:].mean(axis=0)
-            else:
-                out[k, p] = v.mean(axis=0)
-    scene.frame_set(keep)
-    return out
+    return evaluate(scene, figure, frames=frames).ends
 
 
 def project(matrix: np.ndarray, points: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -98,47 +140,65 @@ def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px:
     return img[:, :, ::-1]
 
 
-def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int]) -> None:
-    """H.264 yuv420p at constant ``fps`` through PyAV; written atomically."""
+def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int], keep: tuple[int, ...] = ()) -> dict:
+    """H.264 yuv420p at constant ``fps`` through PyAV; written atomically.
+
+    Returns ``{index: av.VideoFrame}``, the yuv420p pictures handed to the encoder of the 0-based
+    frames in ``keep`` (``.to_ndarray(format="bgr24")`` gives them back as BGR: the frame as the
+    video holds it, without H.264's compression error). One reformatter converts every frame,
+    the same conversion the encoder would make of an RGB frame (the bytes are the same).
+    """
     import av
+    from av.video.reformatter import VideoReformatter
 
     w, h = size
+    kept = {}
+    to_yuv = VideoReformatter()
     with atomic_path(out_mp4) as tmp:
         with av.open(str(tmp), "w", format="mp4") as container:
             stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
             stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
             stream.options = {"crf": "18", "preset": "veryfast"}
             container.metadata["encoder"] = "fva_blender"
-            for img in frames:
-                for packet in stream.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")):
+            for k, img in enumerate(frames):
+                rgb = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
+                yuv = to_yuv.reformat(rgb, format="yuv420p")
+                if k in keep:
+                    kept[k] = yuv
+                for packet in stream.encode(yuv):
                     container.mux(packet)
             for packet in stream.encode():
                 container.mux(packet)
+    return kept
 
 
 def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, colour, background,
-                floor_colour=None) -> float:
-    """Draw and encode the scene's frame range; returns wall seconds."""
+                floor_colour=None, evaluated: Evaluated | None = None,
+                keep: tuple[int, ...] = ()) -> tuple[float, dict]:
+    """Draw and encode the scene's frame range (from ``evaluated``, else evaluated now).
+
+    Returns the wall seconds (evaluation included when done here) and the encoder's pictures of
+    the 0-based frames in ``keep`` (``encode_mp4``: the contact sheet's tiles, so it needs no decode).
+    """
     if not figure.objects:
         raise RenderError("the fast path draws the skeleton and points styles only, not the character mesh")
     t0 = time.perf_counter()
     size = (scene.render.resolution_x, scene.render.resolution_y)
-    frames = list(range(scene.frame_start, scene.frame_end + 1))
-    ends = part_positions(scene, figure, frames)
-    mats = projection_matrices(scene, frames)
+    ev = evaluate(scene, figure) if evaluated is None else evaluated
+    mats, ends = ev.cameras, ev.ends
     radii = np.array([p.radius_m for p in figure.parts])
     fps = scene.render.fps / scene.render.fps_base
 
     def drawn():
-        for k in range(len(frames)):
+        for k in range(len(ev.frames)):
             px, depth = project(mats[k], ends[k], size)
             # Row 1 of P @ V is P[1,1] times a unit camera axis (no lens shift): its length is the focal scale.
             focal_px = float(np.linalg.norm(mats[k][1, :3])) * size[1] / 2
             horizon = _horizon_row(mats[k], scene.camera, size) if floor_colour is not None else None
             yield draw_frame(px, depth, radii, focal_px, size, colour, background, floor_colour, horizon)
 
-    encode_mp4(drawn(), out_mp4, fps, size)
-    return time.perf_counter() - t0
+    kept = encode_mp4(drawn(), out_mp4, fps, size, keep)
+    return time.perf_counter() - t0, kept
 
 
 def _horizon_row(matrix: np.ndarray, camera: bpy.types.Object, size: tuple[int, int]) -> float:

@@ -121,6 +121,7 @@ class RenderResult:
     resolution: tuple[int, int]
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    sheet_image: np.ndarray | None = field(default=None, repr=False)     # the contact sheet as written (BGR)
 
     def paths(self) -> list[Path]:
         return [p for p in (self.mp4, self.sidecar, self.contact_sheet, self.blend, self.png_dir) if p is not None]
@@ -187,13 +188,15 @@ def check_job(options: RenderOptions, outputs: Outputs) -> Outputs:
 
 def render_motion(character: Character, motion: Motion, options: RenderOptions, outputs: Outputs, *,
                   inputs: dict[str, Path], facts: dict | None = None, timings: dict | None = None,
-                  animate: Callable[[Character], None] | None = None) -> RenderResult:
+                  animate: Callable[[Character], None] | None = None,
+                  style_with: Callable[[Character, str], styles.Figure] = styles.apply_style) -> RenderResult:
     """Film ``motion`` (on ``character.skeleton``, world metres) and write every output.
 
     The shared back half of all render jobs. ``motion`` is written as the base animation (and
     frames the camera); ``animate(character)``, when given, runs next, e.g. to add gesture or gaze
     layers on top (``animation.add_override`` / ``add_rotation_offsets``). ``inputs`` are hashed
-    into the sidecar; ``facts`` (job kind, rig, ...) are copied into it.
+    into the sidecar; ``facts`` (job kind, rig, ...) are copied into it. ``style_with`` dresses
+    the character in the style (``reuse.styled`` keeps a reused character's figure).
     """
     outputs = check_job(options, outputs)
     timings = dict(timings or {})
@@ -203,18 +206,22 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     if animate is not None:
         animate(character)
     facts = dict(facts or {})
-    qa_warnings = tuple(qa.annotate(character, motion, facts))     # measured on the rig, before filming
     look = styles.check_style(options.style)
     spec = stage_spec(options, look)
     stage.setup_stage(scene, spec, motion.fk()[0], character.height_m)
-    figure = styles.apply_style(character, options.style)
+    figure = style_with(character, options.style)
+    evaluated = None
+    if options.engine == FAST_ENGINE:       # one pass over the frames feeds the QA and the drawing
+        evaluated = fastpath.evaluate(scene, figure, character)
+    poses = None if evaluated is None else evaluated.poses
+    qa_warnings = tuple(qa.annotate(character, motion, facts, poses=poses))   # measured on the rig, before filming
     doc = dict(facts)
     doc["character"] = {"name": character.name, "source": character.source, "height_m": character.height_m}
     inputs = dict(inputs)
     if "rig" not in inputs and character.source and Path(character.source).is_file():
         inputs["rig"] = Path(character.source)       # a built-in's definition (rigs/model_a.toml)
     return film_and_record(scene, figure, look, options, outputs, n_frames=motion.n_frames, doc=doc,
-                           inputs=inputs, timings=timings, t0=t0, warnings=qa_warnings)
+                           inputs=inputs, timings=timings, t0=t0, warnings=qa_warnings, evaluated=evaluated)
 
 
 def stage_spec(options: RenderOptions, look: styles.Look) -> stage.StageSpec:
@@ -226,19 +233,22 @@ def stage_spec(options: RenderOptions, look: styles.Look) -> stage.StageSpec:
 
 def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs, *,
                     n_frames: int, doc: dict, inputs: dict[str, Path], timings: dict, t0: float,
-                    warnings: tuple[str, ...] = ()) -> RenderResult:
+                    warnings: tuple[str, ...] = (), evaluated: fastpath.Evaluated | None = None) -> RenderResult:
     """Render the staged ``scene`` and write the optional ``.blend``, the contact sheet and the sidecar.
 
     The back half every job shares (one character or a group). ``doc`` holds the job's own facts
     (job kind, characters, agents...); the options, engine, frames, outputs and timings are added
     after them. ``t0`` is when the job started building the scene (for ``timings["scene_s"]``);
-    ``warnings`` are the job's own, returned after the engine's.
+    ``warnings`` are the job's own, returned after the engine's. ``evaluated`` : the fast path's
+    evaluation pass, when the job made it already (its seconds count as rendering).
     """
-    settings = _film(scene, figure, look, options, outputs, timings, t0)
+    settings, drawn = _film(scene, figure, look, options, outputs, timings, t0, evaluated)
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
-    sheet = video.contact_sheet(outputs.mp4, n_frames=n_frames)
+    tiles = None if drawn is None else {k: pic.to_ndarray(format="bgr24") for k, pic in drawn.items()}
+    sheet_image = video.sheet_image(outputs.mp4, n_frames=n_frames, frames=tiles)
+    sheet = video.write_png(sheet_image, video.sheet_path(outputs.mp4))
     timings["outputs_s"] = time.perf_counter() - t1
     doc = dict(doc)
     doc.update({
@@ -255,26 +265,31 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
                         png_dir=outputs.png_dir, n_frames=n_frames, fps=options.fps,
                         resolution=tuple(options.resolution), timings_s=timings,
-                        warnings=settings.warnings + tuple(warnings))
+                        warnings=settings.warnings + tuple(warnings), sheet_image=sheet_image)
 
 
 def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,
-          timings: dict, t0: float) -> rd.EngineSettings:
-    """Render the MP4 (and PNG sequence) with the chosen engine; fills ``timings``."""
+          timings: dict, t0: float, evaluated: fastpath.Evaluated | None = None
+          ) -> tuple[rd.EngineSettings, dict | None]:
+    """Render the MP4 (and PNG sequence) with the chosen engine; fills ``timings``. Returns the
+    engine settings and, on the fast path, the drawn frames the contact sheet shows (else None)."""
     if options.engine == FAST_ENGINE:
         settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="",
                                      antialiasing="LINE_AA", samples=None, seed=options.seed, denoise=False,
                                      warnings=())
-        timings["scene_s"] = time.perf_counter() - t0
+        before = 0.0 if evaluated is None else evaluated.seconds
+        timings["scene_s"] = time.perf_counter() - t0 - before
         colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
-        timings["render_s"] = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour,
-                                                   background=look.background,
-                                                   floor_colour=FAST_FLOOR if look.floor else None)
-        return settings
+        n = scene.frame_end - scene.frame_start + 1
+        seconds, drawn = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
+                                              floor_colour=FAST_FLOOR if look.floor else None,
+                                              evaluated=evaluated, keep=tuple(int(i) for i in video.sheet_picks(n)))
+        timings["render_s"] = before + seconds
+        return settings, drawn
     settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
                                    denoise=options.denoise, flat=look.flat)
     timings["scene_s"] = time.perf_counter() - t0
     timings["render_s"] = rd.render_mp4(scene, outputs.mp4, verbose=options.verbose)
     if outputs.png_dir is not None:
         timings["png_s"] = rd.render_png_sequence(scene, outputs.png_dir, verbose=options.verbose)
-    return settings
+    return settings, None

@@ -84,27 +84,32 @@ def standing_head(character, fps: float = 30.0) -> dict:
     return {"pitch_deg": round(float(pitch[0]), 3), "roll_deg": round(float(roll[0]), 3), "ok": bool(ok)}
 
 
-def _motion_checks(character, n_frames: int) -> dict:
+def _motion_checks(character, n_frames: int, poses=None) -> dict:
     sk = character.skeleton
     found = character.rig_map.resolve(sk)
-    heads, quats = sample_world_pose(character, _frames(n_frames))
+    heads, quats = sample_world_pose(character, _frames(n_frames)) if poses is None else poses
     return {"left_stays_left": qm.left_stays_left(heads, quats[:, found["hips"]], sk, found),
             "widths": qm.width_ratios(heads, sk, found)}
 
 
-_RIGID_CACHE: dict = {}       # (mesh name, bones) -> result, for the one character kept by blender/reuse.py
+_MEMO: dict = {}       # what depends on the character alone, for the one kept by blender/reuse.py
+
+
+def _memo(character, key, compute):
+    """``compute()``, remembered for ``character`` (the same Python object: a figure reused across
+    jobs keeps its rest pose, meshes and weights); a different character clears the memory."""
+    if _MEMO.get("character") is not character:
+        _MEMO.clear()
+        _MEMO["character"] = character
+    if key not in _MEMO:
+        _MEMO[key] = compute()
+    return _MEMO[key]
 
 
 def _rigid_vertices_of(character, ob, bone_names: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
-    """``_rigid_vertices``, remembered for ``character`` (the same Python object: a figure reused
-    across jobs keeps its meshes and weights); a different character clears the memory."""
-    if _RIGID_CACHE.get("character") is not character:
-        _RIGID_CACHE.clear()
-        _RIGID_CACHE["character"] = character
-    key = (ob.name, tuple(sorted(bone_names.items())))
-    if key not in _RIGID_CACHE:
-        _RIGID_CACHE[key] = _rigid_vertices(ob, bone_names)
-    return _RIGID_CACHE[key]
+    """``_rigid_vertices``, remembered for ``character``."""
+    return _memo(character, ("rigid", ob.name, tuple(sorted(bone_names.items()))),
+                 lambda: _rigid_vertices(ob, bone_names))
 
 
 def _rigid_vertices(ob, bone_names: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -144,8 +149,10 @@ def _matrices(heads: np.ndarray, quats: np.ndarray) -> np.ndarray:
     return m
 
 
-def mesh_follows_bones(character, n_frames: int) -> dict:
-    """Largest drift (metres) of rigid skin vertices from their rest place in their bone's frame."""
+def mesh_follows_bones(character, n_frames: int, poses=None) -> dict:
+    """Largest drift (metres) of rigid skin vertices from their rest place in their bone's frame.
+
+    poses : the armature's heads and orientations at frames 1..n_frames, when already evaluated."""
     sk = character.skeleton
     found = character.rig_map.resolve(sk)
     parts = [c for c in qm.RIGID_PARTS if c in found]
@@ -154,7 +161,11 @@ def mesh_follows_bones(character, n_frames: int) -> dict:
     rest_pos, rest_q = sk.rest_world()
     rest_m = _matrices(rest_pos[[found[c] for c in parts]], rest_q[[found[c] for c in parts]])
     frames = _frames(n_frames, MESH_SAMPLES)
-    heads, quats = sample_world_pose(character, frames, names)
+    if poses is None:
+        heads, quats = sample_world_pose(character, frames, names)
+    else:
+        cols = [found[c] for c in parts]
+        heads, quats = poses[0][frames - 1][:, cols], poses[1][frames - 1][:, cols]
     scene, depsgraph = bpy.context.scene, bpy.context.evaluated_depsgraph_get()
     worst, keep = {}, scene.frame_current
     try:
@@ -182,15 +193,20 @@ def mesh_follows_bones(character, n_frames: int) -> dict:
             "ok": bool(top <= qm.MESH_DRIFT_LIMIT_M)}
 
 
-def qa_block(character, motion) -> tuple[dict, list[str]]:
-    """The ``qa`` dict for a sidecar and the warnings of the checks that failed."""
+def qa_block(character, motion, poses=None) -> tuple[dict, list[str]]:
+    """The ``qa`` dict for a sidecar and the warnings of the checks that failed.
+
+    poses : heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` of the skeleton's joints at frames
+    1..F = 1..n_frames, when the caller evaluated them already (the fast path's single pass)."""
     n = motion.n_frames
-    rest = qm.rest_pose_errors_deg(character.skeleton, character.rig_map)
+    if poses is not None and len(poses[0]) != n:
+        poses = None
+    rest = _memo(character, "rest", lambda: qm.rest_pose_errors_deg(character.skeleton, character.rig_map))
     framed = {c: e for c, e in rest.items() if character.rig_map.uses_rest_frame(c)}
     aligned = {c: e for c, e in rest.items() if c not in framed}
-    doc = {"rest_turn_deg": getattr(character, "rest_turn_deg", 0.0), **_motion_checks(character, n),
-           "mesh_follows_bones": mesh_follows_bones(character, n) if character.meshes else None,
-           "standing_head": standing_head(character),
+    doc = {"rest_turn_deg": getattr(character, "rest_turn_deg", 0.0), **_motion_checks(character, n, poses),
+           "mesh_follows_bones": mesh_follows_bones(character, n, poses) if character.meshes else None,
+           "standing_head": dict(_memo(character, "head", lambda: standing_head(character))),
            "rest_pose": {"rest_frame_joints_max_deg": round(max(framed.values(), default=0.0), 3),
                          "aligned_joints_max_deg": round(max(aligned.values(), default=0.0), 3),
                          "aligned_worst_joint": max(aligned, key=aligned.get) if aligned else None}}
@@ -271,10 +287,10 @@ def _gaze_facts(character, n_frames: int, facts: dict, fps: float) -> list[str]:
     return []
 
 
-def annotate(character, motion, facts: dict) -> list[str]:
+def annotate(character, motion, facts: dict, poses=None) -> list[str]:
     """Put the ``qa`` block (and, for a gaze job, the rig's own gaze error) into ``facts``;
-    return the warnings of failed checks."""
-    doc, warnings = qa_block(character, motion)
+    return the warnings of failed checks. poses : see ``qa_block``."""
+    doc, warnings = qa_block(character, motion, poses)
     facts["qa"] = doc
     if facts.get("job") == "gaze" and "per_frame" in facts:
         warnings += _gaze_facts(character, motion.n_frames, facts, motion.fps)

@@ -3,8 +3,9 @@
 A skeleton-only study renders dozens of short walks on the same figure with the ``fast`` path;
 building the figure (``session.reset`` + ``build_character``: the mannequin mesh, ~0.7 s) costs
 about a third of each 4 s clip's drawing. ``reused_character(rig)`` builds it once, and for the
-next job removes everything the previous job added (stage, camera, lights, figure meshes,
-actions) and puts the armature back at rest, so the scene is the one a fresh build gives.
+next job removes everything the previous job added (stage, camera, lights, actions) and puts the
+armature back at rest, so the scene is the one a fresh build gives. ``styled(character, style)``
+keeps the style's rigid mesh too (it is built from the rest pose alone, ~20 ms a job).
 Only the fast path uses it: its pixels come from evaluated bone positions and the camera, which
 this restores exactly (the batch tests compare a reused run with fresh processes byte for byte).
 """
@@ -14,9 +15,12 @@ from fva_blender.blender import session  # first: the one module that imports bp
 
 import bpy
 
+from fva_blender.blender import styles
 from fva_blender.blender.character import Character, build_character
+from fva_blender.blender.styles import Figure
 
-_cached: dict[str, tuple[Character, frozenset[str]]] = {}
+_cached: dict[str, tuple[Character, set[str]]] = {}      # rig -> (character, names of the objects kept)
+_figures: dict[str, Figure] = {}                             # style -> the kept character's figure
 
 
 def reused_character(rig: str) -> Character:
@@ -26,17 +30,39 @@ def reused_character(rig: str) -> Character:
         character, keep = hit
         _restore(character, keep)
         return character
-    _cached.clear()
+    forget()
     session.reset()
     character = build_character(rig)
-    keep = frozenset([character.rig.name, *(m.name for m in character.meshes)])
-    _cached[rig] = (character, keep)
+    _cached[rig] = (character, {character.rig.name, *(m.name for m in character.meshes)})
     return character
+
+
+def styled(character: Character, style: str) -> Figure:
+    """``styles.apply_style`` for a character from ``reused_character``: the figure is kept for
+    the next job of the same style (a job in another style replaces it)."""
+    kept = next((keep for c, keep in _cached.values() if c is character), None)
+    figure = _figures.get(style)
+    if kept is not None and figure is not None and all(ob.name in bpy.data.objects for ob in figure.objects):
+        styles.hide_body(character)
+        return figure
+    for old in _figures.values():
+        for ob in old.objects:
+            if kept is not None:
+                kept.discard(ob.name)
+            if ob.name in bpy.data.objects:
+                bpy.data.objects.remove(ob, do_unlink=True)
+    _figures.clear()
+    figure = styles.apply_style(character, style)
+    if kept is not None:
+        _figures[style] = figure
+        kept.update(ob.name for ob in figure.objects)
+    return figure
 
 
 def forget() -> None:
     """Drop the cached character (the next job builds a fresh one)."""
     _cached.clear()
+    _figures.clear()
 
 
 def _alive(character: Character) -> bool:

@@ -232,13 +232,18 @@ def rigid_mesh(name: str, parts: list[tuple[str, np.ndarray, list]], rig: bpy.ty
     return ob, table
 
 
+def hide_body(character) -> None:
+    """The character's own meshes out of the render (a figure style draws in their place)."""
+    for mesh in character.meshes:
+        mesh.hide_render = True
+
+
 def apply_style(character, style: str) -> Figure:
     """Make ``character`` render in ``style``; returns the geometry added (none for ``character``)."""
     check_style(style)
     if style == "character":
         return Figure([], [])
-    for mesh in character.meshes:
-        mesh.hide_render = True
+    hide_body(character)
     if style == "skeleton":
         mat = material("Skeleton", SKELETON_COLOUR, roughness=0.5)
         ob, parts = rigid_mesh(f"{character.name}_skeleton", skeleton_parts(character), character.rig, mat)

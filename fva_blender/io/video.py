@@ -171,23 +171,41 @@ def sheet_path(video: str | Path) -> Path:
     return video.with_name(video.stem + ".sheet.png")
 
 
+def sheet_picks(n_frames: int, cols: int = 4, rows: int = 3) -> np.ndarray:
+    """0-based indices of the frames a ``cols x rows`` contact sheet of ``n_frames`` shows."""
+    return np.unique(np.linspace(0, n_frames - 1, cols * rows).round().astype(int))
+
+
 def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: int = 4, rows: int = 3,
-                  label: bool = True, n_frames: int | None = None, max_tile_width: int = 480) -> Path:
+                  label: bool = True, n_frames: int | None = None, max_tile_width: int = 480,
+                  frames: dict[int, np.ndarray] | None = None) -> Path:
     """A grid of ``cols x rows`` evenly spaced frames of ``video`` as one PNG (written atomically).
 
     Each tile is labelled with its 1-based frame number (Blender's numbering) so a reviewer can
     name the frame where something looks wrong. ``n_frames``, when the caller knows it, saves
     decoding the video twice. Tiles wider than ``max_tile_width`` are scaled down (area
-    averaging) to keep the sheet small. Returns the PNG's path.
+    averaging) to keep the sheet small. ``frames``, when the caller drew them (the fast path:
+    ``{0-based index: BGR frame}`` holding at least ``sheet_picks(n_frames)``), are used instead of
+    decoding the video: the tiles are then the frames as encoded, before H.264. Returns the PNG's path.
     """
+    out_png = Path(out_png) if out_png is not None else sheet_path(video)
+    sheet = sheet_image(video, cols, rows, label, n_frames, max_tile_width, frames)
+    return write_png(sheet, out_png)
+
+
+def sheet_image(video: str | Path, cols: int = 4, rows: int = 3, label: bool = True, n_frames: int | None = None,
+                max_tile_width: int = 480, frames: dict[int, np.ndarray] | None = None) -> np.ndarray:
+    """The contact sheet of ``video`` (see ``contact_sheet``) as an ``(H, W, 3)`` BGR image."""
     import cv2
 
-    out_png = Path(out_png) if out_png is not None else sheet_path(video)
     n = count_frames(video) if n_frames is None else int(n_frames)
     if n == 0:
         raise RenderError("video has no decodable frames", path=video)
-    picks = np.unique(np.linspace(0, n - 1, cols * rows).round().astype(int))
-    decoded = _decode_picks(video, list(picks))              # BGR, as OpenCV draws and writes
+    picks = sheet_picks(n, cols, rows)
+    if frames is None:
+        decoded = _decode_picks(video, list(picks))          # BGR, as OpenCV draws and writes
+    else:
+        decoded = [frames[int(i)] for i in picks]
     if not decoded:
         raise RenderError("video has no decodable frames", path=video)
     frames = np.stack(decoded)
@@ -202,9 +220,17 @@ def contact_sheet(video: str | Path, out_png: str | Path | None = None, cols: in
         if label:
             cv2.putText(tile, str(idx + 1), (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
         sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
-    ok, data = cv2.imencode(".png", sheet)
+    return sheet
+
+
+def write_png(image: np.ndarray, out_png: str | Path) -> Path:
+    """``image`` (BGR) as a PNG at ``out_png``, written atomically."""
+    import cv2
+
+    out_png = Path(out_png)
+    ok, data = cv2.imencode(".png", image)
     if not ok:
-        raise RenderError("could not encode the contact sheet", path=out_png)
+        raise RenderError("could not encode the PNG", path=out_png)
     with atomic_path(out_png) as tmp:
         tmp.write_bytes(data.tobytes())
     return out_png

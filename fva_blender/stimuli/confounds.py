@@ -74,20 +74,22 @@ def video_confounds(mp4: str | Path, n_frames: int) -> dict:
     return frame_confounds(video.read_frames(mp4, list(picks)))
 
 
-def sheet_tiles(sheet_png: str | Path, size: tuple[int, int], n_frames: int, cols: int = 4, rows: int = 3) -> np.ndarray:
+def sheet_tiles(sheet_png: str | Path, size: tuple[int, int], n_frames: int, cols: int = 4, rows: int = 3,
+                image: np.ndarray | None = None) -> np.ndarray:
     """The frames of a contact sheet (``io.video.contact_sheet``'s layout) as ``(N, h, w, 3)`` RGB.
 
     The sheet already holds ``cols x rows`` evenly spaced frames, so the confounds need no second
     decode of the video. Each tile's frame-number label (top-left corner) is painted over with
     the tile's background colour. size : the video's (width, height); tiles may be scaled down.
+    image : the sheet as written (BGR), when the caller still holds it (saves reading the PNG).
     """
     import cv2
 
-    img = cv2.imread(str(sheet_png), cv2.IMREAD_COLOR)[:, :, ::-1]
+    img = cv2.cvtColor(cv2.imread(str(sheet_png), cv2.IMREAD_COLOR) if image is None else image, cv2.COLOR_BGR2RGB)
     w, h = size
     tile_w = min(w, TILE_MAX_W)
     tile_h = img.shape[0] // rows
-    n = len(np.unique(np.linspace(0, n_frames - 1, cols * rows).round().astype(int)))
+    n = len(video.sheet_picks(n_frames, cols, rows))
     tiles = np.stack([img[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w]
                       for r, c in (divmod(k, cols) for k in range(n))])
     for t in tiles:
@@ -95,9 +97,10 @@ def sheet_tiles(sheet_png: str | Path, size: tuple[int, int], n_frames: int, col
     return tiles
 
 
-def sheet_confounds(sheet_png: str | Path, size: tuple[int, int], n_frames: int) -> dict:
-    """Figure height and luminance from the contact sheet, in the video's own pixels."""
-    tiles = sheet_tiles(sheet_png, size, n_frames)
+def sheet_confounds(sheet_png: str | Path, size: tuple[int, int], n_frames: int, image: np.ndarray | None = None) -> dict:
+    """Figure height and luminance from the contact sheet, in the video's own pixels
+    (``image``: the sheet in memory, see ``sheet_tiles``)."""
+    tiles = sheet_tiles(sheet_png, size, n_frames, image=image)
     out = frame_confounds(tiles, step=1)
     scale = size[1] / tiles.shape[1]
     out["figure_height_px"] = round(out["figure_height_px"] * scale, 1)
@@ -158,7 +161,9 @@ def plot_confounds(out_png: Path, rows: list[list]) -> Path:
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours[g]) for g in groups]
     fig.legend(handles, groups, loc="lower center", ncol=min(len(groups), 8), fontsize=8, frameon=False)
     fig.suptitle("Confounds per stimulus: conditions should differ only in the intended cues", fontsize=11)
-    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    height_in = fig.get_size_inches()[1]       # fixed margins: tight_layout would draw the figure twice
+    fig.subplots_adjust(left=min(0.4, (0.25 + 0.07 * max(map(len, ids))) / 16), right=0.99, wspace=0.08,
+                        top=1 - 0.75 / height_in, bottom=0.85 / height_in)
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=100, metadata={"Software": None})
     plt.close(fig)

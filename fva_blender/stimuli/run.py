@@ -102,7 +102,9 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     check_sides(job, facts)
     names = file_names(job.id)
     n, fps = int(result.n_frames), float(result.fps)
-    conf = {"walking_speed_m_s": _walking_speed(job, facts), **confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n)}
+    seen = confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n,
+                                     image=result.sheet_image)
+    conf = {"walking_speed_m_s": _walking_speed(job, facts), **seen}
     agents = [{"rating_id": a.rating_id, "side": a.side,
                "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
                "cues": dict(a.cues), "rig": a.spec.rig, "description": a.description, "action": a.spec.action,

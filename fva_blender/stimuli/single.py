@@ -110,7 +110,8 @@ def render_single(job: Job, mp4: Path):
     inputs = {k: Path(v["path"]) for k, v in job.inputs.items() if k != "library"}
     facts = dict(facts, job=facts.get("job", agent.action), rig=agent.rig, action=agent.action)
     facts.pop("per_frame", None)
-    return render_motion(character, motion, options, Outputs(mp4=mp4), inputs=inputs, facts=facts)
+    extra = {"style_with": reuse.styled} if job.render.engine == "fast" else {}
+    return render_motion(character, motion, options, Outputs(mp4=mp4), inputs=inputs, facts=facts, **extra)
 
 
 def render_with_group(group, job: Job, mp4: Path):

@@ -87,3 +87,50 @@ def test_fast_engine_refuses_the_character_style(walk, tmp_path):
     with pytest.raises(RenderError, match="skeleton and points styles only"):
         render_gait(walk, out_mp4=tmp_path / "x.mp4", engine="fast", style="character")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_one_evaluation_pass_reads_what_separate_passes_read(walk):
+    """The fast path sets each frame once: the style mesh's parts, the camera and the armature's
+    pose it reads equal what part_positions, projection_matrices and sample_world_pose read, and
+    the character's own meshes (hidden meanwhile, so Blender does not skin them) come back."""
+    from fva_blender.blender import fastpath, scene as stage, session, styles
+    from fva_blender.blender.animation import apply_motion, sample_world_pose
+    from fva_blender.blender.character import build_character
+    from fva_blender.io.bvh import read_bvh
+    from fva_blender.retarget.solve import retarget
+
+    sc = session.reset()
+    character = build_character("default")
+    motion = retarget(read_bvh(walk), character.skeleton, target_map=character.rig_map, fps=10).slice(0, 9)
+    apply_motion(character, motion)
+    stage.setup_stage(sc, stage.StageSpec(resolution=SIZE, fps=10, camera="side"), motion.fk()[0], character.height_m)
+    figure = styles.apply_style(character, "skeleton")
+    frames = list(range(sc.frame_start, sc.frame_end + 1))
+    ev = fastpath.evaluate(sc, figure, character)
+    assert ev.frames == frames == list(range(1, 10))
+    np.testing.assert_array_equal(ev.ends, fastpath.part_positions(sc, figure, frames))
+    np.testing.assert_array_equal(ev.cameras, stage.projection_matrices(sc, frames))
+    heads, quats = sample_world_pose(character, frames)
+    np.testing.assert_array_equal(ev.poses[0], heads)
+    np.testing.assert_array_equal(ev.poses[1], quats)
+    assert not any(m.hide_viewport for m in character.meshes)
+    assert sc.frame_current == sc.frame_start
+
+
+def test_fast_contact_sheet_shows_what_the_video_holds(walk, tmp_path):
+    """The fast path builds its contact sheet from the pictures it gave the encoder (no decode):
+    the same tiles as a sheet decoded from the MP4, up to H.264's compression error."""
+    import cv2
+
+    from fva_blender.blender.jobs import render_gait
+
+    res = render_gait(walk, out_mp4=tmp_path / "fast.mp4", engine="fast", style="skeleton", resolution=(320, 240),
+                      fps=10, max_frames=14, camera="side")
+    written = cv2.imread(str(res.contact_sheet), cv2.IMREAD_COLOR)
+    np.testing.assert_array_equal(written, res.sheet_image)
+    decoded = video.sheet_image(res.mp4, n_frames=14).astype(int)
+    assert decoded.shape == written.shape
+    diff = np.abs(decoded - written)
+    assert diff.mean() < 0.5 and np.percentile(diff, 99) <= 8       # colours match; edges differ a little
+    stage_colour = np.median(written[-3:].reshape(-1, 3), axis=0)
+    assert np.abs(stage_colour - np.median(decoded[-3:].reshape(-1, 3), axis=0)).max() <= 1

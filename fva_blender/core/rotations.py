@@ -8,7 +8,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -82,6 +81,8 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
 
 def from_matrix(m: np.ndarray) -> np.ndarray:
     """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` wxyz with w >= 0."""
+    from scipy.spatial.transform import Rotation     # here: importing scipy.spatial costs ~0.1 s
+
     shape = m.shape[:-2]
     q = _wxyz(Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()).reshape(shape + (4,))
     return np.where(q[..., :1] < 0, -q, q)
@@ -123,6 +124,8 @@ def from_euler(angles_rad: np.ndarray, order: str) -> np.ndarray:
 
 def to_euler(q: np.ndarray, order: str) -> np.ndarray:
     """Inverse of :func:`from_euler`: wxyz -> angles ``(..., 3)`` in radians."""
+    from scipy.spatial.transform import Rotation
+
     shape = q.shape[:-1]
     r = Rotation.from_quat(_xyzw(q).reshape(-1, 4))
     with warnings.catch_warnings():

@@ -1,10 +1,11 @@
-"""Where tasks run: in this process's thread, a spawn-context process pool, or a Dask cluster.
+"""Where tasks run: one after the other, ``N`` at a time on this machine, or on a Dask cluster.
 
 A task (a few jobs) always runs in a *fresh* interpreter, ``python -m fva_blender.stimuli.worker``,
 whichever executor hands it out, so Blender is never forked after a render and one crash costs one
 task. Executors only decide where that child is started; they return each task's per-job results.
-This module imports neither bpy nor Dask at import time, so spawned pool processes and Dask
-workers unpickle ``run_task`` cheaply.
+On this machine a thread per slot starts and waits for the child (the child does the work; a pool
+of processes in between would only cost their start). This module imports neither bpy nor Dask
+at import time, so Dask workers unpickle ``run_task`` cheaply.
 """
 from __future__ import annotations
 
@@ -26,12 +27,18 @@ class ExecutorError(FVAError):
 
 
 def run_task(jobs: list[dict]) -> list[dict]:
-    """Run ``jobs`` (job dicts) in a fresh ``python -m fva_blender.stimuli.worker``; per-job results."""
+    """Run ``jobs`` (job dicts) in a fresh ``python -m fva_blender.stimuli.worker``, one such child
+    per process at a time (a Dask worker with several threads); per-job results."""
+    with _ONE_RENDER_AT_A_TIME:
+        return run_child(jobs)
+
+
+def run_child(jobs: list[dict]) -> list[dict]:
+    """``run_task`` without the per-process lock (for this machine's executors, one thread a slot)."""
     payload = json.dumps({"jobs": jobs})
     env = dict(os.environ, FVA_NO_PROGRESS="1")
-    with _ONE_RENDER_AT_A_TIME:
-        proc = subprocess.run([sys.executable, "-m", "fva_blender.stimuli.worker", "-"], input=payload,
-                              capture_output=True, text=True, env=env)
+    proc = subprocess.run([sys.executable, "-m", "fva_blender.stimuli.worker", "-"], input=payload,
+                          capture_output=True, text=True, env=env)
     done = {}
     for line in proc.stdout.splitlines():
         if line.startswith("{"):
@@ -61,19 +68,16 @@ def _drain(futures: list[Future], poll: Poll, interval_s: float = 0.5) -> list[d
 
 def run_serial(tasks: Iterable[list[dict]], poll: Poll) -> list[dict]:
     """One task after the other, each in its own child interpreter (``--jobs 1``)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=1) as pool:      # a thread, so the bar keeps moving
-        return _drain([pool.submit(run_task, t) for t in tasks], poll)
+    return run_pool(tasks, 1, poll)
 
 
 def run_pool(tasks: Iterable[list[dict]], n: int, poll: Poll) -> list[dict]:
-    """``n`` spawned (never forked) pool processes, each starting one child per task (``--jobs N``)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    """``n`` tasks at a time, each in its own child interpreter (``--jobs N``): a thread per slot
+    starts the child and waits for it, so this process keeps the progress bar moving."""
+    from concurrent.futures import ThreadPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return _drain([pool.submit(run_task, t) for t in tasks], poll)
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fva-slot") as pool:
+        return _drain([pool.submit(run_child, t) for t in tasks], poll)
 
 
 def run_dask(tasks: list[list[dict]], poll: Poll, *, scheduler: str | None = None, local_workers: int = 0) -> list[dict]:

@@ -3,9 +3,13 @@
 The geometry is the same rigid style mesh Blender would render (``styles.apply_style``): each
 frame, the evaluated (armature-deformed) mesh gives every part's centre or ends in world metres,
 which are projected with the scene camera's own matrices (``scene.projection_matrices``), so the
-drawing lands where Blender's render would put it (a test compares the two). Drawing is flat
-(no lighting), with parts sorted far to near. H.264 yuv420p through PyAV's libx264, written to a
-temporary name and renamed; about ten times faster than a Workbench render here.
+drawing lands where Blender's render would put it (a test compares the two). ``evaluate`` sets
+each frame once and reads the parts, the camera and the armature's pose (for the rig QA), with
+the character's own meshes hidden so Blender does not skin them. Drawing is flat (no lighting),
+with parts sorted far to near. H.264 yuv420p through PyAV's libx264 on one thread (the bytes do
+not depend on the machine's core count; a batch runs one encoder per core), written to a
+temporary name and renamed; the encoder's pictures of the contact sheet's frames are kept, so
+the sheet needs no decode. About ten times faster than a Workbench render here.
 """
 from __future__ import annotations
 
@@ -158,7 +162,7 @@ def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int], k
         with av.open(str(tmp), "w", format="mp4") as container:
             stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
             stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-            stream.options = {"crf": "18", "preset": "veryfast"}
+            stream.options = {"crf": "18", "preset": "veryfast", "threads": "1"}
             container.metadata["encoder"] = "fva_blender"
             for k, img in enumerate(frames):
                 rgb = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from fractions import Fraction
 from pathlib import Path
 
@@ -38,15 +39,20 @@ class Evaluated:
 
     ends : ``(F, P, 2, 3)`` world ends of every part (a sphere's two ends coincide).
     cameras : ``(F, 4, 4)`` world -> clip matrices (``scene.projection_matrices``).
-    poses : heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` of the character's skeleton joints.
-    seconds : wall time of the pass.
+    poses : heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` of the character's skeleton joints
+    (converted when first asked for). seconds : wall time of the pass, without reading the
+    armature (the QA's share: a batch counts it as overhead, not rendering).
     """
 
     frames: list[int]
     ends: np.ndarray
     cameras: np.ndarray
-    poses: tuple[np.ndarray, np.ndarray] | None
+    reader: PoseReader | None
     seconds: float
+
+    @cached_property
+    def poses(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return None if self.reader is None else self.reader.result()
 
 
 def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: list[int] | None = None) -> Evaluated:
@@ -61,7 +67,7 @@ def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: lis
     ends = np.empty((len(frames), len(figure.parts), 2, 3))
     cameras = np.empty((len(frames), 4, 4))
     reader = None if character is None else PoseReader(character)
-    keep = scene.frame_current
+    keep, reading_s = scene.frame_current, 0.0
     try:
         with meshes_hidden([] if character is None else character.meshes):
             for k, f in enumerate(frames):
@@ -70,10 +76,12 @@ def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: lis
                 ends[k] = _part_ends(ob.evaluated_get(depsgraph), figure, buf)
                 cameras[k] = np.array(cam.calc_matrix_camera(depsgraph, x=w, y=h)) @ np.array(cam.matrix_world.inverted())
                 if reader is not None:
+                    t = time.perf_counter()
                     reader.read()
+                    reading_s += time.perf_counter() - t
     finally:
         scene.frame_set(keep)
-    return Evaluated(frames, ends, cameras, None if reader is None else reader.result(), time.perf_counter() - t0)
+    return Evaluated(frames, ends, cameras, reader, time.perf_counter() - t0 - reading_s)
 
 
 def _part_ends(ev, figure: Figure, buf: np.ndarray) -> np.ndarray:

@@ -187,8 +187,8 @@ def run_batch(jobs: list[Job], all_jobs: list[Job], out_dir: str | Path, set_inf
                           progress=bar)
     finally:
         bar.close()
+        clean_staging(out)          # also after Ctrl-C: the stopped children's staging folders
     failed = {r["id"]: r["error"] for r in results if not r["ok"]}
-    clean_staging(out)
     if shard_label:
         write_partial(out, jobs, set_info, shard_label)
     manifest, missing = merge(out, all_jobs, set_info)

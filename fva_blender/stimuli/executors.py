@@ -20,6 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from fva_blender.errors import FVAError
 
 _ONE_RENDER_AT_A_TIME = threading.Lock()     # per process: a Dask worker with several threads renders one task at a time
+_CHILDREN: set[subprocess.Popen] = set()     # the worker children this process runs now (stopped on Ctrl-C)
 
 
 class ExecutorError(FVAError):
@@ -37,17 +38,22 @@ def run_child(jobs: list[dict]) -> list[dict]:
     """``run_task`` without the per-process lock (for this machine's executors, one thread a slot)."""
     payload = json.dumps({"jobs": jobs})
     env = dict(os.environ, FVA_NO_PROGRESS="1")
-    proc = subprocess.run([sys.executable, "-m", "fva_blender.stimuli.worker", "-"], input=payload,
-                          capture_output=True, text=True, env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "fva_blender.stimuli.worker", "-"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    _CHILDREN.add(proc)
+    try:
+        stdout, stderr = proc.communicate(payload)
+    finally:
+        _CHILDREN.discard(proc)
     done = {}
-    for line in proc.stdout.splitlines():
+    for line in stdout.splitlines():
         if line.startswith("{"):
             try:
                 r = json.loads(line)
                 done[r["id"]] = r
             except (json.JSONDecodeError, KeyError):
                 continue
-    tail = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+    tail = (stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
     return [done.get(j["id"], {"id": j["id"], "ok": False, "error": f"worker died ({proc.returncode}): {tail}"})
             for j in jobs]
 
@@ -76,8 +82,16 @@ def run_pool(tasks: Iterable[list[dict]], n: int, poll: Poll) -> list[dict]:
     starts the child and waits for it, so this process keeps the progress bar moving."""
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="fva-slot") as pool:
+    pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="fva-slot")
+    try:
         return _drain([pool.submit(run_child, t) for t in tasks], poll)
+    except BaseException:           # Ctrl-C or a bug here: start no new child, stop the running ones
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in list(_CHILDREN):
+            proc.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True)
 
 
 def run_dask(tasks: list[list[dict]], poll: Poll, *, scheduler: str | None = None, local_workers: int = 0) -> list[dict]:

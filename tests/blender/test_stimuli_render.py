@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from fva_blender.io import video
+from fva_blender.stimuli.batch import _pid_alive
 from fva_blender.stimuli.manifest import read_manifest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -196,3 +197,45 @@ def test_submit_to_a_running_dask_scheduler(reference, tiny_set, tmp_path):
     assert outputs(tmp_path) == outputs(reference)                         # merged shards = one run
     assert sorted(p.name for p in (tmp_path / ".fva" / "shards").iterdir()) == ["shard-1-of-2.json",
                                                                              "shard-2-of-2.json"]
+
+
+def _children(pid: int) -> set[int]:
+    """Direct children of ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        if int(text[text.rindex(")") + 2:].split()[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.parametrize("whole_group", [False, True])
+def test_ctrl_c_stops_the_workers_and_a_rerun_finishes(cmu_dir, tmp_path, whole_group):
+    """Ctrl-C (SIGINT to the run, or to its whole process group as a terminal sends it) stops the
+    worker children at once: no child is left rendering, no staging folder is left, no new child
+    starts; the rerun renders what is missing."""
+    gaits = tmp_path / "gaits"
+    gaits.mkdir()
+    for k, stem in enumerate(["02_01_mb", "07_01_daz", "xia_old_13_000"] * 3):
+        (gaits / f"g{k}_{stem}.bvh").symlink_to(cmu_dir / f"{stem}.bvh")
+    out = tmp_path / "out"
+    args = ["stimuli", "skeletons", str(gaits), "-o", str(out), "--duration", "2.0", "--jobs", "2"]
+    proc = subprocess.Popen(FVA + args, cwd=REPO, env=dict(os.environ, FVA_NO_PROGRESS="1"), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((out / ".fva" / "jobs").glob("*.json")):
+        time.sleep(0.05)                               # the first video is done: both children render
+    workers = _children(proc.pid)
+    assert len(workers) == 2
+    (os.killpg if whole_group else os.kill)(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode != 0 and "Traceback" not in err
+    assert not any(_pid_alive(w) for w in workers)      # stopped, not left running as orphans
+    assert not any((out / ".fva" / "staging").iterdir())
+    done = len(list((out / ".fva" / "jobs").glob("*.json")))
+    assert done < 9
+    res = fva(*args)
+    assert f"already done {done}, failed 0 of 9" in res.stdout

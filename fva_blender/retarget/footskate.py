@@ -301,10 +301,12 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
         return np.zeros(n), np.zeros(n, int)
     a, b = np.array(stances).T[:, :, None]          # all stances at once: (S, F) ramps
     f = np.arange(n)
-    t = np.clip(np.minimum((f - (a - k) + 1) / (k + 1), (b + k - f) / (k + 1)), 0.0, 1.0)
-    ws = t * t * (3 - 2 * t)
-    best = np.argmax(ws, axis=0)                     # the first of equal weights wins
-    w = ws[best, f]
+    # The ramp in steps of 1 / (k + 1), clipped to [0, k + 1]: the weight grows with it, so the
+    # winner is found on these integers and only its weight is computed (the first of equal wins).
+    steps = np.clip(np.minimum(f - a + (k + 1), b + k - f), 0, k + 1)
+    best = np.argmax(steps, axis=0)
+    t = steps[best, f] / (k + 1)
+    w = t * t * (3 - 2 * t)
     return w, np.where(w > 0, a[best, 0], 0)
 
 
@@ -321,16 +323,19 @@ def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, 
 
 
 def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Horizontal parts of ``v (n, 3)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
+    """Horizontal parts of ``v (n, 2+)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
     c, s = cs[:, 0], cs[:, 1]
-    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
+    out = np.empty((len(v), 2))
+    out[:, 0], out[:, 1] = c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]
+    return out
 
 
 def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
                      owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(F, 2) ankle positions with the foot rolling on the floor without slipping.
 
-    at : ``at(frames, idx)`` the ``(n, 3)`` offsets from the ankle of sole points ``idx`` at ``frames``.
+    at : ``at(frames, idx)`` the horizontal ``(n, 2)`` offsets from the ankle of sole points ``idx`` at
+    ``frames`` (``None``: every frame).
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
@@ -341,7 +346,7 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
     inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
     if not inside.any():
         return ankle_xy.copy()
-    current = _turn_xy(turn, at(np.arange(n), pivot))            # each frame's pivot, on that frame
+    current = _turn_xy(turn, at(None, pivot))            # each frame's pivot, on that frame
     step = current[:-1] - current[1:]
     h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
     if len(h):
@@ -390,21 +395,23 @@ def _padding(k_own: int, k: int) -> list[int]:
 
 def _sole_points_at(ds: list, k: int):
     """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
-    offsets from the ankle ``(n, 3)`` of sole points ``idx`` on stacked ``rows``, from the legs'
-    foot and toe matrices (as ``_candidate_offsets``)."""
+    horizontal offsets from the ankle ``(n, 2)`` of sole points ``idx`` on stacked ``rows`` (``None``:
+    every row), from the legs' foot and toe matrices (as ``_candidate_offsets``)."""
     n = len(ds[0].m_ends)
-    m_foot = np.concatenate([d.m_ends[:, 0] for d in ds])
+    m_foot = np.concatenate([d.m_ends[:, 0, :2] for d in ds])     # only x and y are asked for
     toes = all(d.m_ends.shape[1] > 1 for d in ds)
-    m_toe = np.concatenate([d.m_ends[:, 1] for d in ds]) if toes else None
+    m_toe = np.concatenate([d.m_ends[:, 1, :2] for d in ds]) if toes else None
     pads = [_padding(d.sole_z.shape[1], k) for d in ds]
-    foot_part = np.stack([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
-    toe_part = np.stack([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+    # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
+    foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
+    toe_part = np.concatenate([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+    first_point = np.repeat(np.arange(len(ds)) * k, n)
 
-    def at(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        leg = rows // n
-        out = np.einsum("rij,rj->ri", m_foot[rows], foot_part[leg, idx])
+    def at(rows: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
+        key = (first_point if rows is None else first_point[rows]) + idx
+        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], foot_part[key])
         if m_toe is not None:
-            out += np.einsum("rij,rj->ri", m_toe[rows], toe_part[leg, idx])
+            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], toe_part[key])
         return out
     return at
 

@@ -430,12 +430,12 @@ def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
 
 
 def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``rot.mul(a, q)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths,
-    never opposite here) for ``q (F, 4)``, written out (np.cross, a concatenation and the broadcasting
-    product cost more than the arithmetic on a clip's frames)."""
-    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
-    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
-    aw = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)) + np.einsum("ij,ij->i", u, v)
+    """``rot.mul(a, q)`` ``(F, 4)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (columns of
+    ``(3, F)``, any lengths, never opposite here) for ``q (F, 4)``, written out (np.cross, a
+    concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
+    ux, uy, uz = u
+    vx, vy, vz = v
+    aw = np.sqrt(legik.dot_cols(u, u) * legik.dot_cols(v, v)) + legik.dot_cols(u, v)
     ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
     n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
     aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
@@ -452,19 +452,19 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     """Thigh and shin world rotations ``q[:, 0:2]`` (in place) that put the ankles on ``target``.
 
     The legs are stacked along the first axis (F frames each): q : (L*F, 2+, 4) world rotations of
-    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
+    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (3, L*F) its columns
+    the targets. Vectors are worked on as columns of (3, L*F) arrays (``legik.solve_two_bone_cols``).
     """
     n = len(p) // len(legs)
     thigh_m, shin_m = ((getattr(legs[0], k) if all(getattr(g, k) == getattr(legs[0], k) for g in legs)
                         else np.repeat([getattr(g, k) for g in legs], n)) for k in ("thigh_m", "shin_m"))
-    hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
+    hip, knee_src, ankle_src = np.ascontiguousarray(p.transpose(1, 2, 0))
     reach, thigh = ankle_src - hip, knee_src - hip
-    perp = thigh - (np.einsum("ij,ij->i", thigh, reach) / np.maximum(np.einsum("ij,ij->i", reach, reach),
-                                                                     1e-12))[:, None] * reach
-    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
-    forward_bend = (np.einsum("ij,ij->i", perp, front) > 0)[:, None]
-    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.reshape(thigh_m, (-1, 1)) * front
-    knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
+    perp = thigh - (legik.dot_cols(thigh, reach) / np.maximum(legik.dot_cols(reach, reach), 1e-12)) * reach
+    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0)).T
+    forward_bend = legik.dot_cols(perp, front) > 0
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
+    knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)
     q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
     q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
 
@@ -543,8 +543,7 @@ def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
         p = np.concatenate([d.p for d in ds])
         z = p[:, 2, 2]
         q_all = np.concatenate([d.q for d in ds])
-        _solve_legs([d.leg for d in ds], q_all, p,
-                    np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1))
+        _solve_legs([d.leg for d in ds], q_all, p, np.stack([xy[:, 0], xy[:, 1], np.maximum(z + w * (lock_z - z), lock_z)]))
         for k, d in enumerate(ds):
             d.q = q_all[k * n:(k + 1) * n]
 

@@ -28,6 +28,12 @@ def knee_angle_deg(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray) -> np.n
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
 
 
+def dot_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(F,) dot products of the columns of ``a, b (3, F)``, summed in the order ``np.einsum`` sums
+    three products (x, z, then y), so results match the row-vector code to the last bit."""
+    return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1]
+
+
 def solve_two_bone(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndarray, thigh_m, shin_m,
                    min_knee_deg: float = MIN_KNEE_DEG) -> tuple[np.ndarray, np.ndarray]:
     """Knee and reached ankle positions ``(F, 3)`` for hips ``(F, 3)`` and targets ``(F, 3)``.
@@ -36,16 +42,25 @@ def solve_two_bone(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndarray, 
     pole : (F, 3) direction the knee should point to (any length, not along hip -> target).
     The ankle equals the target whenever the distance lies in [|thigh - shin|, max_reach].
     """
+    hip, ankle_target, pole = np.broadcast_arrays(hip, ankle_target, pole)
+    knee, ankle = solve_two_bone_cols(hip.T, ankle_target.T, pole.T, thigh_m, shin_m, min_knee_deg)
+    return knee.T.copy(), ankle.T.copy()
+
+
+def solve_two_bone_cols(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndarray, thigh_m, shin_m,
+                        min_knee_deg: float = MIN_KNEE_DEG) -> tuple[np.ndarray, np.ndarray]:
+    """``solve_two_bone`` on vectors stored as the columns of ``(3, F)`` arrays (returned likewise):
+    numpy runs three long rows much faster than F rows of three."""
     reach = ankle_target - hip
-    d_raw = np.sqrt(np.einsum("ij,ij->i", reach, reach))
+    d_raw = np.sqrt(dot_cols(reach, reach))
     d = np.clip(d_raw, abs(thigh_m - shin_m) + 1e-6, max_reach(thigh_m, shin_m, min_knee_deg))
-    u = reach / np.maximum(d_raw, 1e-12)[:, None]
-    v = pole - np.einsum("ij,ij->i", pole, u)[:, None] * u
-    v /= np.maximum(np.sqrt(np.einsum("ij,ij->i", v, v)), 1e-12)[:, None]
+    u = reach / np.maximum(d_raw, 1e-12)
+    v = pole - dot_cols(pole, u) * u
+    v /= np.maximum(np.sqrt(dot_cols(v, v)), 1e-12)
     cos_a = np.clip((thigh_m ** 2 + d ** 2 - shin_m ** 2) / (2 * thigh_m * d), -1.0, 1.0)
     sin_a = np.sqrt(1.0 - cos_a ** 2)
-    knee = hip + (thigh_m * cos_a)[:, None] * u + (thigh_m * sin_a)[:, None] * v
-    return knee, hip + d[:, None] * u
+    knee = hip + (thigh_m * cos_a) * u + (thigh_m * sin_a) * v
+    return knee, hip + d * u
 
 
 def hips_drop_m(hip: np.ndarray, ankle_target: np.ndarray, reach_m: float) -> np.ndarray:

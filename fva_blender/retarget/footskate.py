@@ -269,8 +269,11 @@ def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tup
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
     n = len(leg.foot_local)
-    heel = z[:, :n].min(axis=1)
-    return np.stack([heel, z[:, n:].min(axis=1) if z.shape[1] > n else heel], axis=1)
+    z = z.T.copy()          # numpy takes minima down long columns far faster than along short rows
+    out = np.empty((z.shape[1], 2))
+    out[:, 0] = z[:n].min(axis=0)
+    out[:, 1] = z[n:].min(axis=0) if len(z) > n else out[:, 0]
+    return out
 
 
 def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
@@ -480,7 +483,8 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
     positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' heights ``sole_z (F, N+M)``, the
-    heel and ball pivots' offsets ``pivots (F, 2, 3)`` and the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)``."""
+    heel and ball pivots' offsets ``pivots (F, 2, 3)``, the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)`` and
+    ``heel_toe (F, 2)``, the lowest of the foot's and of the toe's points in ``sole_z``."""
 
     leg: _Leg
     joints: list[int]
@@ -489,6 +493,7 @@ class _Side:
     sole_z: np.ndarray
     pivots: np.ndarray
     m_ends: np.ndarray
+    heel_toe: np.ndarray
 
     @property
     def q_toe(self) -> np.ndarray | None:
@@ -497,8 +502,9 @@ class _Side:
 
 def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tuple[np.ndarray, Contacts]:
     """Take the floor level off the legs' heights (in place); the floor level ``(F,)`` and the contacts."""
-    heights = {s: d.p[:, 2, 2:3] + _heel_toe(d.leg, d.sole_z) for s, d in sides.items()}
-    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), fps)
+    heights = {s: d.p[:, 2, 2:3] + d.heel_toe for s, d in sides.items()}
+    lowest = [np.minimum(h[:, 0], h[:, 1]) for h in heights.values()]
+    floor = _floor_level(lowest[0] if len(lowest) == 1 else np.minimum(*lowest), fps)
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
@@ -519,7 +525,7 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
         k_pts = max(d.sole_z.shape[1] for d in ds)
         # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
         pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
-        lock_z = -np.concatenate([d.sole_z[np.arange(n), pv] for d, pv in zip(ds, np.split(pivot, len(ds)))])
+        lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
         p = np.concatenate([d.p for d in ds])
         xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
                                       p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
@@ -575,8 +581,9 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     sides, e = {}, 0
     for k, (s, g) in enumerate(legs.items()):
         n = len(js[s])
-        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3],
-                         *_sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None), m_ends[:, e:e + n - 2])
+        sole_z, pivots = _sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None)
+        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3], sole_z, pivots,
+                         m_ends[:, e:e + n - 2], _heel_toe(g, sole_z))
         e += n - 2
     floor, contacts = _level_and_detect(sides, fps, leg_m)
     targets, drop = _plan(sides, contacts, mode, fps)

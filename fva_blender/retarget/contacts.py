@@ -84,8 +84,9 @@ def foot_points_m(pos_m: np.ndarray, found: dict[str, int], fps: float) -> dict[
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[(start, stop)) index ranges where ``mask (F,)`` is True."""
-    padded = np.concatenate([[False], mask, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    padded = np.zeros(len(mask) + 2, bool)
+    padded[1:-1] = mask
+    edges = np.flatnonzero(padded[1:] != padded[:-1]).tolist()
     return list(zip(edges[::2], edges[1::2]))
 
 

@@ -123,19 +123,22 @@ def _close_flights(stance: dict[str, np.ndarray], max_gap: int) -> None:
 def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.ndarray], fps: float,
                     leg_m: float) -> Contacts:
     """Stances from sole heights ``{side: (F, 2)}`` (heel, toe above the floor) and the horizontal
-    paths ``{side: (F, 2, 3)}`` of the same points (see the module doc for the thresholds)."""
+    paths ``{side: (F, 2, 2+)}`` (x, y, ...) of the same points (see the module doc for the thresholds)."""
     size = max(1, int(round(SMOOTH_S * fps)) | 1)
-    # Both feet at once: (F, sides x points) columns.
-    pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
-                           mode="nearest")
-    h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
-    dp = pts[1:] - pts[:-1]
-    step = np.sqrt(dp[..., 0] ** 2 + dp[..., 1] ** 2)
-    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
-    touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
     n_pts = heights_m[SIDES[0]].shape[1]
+    # Both feet at once, a row per side and point (x and y rows alternating): numpy runs a few long
+    # rows much faster than many short ones.
+    xy = uniform_filter1d(np.stack([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]),
+                          size=size, axis=1, mode="nearest")
+    h = uniform_filter1d(np.stack([heights_m[s][:, k] for s in SIDES for k in range(n_pts)]), size=size, axis=1,
+                         mode="nearest")
+    dp = xy[:, 1:] - xy[:, :-1]
+    step = np.sqrt(dp[0::2] ** 2 + dp[1::2] ** 2)
+    speed = np.concatenate([step[:, :1], 0.5 * (step[:, 1:] + step[:, :-1]), step[:, -1:]], axis=1) * (fps / leg_m)
+    touch = hysteresis(((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON)).T,
+                       ((h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF)).T)      # (F, sides x points)
     touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
-    stance = {s: _close_gaps(t.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+    stance = {s: _close_gaps(np.any(t.T, axis=0), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
               for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
@@ -508,7 +511,7 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None] + d.pivots
+        points[s] = d.p[:, 2, None, :2] + d.pivots[..., :2]
     return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
 
 
@@ -530,7 +533,8 @@ def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) ->
         xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
                                       p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
         planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
-        reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
+        reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
+        reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
         drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
         targets[tuple(group)] = (xy, w, lock_z)
@@ -563,12 +567,15 @@ def report_for_frames(report: dict, n_frames: int) -> dict:
 
 
 def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
-                found: dict[str, int], sole: SoleModel, mode: str = "lock") -> tuple[np.ndarray, np.ndarray, dict]:
+                found: dict[str, int], sole: SoleModel, mode: str = "lock", *,
+                in_place: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
     """The cleanup on FK arrays: world rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` (metres,
     Z up) of a motion on ``skeleton`` and its root path ``(F, 3)``.
 
     Returns new world rotations (only the legs' joints differ), the new root path and the report
     (mode, stances as frame ranges, floor level taken off, hips lowered, sole facts).
+    ``in_place``: the legs' new rotations are written into ``world`` itself, which is returned
+    (for a caller whose ``world`` is its own temporary: it saves copying the whole array).
     """
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
@@ -588,7 +595,7 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     floor, contacts = _level_and_detect(sides, fps, leg_m)
     targets, drop = _plan(sides, contacts, mode, fps)
     _solve(sides, targets, drop)
-    out = world.copy()
+    out = world if in_place else world.copy()
     for d in sides.values():
         out[:, d.joints] = d.q
     root = root.copy()

@@ -69,7 +69,6 @@ def hips_drop_m(hip: np.ndarray, ankle_target: np.ndarray, reach_m: float) -> np
     Zero when already within reach; a target horizontally beyond reach gets the drop that brings
     the hip level with it (the best a vertical move can do).
     """
-    rel = hip - ankle_target
-    horiz2 = np.sum(rel[:, :2] ** 2, axis=-1)
-    vertical = np.sqrt(np.maximum(reach_m ** 2 - horiz2, 0.0))
-    return np.maximum(rel[:, 2] - vertical, 0.0)
+    rel_x, rel_y, rel_z = (hip[:, k] - ankle_target[:, k] for k in range(3))
+    vertical = np.sqrt(np.maximum(reach_m ** 2 - (rel_x * rel_x + rel_y * rel_y), 0.0))
+    return np.maximum(rel_z - vertical, 0.0)

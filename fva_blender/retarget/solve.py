@@ -249,7 +249,7 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
         # Walking on the spot slides the feet backwards by design: they go to the floor, unpinned.
         mode = "floor" if in_place and feet == "lock" else feet
         world, hips, meta["feet"] = clean_world(target, world, positions, hips, canon.fps, found,
-                                                sole or sole_from_joints(target, found), mode)
+                                                sole or sole_from_joints(target, found), mode, in_place=True)
     return Motion(target, _basis_from_world(target, world), hips, canon.fps, meta=meta)
 
 

@@ -399,14 +399,13 @@ def _padding(k_own: int, k: int) -> list[int]:
     return [*range(k_own)] + [0] * (k - k_own)
 
 
-def _sole_points_at(ds: list, k: int):
+def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
     """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
     horizontal offsets from the ankle ``(n, 2)`` of sole points ``idx`` on stacked ``rows`` (``None``:
-    every row), from the legs' foot and toe matrices (as ``_candidate_offsets``)."""
+    every row), from the legs' stacked foot (, toe) matrices ``m_ends`` (as ``_candidate_offsets``)."""
     n = len(ds[0].m_ends)
-    m_foot = np.concatenate([d.m_ends[:, 0, :2] for d in ds])     # only x and y are asked for
-    toes = all(d.m_ends.shape[1] > 1 for d in ds)
-    m_toe = np.concatenate([d.m_ends[:, 1, :2] for d in ds]) if toes else None
+    m_foot = np.ascontiguousarray(m_ends[:, 0, :2])     # only x and y are asked for
+    m_toe = np.ascontiguousarray(m_ends[:, 1, :2]) if m_ends.shape[1] > 1 else None
     pads = [_padding(d.sole_z.shape[1], k) for d in ds]
     # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
     foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
@@ -483,6 +482,49 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 
 
 @dataclass
+class _Group:
+    """Legs with the same bones, stacked along the frame axis (leg k on rows k*F to (k+1)*F): world
+    rotations ``q (L*F, J, 4)`` of thigh, shin, foot (, toe), positions ``p (L*F, 3, 3)`` of hip, knee,
+    ankle and the foot's (, toe's) rotation matrices ``m_ends (L*F, J-2, 3, 3)``. The legs' ``_Side``
+    arrays are views of these, so batched work needs no concatenation."""
+
+    names: list[str]
+    q: np.ndarray
+    p: np.ndarray
+    m_ends: np.ndarray
+
+
+def _stacked(a: np.ndarray, joints: list[list[int]]) -> np.ndarray:
+    """``a[:, joints[k]]`` ``(F, J, ...)`` of each leg k stacked along the frame axis: ``(L*F, J, ...)``,
+    stored joint by joint (a joint's rows adjacent: the layout the per-joint arithmetic runs fastest on)."""
+    n_legs, n_joints = len(joints), len(joints[0])
+    # Fancy indexing along axis 1 stores the picked joints outermost, so the reshape is a view.
+    picked = a[:, [joints[k][j] for j in range(n_joints) for k in range(n_legs)]]
+    by_joint = np.moveaxis(picked, 1, 0).reshape((n_joints, n_legs * a.shape[0]) + a.shape[2:])
+    return np.moveaxis(by_joint, 0, 1)
+
+
+def _groups(legs: dict[str, _Leg], world: np.ndarray, positions: np.ndarray) -> tuple[list[_Group], dict]:
+    """The legs batched in groups of equal bones (both legs together unless only one has a toe) and
+    each leg's ``_Side`` (views into its group's arrays)."""
+    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
+    order = list(legs)
+    names = [order] if len({len(j) for j in js.values()}) == 1 else [[s] for s in order]
+    groups, sides, n = [], {}, len(world)
+    for group in names:
+        q = _stacked(world, [js[s] for s in group])
+        p = _stacked(positions, [js[s][:3] for s in group])
+        m_ends = _matrices(q[:, 2:])
+        groups.append(_Group(group, q, p, m_ends))
+        for k, s in enumerate(group):
+            rows, g = slice(k * n, (k + 1) * n), legs[s]
+            m = m_ends[rows]
+            sole_z, pivots = _sole_frames(g, m[:, 0], m[:, 1] if m.shape[1] > 1 else None)
+            sides[s] = _Side(g, js[s], q[rows], p[rows], sole_z, pivots, m, _heel_toe(g, sole_z))
+    return groups, sides
+
+
+@dataclass
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
     positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' heights ``sole_z (F, N+M)``, the
@@ -515,47 +557,38 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
 
 
-def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
-    """Per group of legs (a tuple of sides) the stacked ankle targets (before the hips come down) and foot/toe rotations (set
-    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach. Both legs in one
-    batch when they have the same bones."""
+def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mode: str,
+          fps: float) -> tuple[list, np.ndarray]:
+    """Per group of legs the stacked ankle targets (before the hips come down) and foot/toe rotations
+    (set in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
     n = len(contacts.stance[SIDES[0]])
-    targets, drop = {}, np.zeros(n)
-    order = list(sides)
-    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
-    for group in groups:
-        ds = [sides[s] for s in group]
+    targets, drop = [], np.zeros(n)
+    for gr in groups:
+        group, ds, p = gr.names, [sides[s] for s in gr.names], gr.p
         k_pts = max(d.sole_z.shape[1] for d in ds)
         # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
         pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
         lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
-        p = np.concatenate([d.p for d in ds])
-        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
-                                      p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
+        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
+                                      _sole_points_at(ds, gr.m_ends, k_pts), mode)
         planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
         reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
         reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
         drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
-        targets[tuple(group)] = (xy, w, lock_z)
-        for k, d in enumerate(ds):
-            d.q[:, 2:] = q_ends[k * n:(k + 1) * n]
+        targets.append((xy, w, lock_z))
+        gr.q[:, 2:] = q_ends
     return targets, _smooth_drop(drop, fps)
 
 
-def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
+def _solve(groups: list[_Group], legs: dict[str, _Leg], targets: list, drop: np.ndarray) -> None:
     """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
-    n = len(drop)
-    for group, (xy, w, lock_z) in targets.items():     # both legs in one batch when they have the same bones
-        ds = [sides[s] for s in group]
-        for d in ds:
-            d.p[..., 2] -= drop[:, None]
-        p = np.concatenate([d.p for d in ds])
+    for gr, (xy, w, lock_z) in zip(groups, targets):
+        p = gr.p
+        p[..., 2] -= np.tile(drop, len(gr.names))[:, None]
         z = p[:, 2, 2]
-        q_all = np.concatenate([d.q for d in ds])
-        _solve_legs([d.leg for d in ds], q_all, p, np.stack([xy[:, 0], xy[:, 1], np.maximum(z + w * (lock_z - z), lock_z)]))
-        for k, d in enumerate(ds):
-            d.q = q_all[k * n:(k + 1) * n]
+        _solve_legs([legs[s] for s in gr.names], gr.q, p,
+                    np.stack([xy[:, 0], xy[:, 1], np.maximum(z + w * (lock_z - z), lock_z)]))
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:
@@ -580,21 +613,10 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
     leg_m = sum(g.thigh_m + g.shin_m for g in legs.values()) / len(legs)
-    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
-    q_all = world[:, [j for s in legs for j in js[s]]]                # fancy indexing: copies
-    p_all = positions[:, [j for s in legs for j in js[s][:3]]]
-    ends = np.cumsum([0] + [len(js[s]) for s in legs])        # each leg's slice of q_all
-    m_ends = _matrices(q_all[:, [i for a, b in zip(ends, ends[1:]) for i in range(a + 2, b)]])
-    sides, e = {}, 0
-    for k, (s, g) in enumerate(legs.items()):
-        n = len(js[s])
-        sole_z, pivots = _sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None)
-        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3], sole_z, pivots,
-                         m_ends[:, e:e + n - 2], _heel_toe(g, sole_z))
-        e += n - 2
+    groups, sides = _groups(legs, world, positions)
     floor, contacts = _level_and_detect(sides, fps, leg_m)
-    targets, drop = _plan(sides, contacts, mode, fps)
-    _solve(sides, targets, drop)
+    targets, drop = _plan(groups, sides, contacts, mode, fps)
+    _solve(groups, legs, targets, drop)
     out = world if in_place else world.copy()
     for d in sides.values():
         out[:, d.joints] = d.q

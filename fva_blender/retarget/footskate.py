@@ -329,51 +329,53 @@ def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, 
 
 
 def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Horizontal parts of ``v (n, 2+)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
-    c, s = cs[:, 0], cs[:, 1]
-    out = np.empty((len(v), 2))
-    out[:, 0], out[:, 1] = c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]
+    """(2, n) x and y rows of the horizontal parts of ``v (n, 2+)`` turned about Z by the angles
+    whose cosines and sines are the rows of ``cs (2, n)``."""
+    c, s = cs
+    out = np.empty((2, len(v)))
+    out[0], out[1] = c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]
     return out
 
 
 def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
                      owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-    """(F, 2) ankle positions with the foot rolling on the floor without slipping.
+    """(2, F) x and y rows of the ankle positions with the foot rolling on the floor without slipping.
 
     at : ``at(frames, idx)`` the horizontal ``(n, 2)`` offsets from the ankle of sole points ``idx`` at
     ``frames`` (``None``: every frame).
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
-    frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
-    sine of the yaw turn applied to the foot.
+    frame and accumulates these moves both ways (its ramps included). ``turn`` : (2, F) cosine and
+    sine of the yaw turn applied to the foot. ``ankle_xy`` : (2, F) x and y rows. (Rows, not (F, 2)
+    columns: numpy runs long rows much faster.)
     """
-    n = len(ankle_xy)
+    n = ankle_xy.shape[1]
     inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
     if not inside.any():
         return ankle_xy.copy()
     current = _turn_xy(turn, at(None, pivot))            # each frame's pivot, on that frame
-    step = current[:-1] - current[1:]
+    step = current[:, :-1] - current[:, 1:]
     h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
     if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
         frames = np.concatenate([h - 1, h])
-        other = _turn_xy(turn[frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
-        new = other[:len(h)] - current[h]
-        old = current[h - 1] - other[len(h):]
-        keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
-        step[h - 1] = np.where(keep_old[:, None], old, new)
-    total = np.zeros((n, 2))
-    np.cumsum(np.where(inside[:, None], step, 0.0), axis=0, out=total[1:])
-    return np.where(owned[:, None], ankle_xy[first] + total - total[first], ankle_xy)
+        other = _turn_xy(turn[:, frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
+        new = other[:, :len(h)] - current[:, h]
+        old = current[:, h - 1] - other[:, len(h):]
+        keep_old = old[0] * old[0] + old[1] * old[1] < new[0] * new[0] + new[1] * new[1]
+        step[:, h - 1] = np.where(keep_old, old, new)
+    total = np.zeros((2, n))
+    np.cumsum(np.where(inside, step, 0.0), axis=1, out=total[:, 1:])
+    return np.where(owned, ankle_xy[:, first] + total - total[:, first], ankle_xy)
 
 
 def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
                   pivot: np.ndarray, at, mode: str):
-    """Blended ankle xy ``(L*F, 2)``, foot and toe world rotations and the blend weight ``(L*F,)`` of
-    the legs ``names`` stacked along the first axis (F frames each).
+    """Blended ankle x and y rows ``(2, L*F)``, foot and toe world rotations and the blend weight
+    ``(L*F,)`` of the legs ``names`` stacked along the first axis (F frames each).
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
@@ -382,15 +384,16 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     parts = [_ownership(contacts.stances(s), n, max(1, int(round(BLEND_S * contacts.fps)))) for s in names]
     w = np.concatenate([p[0] for p in parts])
     first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
+    ankle_xy = ankle[:, :2].T
     if mode != "lock":
-        return ankle[:, :2], q_ends, w
+        return ankle_xy, q_ends, w
     yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     q_ends = _turned(c, s, q_ends)        # foot and toe
-    turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
-    pinned = _pinned_ankle_xy(at, turn, ankle[:, :2], first, w > 0, pivot)
-    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
+    turn = np.stack([c * c - s * s, 2 * c * s])        # cos, sin of theta
+    pinned = _pinned_ankle_xy(at, turn, ankle_xy, first, w > 0, pivot)
+    return ankle_xy + w * (pinned - ankle_xy), q_ends, w
 
 
 def _padding(k_own: int, k: int) -> list[int]:
@@ -571,7 +574,7 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
         xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
                                       _sole_points_at(ds, gr.m_ends, k_pts), mode)
-        planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
+        planted = np.stack([xy[0], xy[1], p[:, 2, 2] + w * (lock_z - p[:, 2, 2])]).T
         reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
         reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
@@ -588,7 +591,7 @@ def _solve(groups: list[_Group], legs: dict[str, _Leg], targets: list, drop: np.
         p[..., 2] -= np.tile(drop, len(gr.names))[:, None]
         z = p[:, 2, 2]
         _solve_legs([legs[s] for s in gr.names], gr.q, p,
-                    np.stack([xy[:, 0], xy[:, 1], np.maximum(z + w * (lock_z - z), lock_z)]))
+                    np.stack([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:

@@ -273,10 +273,10 @@ def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
     n = len(leg.foot_local)
     z = z.T.copy()          # numpy takes minima down long columns far faster than along short rows
-    out = np.empty((z.shape[1], 2))
-    out[:, 0] = z[:n].min(axis=0)
-    out[:, 1] = z[n:].min(axis=0) if len(z) > n else out[:, 0]
-    return out
+    out = np.empty((2, z.shape[1]))         # stored as rows, for the same reason
+    out[0] = z[:n].min(axis=0)
+    out[1] = z[n:].min(axis=0) if len(z) > n else out[0]
+    return out.T
 
 
 def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
@@ -550,14 +550,14 @@ class _Side:
 
 def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tuple[np.ndarray, Contacts]:
     """Take the floor level off the legs' heights (in place); the floor level ``(F,)`` and the contacts."""
-    heights = {s: d.p[:, 2, 2:3] + d.heel_toe for s, d in sides.items()}
-    lowest = [np.minimum(h[:, 0], h[:, 1]) for h in heights.values()]
+    heights = {s: d.p[:, 2, 2] + d.heel_toe.T for s, d in sides.items()}         # (2, F) rows
+    lowest = [np.minimum(h[0], h[1]) for h in heights.values()]
     floor = _floor_level(lowest[0] if len(lowest) == 1 else np.minimum(*lowest), fps)
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
         points[s] = d.p[:, 2, None, :2] + d.pivots[..., :2]
-    return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
+    return floor, detect_contacts({s: (h - floor).T for s, h in heights.items()}, points, fps, leg_m)
 
 
 def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mode: str,

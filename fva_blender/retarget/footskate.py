@@ -288,12 +288,13 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(d[:, 1], d[:, 0])
 
 
-def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, ..., 4)``."""
-    c, s = (a.reshape(a.shape + (1,) * (q.ndim - 2)) for a in (c, s))
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape)
-    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, K, 4)``,
+    into ``out`` when given (which may be ``q`` itself)."""
+    out = np.empty(q.shape) if out is None else out
+    for k in range(q.shape[1]):         # one bone at a time: plain rows, no broadcasting
+        w, x, y, z = q[:, k, 0], q[:, k, 1], q[:, k, 2], q[:, k, 3]
+        out[:, k, 0], out[:, k, 1], out[:, k, 2], out[:, k, 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
     return out
 
 
@@ -374,8 +375,9 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
 
 def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
                   pivot: np.ndarray, at, mode: str):
-    """Blended ankle x and y rows ``(2, L*F)``, foot and toe world rotations and the blend weight
-    ``(L*F,)`` of the legs ``names`` stacked along the first axis (F frames each).
+    """Blended ankle x and y rows ``(2, L*F)`` and the blend weight ``(L*F,)`` of the legs ``names``
+    stacked along the first axis (F frames each); their foot and toe world rotations ``q_ends
+    (L*F, 2, 4)`` are turned in place.
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
@@ -386,14 +388,14 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
     ankle_xy = ankle[:, :2].T
     if mode != "lock":
-        return ankle_xy, q_ends, w
+        return ankle_xy, w
     yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    q_ends = _turned(c, s, q_ends)        # foot and toe
+    _turned(c, s, q_ends, out=q_ends)        # foot and toe
     turn = np.stack([c * c - s * s, 2 * c * s])        # cos, sin of theta
     pinned = _pinned_ankle_xy(at, turn, ankle_xy, first, w > 0, pivot)
-    return ankle_xy + w * (pinned - ankle_xy), q_ends, w
+    return ankle_xy + w * (pinned - ankle_xy), w
 
 
 def _padding(k_own: int, k: int) -> list[int]:
@@ -572,7 +574,7 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
         pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
         lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
-        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
+        xy, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
                                       _sole_points_at(ds, gr.m_ends, k_pts), mode)
         planted = np.stack([xy[0], xy[1], p[:, 2, 2] + w * (lock_z - p[:, 2, 2])]).T
         reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
@@ -580,7 +582,6 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
         drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
         targets.append((xy, w, lock_z))
-        gr.q[:, 2:] = q_ends
     return targets, _smooth_drop(drop, fps)
 
 

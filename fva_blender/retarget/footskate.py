@@ -239,7 +239,7 @@ def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarr
 
 def _matrices(q: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices of unit ``q (..., 4)`` (``rot.to_matrix`` without its normalizing)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    w, x, y, z = np.ascontiguousarray(np.moveaxis(q, -1, 0))     # contiguous components: faster arithmetic
     x2, y2, z2 = 2 * x, 2 * y, 2 * z
     xx, yy, zz, xy, xz, yz = x * x2, y * y2, z * z2, x * y2, x * z2, y * z2
     wx, wy, wz = w * x2, w * y2, w * z2
@@ -419,9 +419,9 @@ def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
 
     def at(rows: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
         key = (first_point if rows is None else first_point[rows]) + idx
-        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], foot_part[key])
+        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], np.take(foot_part, key, axis=0))
         if m_toe is not None:
-            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], toe_part[key])
+            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], np.take(toe_part, key, axis=0))
         return out
     return at
 
@@ -439,9 +439,9 @@ def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
     return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
 
 
-def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``rot.mul(a, q)`` ``(F, 4)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (columns of
-    ``(3, F)``, any lengths, never opposite here) for ``q (F, 4)``, written out (np.cross, a
+def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> None:
+    """``q (F, 4)`` := ``rot.mul(a, q)`` (in place) where ``a`` is the shortest arc taking ``u`` onto
+    ``v`` (columns of ``(3, F)``, any lengths, never opposite here), written out (np.cross, a
     concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
     ux, uy, uz = u
     vx, vy, vz = v
@@ -450,12 +450,8 @@ def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
     n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
     aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
     bw, bx, by, bz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    out = np.empty((len(q), 4))
-    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    q[:, 0], q[:, 1], q[:, 2], q[:, 3] = (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                                          aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
 def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
@@ -475,8 +471,8 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     forward_bend = legik.dot_cols(perp, front) > 0
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
     knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)
-    q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
-    q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
+    _arc_times(thigh, knee - hip, q[:, 0])
+    _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,

@@ -87,13 +87,14 @@ class Contacts:
 
 def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     """(F, ...) bool: on from a frame where ``enter`` holds until ``stay`` first fails."""
+    enter, stay = np.moveaxis(enter, 0, -1), np.moveaxis(stay, 0, -1)      # frames last: long rows
     stay = stay | enter
-    n = len(stay)
-    idx = np.arange(n).reshape((n,) + (1,) * (stay.ndim - 1))
-    starts = stay & ~np.concatenate([np.zeros_like(stay[:1]), stay[:-1]])
-    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=0)
-    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=0)
-    return stay & (last_enter >= run_start)
+    idx = np.arange(stay.shape[-1])
+    starts = stay.copy()
+    starts[..., 1:] &= ~stay[..., :-1]
+    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=-1)
+    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=-1)
+    return np.moveaxis(stay & (last_enter >= run_start), -1, 0)
 
 
 def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:

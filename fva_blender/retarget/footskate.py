@@ -98,14 +98,17 @@ def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
 
 
 def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
-    mask = mask.copy()
-    off = _runs(~mask)
-    for a, b in off:
-        if 0 < a and b < len(mask) and b - a <= max_gap:
+    runs = _runs(mask)
+    merged = runs[:1]
+    for a, b in runs[1:]:           # the gaps inside the clip lie between consecutive runs
+        if a - merged[-1][1] <= max_gap:
+            merged[-1] = (merged[-1][0], b)
+        else:
+            merged.append((a, b))
+    mask = np.zeros(len(mask), bool)
+    for a, b in merged:
+        if not (b - a < min_len and 0 < a and b < len(mask)):     # a clip may cut a stance short
             mask[a:b] = True
-    for a, b in _runs(mask):
-        if b - a < min_len and 0 < a and b < len(mask):     # a clip may cut a stance short
-            mask[a:b] = False
     return mask
 
 
@@ -129,10 +132,10 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     n_pts = heights_m[SIDES[0]].shape[1]
     # Both feet at once, a row per side and point (x and y rows alternating): numpy runs a few long
     # rows much faster than many short ones.
-    xy = uniform_filter1d(np.stack([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]),
-                          size=size, axis=1, mode="nearest")
-    h = uniform_filter1d(np.stack([heights_m[s][:, k] for s in SIDES for k in range(n_pts)]), size=size, axis=1,
-                         mode="nearest")
+    rows = uniform_filter1d(np.stack([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
+                                     + [heights_m[s][:, k] for s in SIDES for k in range(n_pts)]),
+                            size=size, axis=1, mode="nearest")
+    xy, h = rows[:4 * n_pts], rows[4 * n_pts:]
     dp = xy[:, 1:] - xy[:, :-1]
     step = np.sqrt(dp[0::2] ** 2 + dp[1::2] ** 2)
     speed = np.concatenate([step[:, :1], 0.5 * (step[:, 1:] + step[:, :-1]), step[:, -1:]], axis=1) * (fps / leg_m)

@@ -310,15 +310,20 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     """
     if not stances:
         return np.zeros(n), np.zeros(n, int)
-    a, b = np.array(stances).T[:, :, None]          # all stances at once: (S, F) ramps
+    a, b = np.array(stances).T
     f = np.arange(n)
-    # The ramp in steps of 1 / (k + 1), clipped to [0, k + 1]: the weight grows with it, so the
-    # winner is found on these integers and only its weight is computed (the first of equal wins).
-    steps = np.clip(np.minimum(f - a + (k + 1), b + k - f), 0, k + 1)
-    best = np.argmax(steps, axis=0)
-    t = steps[best, f] / (k + 1)
+    # Stances are sorted and disjoint, so of those begun by frame f the last has the highest ramp,
+    # and of those to come the next one: only these two compete (the earlier wins a tie, as the
+    # first of equal weights should). Ramps in steps of 1 / (k + 1), clipped to [0, k + 1].
+    after = np.searchsorted(a, f, side="right")
+    cand = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
+    prev, nxt = (np.clip(np.minimum(f - a[c] + (k + 1), b[c] + k - f), 0, k + 1) for c in cand)
+    prev = np.where(after > 0, prev, -1)
+    take_next = (after < len(a)) & (nxt > prev)
+    steps = np.where(take_next, nxt, prev)
+    t = np.maximum(steps, 0) / (k + 1)
     w = t * t * (3 - 2 * t)
-    return w, np.where(w > 0, a[best, 0], 0)
+    return w, np.where(w > 0, a[np.where(take_next, cand[1], cand[0])], 0)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,

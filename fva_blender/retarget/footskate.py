@@ -87,14 +87,14 @@ class Contacts:
 
 def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     """(F, ...) bool: on from a frame where ``enter`` holds until ``stay`` first fails."""
-    enter, stay = np.moveaxis(enter, 0, -1), np.moveaxis(stay, 0, -1)      # frames last: long rows
+    enter, stay = enter.T, stay.T       # frames last: long rows
     stay = stay | enter
     idx = np.arange(stay.shape[-1])
     starts = stay.copy()
     starts[..., 1:] &= ~stay[..., :-1]
     run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=-1)
     last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=-1)
-    return np.moveaxis(stay & (last_enter >= run_start), -1, 0)
+    return (stay & (last_enter >= run_start)).T
 
 
 def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
@@ -132,7 +132,7 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     n_pts = heights_m[SIDES[0]].shape[1]
     # Both feet at once, a row per side and point (x and y rows alternating): numpy runs a few long
     # rows much faster than many short ones.
-    rows = uniform_filter1d(np.stack([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
+    rows = uniform_filter1d(np.array([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
                                      + [heights_m[s][:, k] for s in SIDES for k in range(n_pts)]),
                             size=size, axis=1, mode="nearest")
     xy, h = rows[:4 * n_pts], rows[4 * n_pts:]
@@ -317,7 +317,7 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     # first of equal weights should). Ramps in steps of 1 / (k + 1), clipped to [0, k + 1].
     after = np.searchsorted(a, f, side="right")
     cand = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
-    prev, nxt = (np.clip(np.minimum(f - a[c] + (k + 1), b[c] + k - f), 0, k + 1) for c in cand)
+    prev, nxt = (np.minimum(np.maximum(np.minimum(f - a[c] + (k + 1), b[c] + k - f), 0), k + 1) for c in cand)
     prev = np.where(after > 0, prev, -1)
     take_next = (after < len(a)) & (nxt > prev)
     steps = np.where(take_next, nxt, prev)
@@ -402,7 +402,7 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     _turned(c, s, q_ends, out=q_ends)        # foot and toe
-    turn = np.stack([c * c - s * s, 2 * c * s])        # cos, sin of theta
+    turn = np.array([c * c - s * s, 2 * c * s])        # cos, sin of theta
     pinned = _pinned_ankle_xy(at, turn, ankle_xy, first, w > 0, pivot)
     return ankle_xy + w * (pinned - ankle_xy), w
 
@@ -510,8 +510,8 @@ def _stacked(a: np.ndarray, joints: list[list[int]]) -> np.ndarray:
     n_legs, n_joints = len(joints), len(joints[0])
     # Fancy indexing along axis 1 stores the picked joints outermost, so the reshape is a view.
     picked = a[:, [joints[k][j] for j in range(n_joints) for k in range(n_legs)]]
-    by_joint = np.moveaxis(picked, 1, 0).reshape((n_joints, n_legs * a.shape[0]) + a.shape[2:])
-    return np.moveaxis(by_joint, 0, 1)
+    axes = (1, 0) + tuple(range(2, a.ndim))
+    return picked.transpose(axes).reshape((n_joints, n_legs * a.shape[0]) + a.shape[2:]).transpose(axes)
 
 
 def _groups(legs: dict[str, _Leg], world: np.ndarray, positions: np.ndarray) -> tuple[list[_Group], dict]:
@@ -581,7 +581,7 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
         xy, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
                                       _sole_points_at(ds, gr.m_ends, k_pts), mode)
-        planted = np.stack([xy[0], xy[1], p[:, 2, 2] + w * (lock_z - p[:, 2, 2])]).T
+        planted = np.array([xy[0], xy[1], p[:, 2, 2] + w * (lock_z - p[:, 2, 2])]).T
         reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
         reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
@@ -597,7 +597,7 @@ def _solve(groups: list[_Group], legs: dict[str, _Leg], targets: list, drop: np.
         p[..., 2] -= np.tile(drop, len(gr.names))[:, None]
         z = p[:, 2, 2]
         _solve_legs([legs[s] for s in gr.names], gr.q, p,
-                    np.stack([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))
+                    np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:

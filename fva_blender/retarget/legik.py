@@ -53,11 +53,11 @@ def solve_two_bone_cols(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndar
     numpy runs three long rows much faster than F rows of three."""
     reach = ankle_target - hip
     d_raw = np.sqrt(dot_cols(reach, reach))
-    d = np.clip(d_raw, abs(thigh_m - shin_m) + 1e-6, max_reach(thigh_m, shin_m, min_knee_deg))
+    d = np.minimum(np.maximum(d_raw, abs(thigh_m - shin_m) + 1e-6), max_reach(thigh_m, shin_m, min_knee_deg))
     u = reach / np.maximum(d_raw, 1e-12)
     v = pole - dot_cols(pole, u) * u
     v /= np.maximum(np.sqrt(dot_cols(v, v)), 1e-12)
-    cos_a = np.clip((thigh_m ** 2 + d ** 2 - shin_m ** 2) / (2 * thigh_m * d), -1.0, 1.0)
+    cos_a = np.minimum(np.maximum((thigh_m ** 2 + d ** 2 - shin_m ** 2) / (2 * thigh_m * d), -1.0), 1.0)
     sin_a = np.sqrt(1.0 - cos_a ** 2)
     knee = hip + (thigh_m * cos_a) * u + (thigh_m * sin_a) * v
     return knee, hip + d * u

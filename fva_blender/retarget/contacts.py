@@ -86,7 +86,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[(start, stop)) index ranges where ``mask (F,)`` is True."""
     padded = np.zeros(len(mask) + 2, bool)
     padded[1:-1] = mask
-    edges = np.flatnonzero(padded[1:] != padded[:-1]).tolist()
+    edges = (padded[1:] != padded[:-1]).nonzero()[0].tolist()
     return list(zip(edges[::2], edges[1::2]))
 
 

@@ -142,7 +142,7 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     touch = hysteresis(((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON)).T,
                        ((h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF)).T)      # (F, sides x points)
     touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
-    stance = {s: _close_gaps(np.any(t.T, axis=0), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+    stance = {s: _close_gaps(t.T.any(axis=0), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
               for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
@@ -278,8 +278,8 @@ def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     n = len(leg.foot_local)
     z = z.T.copy()          # numpy takes minima down long columns far faster than along short rows
     out = np.empty((2, z.shape[1]))         # stored as rows, for the same reason
-    out[0] = z[:n].min(axis=0)
-    out[1] = z[n:].min(axis=0) if len(z) > n else out[0]
+    out[0] = np.minimum.reduce(z[:n])
+    out[1] = np.minimum.reduce(z[n:]) if len(z) > n else out[0]
     return out.T
 
 
@@ -315,7 +315,7 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     # Stances are sorted and disjoint, so of those begun by frame f the last has the highest ramp,
     # and of those to come the next one: only these two compete (the earlier wins a tie, as the
     # first of equal weights should). Ramps in steps of 1 / (k + 1), clipped to [0, k + 1].
-    after = np.searchsorted(a, f, side="right")
+    after = a.searchsorted(f, side="right")
     cand = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
     prev, nxt = (np.minimum(np.maximum(np.minimum(f - a[c] + (k + 1), b[c] + k - f), 0), k + 1) for c in cand)
     prev = np.where(after > 0, prev, -1)
@@ -366,7 +366,7 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
         return ankle_xy.copy()
     current = _turn_xy(turn, at(None, pivot))            # each frame's pivot, on that frame
     step = current[:, :-1] - current[:, 1:]
-    h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
+    h = (inside & (pivot[1:] != pivot[:-1])).nonzero()[0] + 1        # ... where the pivot changes
     if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
@@ -378,7 +378,7 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
         keep_old = old[0] * old[0] + old[1] * old[1] < new[0] * new[0] + new[1] * new[1]
         step[:, h - 1] = np.where(keep_old, old, new)
     total = np.zeros((2, n))
-    np.cumsum(np.where(inside, step, 0.0), axis=1, out=total[:, 1:])
+    np.where(inside, step, 0.0).cumsum(axis=1, out=total[:, 1:])
     return np.where(owned, ankle_xy[:, first] + total - total[:, first], ankle_xy)
 
 
@@ -424,13 +424,13 @@ def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
     # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
     foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
     toe_part = np.concatenate([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
-    first_point = np.repeat(np.arange(len(ds)) * k, n)
+    first_point = (np.arange(len(ds)) * k).repeat(n)
 
     def at(rows: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
         key = (first_point if rows is None else first_point[rows]) + idx
-        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], np.take(foot_part, key, axis=0))
+        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], foot_part.take(key, axis=0))
         if m_toe is not None:
-            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], np.take(toe_part, key, axis=0))
+            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], toe_part.take(key, axis=0))
         return out
     return at
 
@@ -476,7 +476,7 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     hip, knee_src, ankle_src = np.ascontiguousarray(p.transpose(1, 2, 0))
     reach, thigh = ankle_src - hip, knee_src - hip
     perp = thigh - (legik.dot_cols(thigh, reach) / np.maximum(legik.dot_cols(reach, reach), 1e-12)) * reach
-    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0)).T
+    front = rot.rotate(q[:, 0], np.array([g.thigh_front for g in legs]).repeat(n, axis=0)).T
     forward_bend = legik.dot_cols(perp, front) > 0
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
     knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)
@@ -577,7 +577,7 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         group, ds, p = gr.names, [sides[s] for s in gr.names], gr.p
         k_pts = max(d.sole_z.shape[1] for d in ds)
         # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
-        pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
+        pivot = np.concatenate([d.sole_z.argmin(axis=1) for d in ds])
         lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
         xy, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
                                       _sole_points_at(ds, gr.m_ends, k_pts), mode)
@@ -585,7 +585,7 @@ def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mod
         reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
         reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
-        drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
+        drop = np.maximum(drop, np.maximum.reduce(need.reshape(len(ds), n)))
         targets.append((xy, w, lock_z))
     return targets, _smooth_drop(drop, fps)
 

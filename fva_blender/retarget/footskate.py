@@ -243,7 +243,7 @@ def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarr
 
 def _matrices(q: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices of unit ``q (..., 4)`` (``rot.to_matrix`` without its normalizing)."""
-    w, x, y, z = np.ascontiguousarray(np.moveaxis(q, -1, 0))     # contiguous components: faster arithmetic
+    w, x, y, z = np.ascontiguousarray(q.transpose((q.ndim - 1,) + tuple(range(q.ndim - 1))))   # contiguous components
     x2, y2, z2 = 2 * x, 2 * y, 2 * z
     xx, yy, zz, xy, xz, yz = x * x2, y * y2, z * z2, x * y2, x * z2, y * z2
     wx, wy, wz = w * x2, w * y2, w * z2

@@ -142,7 +142,7 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     touch = hysteresis(((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON)).T,
                        ((h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF)).T)      # (F, sides x points)
     touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
-    stance = {s: _close_gaps(t.T.any(axis=0), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
+    stance = {s: _close_gaps(np.logical_or.reduce(t.T), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
               for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
@@ -257,7 +257,7 @@ def _matrices(q: np.ndarray) -> np.ndarray:
 def _times_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(F, K, 3) points ``(K, 3)`` turned by each of the matrices ``m (F, 3, 3)`` (one 2-D product:
     numpy's stacked matmul is several times slower on 3 x 3 blocks)."""
-    return np.swapaxes((m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)), 1, 2)
+    return (m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)).swapaxes(1, 2)
 
 
 def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -362,7 +362,7 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
     """
     n = ankle_xy.shape[1]
     inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
-    if not inside.any():
+    if not np.logical_or.reduce(inside):
         return ankle_xy.copy()
     current = _turn_xy(turn, at(None, pivot))            # each frame's pivot, on that frame
     step = current[:, :-1] - current[:, 1:]
@@ -594,7 +594,7 @@ def _solve(groups: list[_Group], legs: dict[str, _Leg], targets: list, drop: np.
     """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
     for gr, (xy, w, lock_z) in zip(groups, targets):
         p = gr.p
-        p[..., 2] -= np.tile(drop, len(gr.names))[:, None]
+        p[..., 2] -= np.concatenate([drop] * len(gr.names))[:, None]
         z = p[:, 2, 2]
         _solve_legs([legs[s] for s in gr.names], gr.q, p,
                     np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))

@@ -132,9 +132,11 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     n_pts = heights_m[SIDES[0]].shape[1]
     # Both feet at once, a row per side and point (x and y rows alternating): numpy runs a few long
     # rows much faster than many short ones.
-    rows = uniform_filter1d(np.array([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
-                                     + [heights_m[s][:, k] for s in SIDES for k in range(n_pts)]),
-                            size=size, axis=1, mode="nearest")
+    rows = np.array([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
+                    + [heights_m[s][:, k] for s in SIDES for k in range(n_pts)])
+    # (scipy's filters are given their output arrays: working out a new one's dtype costs them more
+    # than filtering a clip's few rows)
+    rows = uniform_filter1d(rows, size=size, axis=1, output=np.empty_like(rows), mode="nearest")
     xy, h = rows[:4 * n_pts], rows[4 * n_pts:]
     dp = xy[:, 1:] - xy[:, :-1]
     step = np.sqrt(dp[0::2] ** 2 + dp[1::2] ** 2)
@@ -438,14 +440,15 @@ def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
     """(F,) smooth floor height under a walk from the lower foot's sole height per frame."""
     window = max(3, int(round(FLOOR_WINDOW_S * fps)))
-    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, mode="nearest")
-    return uniform_filter1d(level, size=window, mode="nearest")
+    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, output=np.empty_like(lowest_m), mode="nearest")
+    return uniform_filter1d(level, size=window, output=np.empty_like(level), mode="nearest")
 
 
 def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
     """A smooth curve at or above ``drop (F,)`` (max filter, then a box average of the same width)."""
     size = max(1, int(round(HIPS_SMOOTH_S * fps)) | 1)
-    return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
+    top = maximum_filter1d(drop, size=size, output=np.empty_like(drop), mode="nearest")
+    return uniform_filter1d(top, size=size, output=np.empty_like(top), mode="nearest")
 
 
 def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> None:

@@ -420,8 +420,8 @@ def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
     horizontal offsets from the ankle ``(n, 2)`` of sole points ``idx`` on stacked ``rows`` (``None``:
     every row), from the legs' stacked foot (, toe) matrices ``m_ends`` (as ``_candidate_offsets``)."""
     n = len(ds[0].m_ends)
-    m_foot = np.ascontiguousarray(m_ends[:, 0, :2])     # only x and y are asked for
-    m_toe = np.ascontiguousarray(m_ends[:, 1, :2]) if m_ends.shape[1] > 1 else None
+    m_foot = m_ends[:, 0, :2]     # only x and y are asked for
+    m_toe = m_ends[:, 1, :2] if m_ends.shape[1] > 1 else None
     pads = [_padding(d.sole_z.shape[1], k) for d in ds]
     # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
     foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])

@@ -479,7 +479,9 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     hip, knee_src, ankle_src = np.ascontiguousarray(p.transpose(1, 2, 0))
     reach, thigh = ankle_src - hip, knee_src - hip
     perp = thigh - (legik.dot_cols(thigh, reach) / np.maximum(legik.dot_cols(reach, reach), 1e-12)) * reach
-    front = rot.rotate(q[:, 0], np.array([g.thigh_front for g in legs]).repeat(n, axis=0)).T
+    # the body's forward at rest turned with each thigh (one vector a leg, broadcast over its frames)
+    front = rot.rotate(q[:, 0].reshape(len(legs), n, 4), np.array([g.thigh_front for g in legs])[:, None])
+    front = front.reshape(-1, 3).T
     forward_bend = legik.dot_cols(perp, front) > 0
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
     knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)

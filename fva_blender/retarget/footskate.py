@@ -314,18 +314,18 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
         return np.zeros(n), np.zeros(n, int)
     a, b = np.array(stances).T
     f = np.arange(n)
-    # Stances are sorted and disjoint, so of those begun by frame f the last has the highest ramp,
-    # and of those to come the next one: only these two compete (the earlier wins a tie, as the
-    # first of equal weights should). Ramps in steps of 1 / (k + 1), clipped to [0, k + 1].
+    # Stances are sorted and disjoint, so of those begun by frame f the last has the highest ramp
+    # (1 inside it, then ramping out), and of those to come the next one (ramping in): only these
+    # two compete, the earlier winning a tie as the first of equal weights should. Ramps are counted
+    # in steps of 1 / (k + 1), at most k + 1; -1 where there is no such stance.
     after = a.searchsorted(f, side="right")
-    cand = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
-    prev, nxt = (np.minimum(np.maximum(np.minimum(f - a[c] + (k + 1), b[c] + k - f), 0), k + 1) for c in cand)
-    prev = np.where(after > 0, prev, -1)
-    take_next = (after < len(a)) & (nxt > prev)
-    steps = np.where(take_next, nxt, prev)
-    t = np.maximum(steps, 0) / (k + 1)
+    last, nxt = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
+    out = np.where(after > 0, np.minimum(np.maximum(b[last] + k - f, 0), k + 1), -1)
+    into = np.where(after < len(a), np.maximum(f - a[nxt] + (k + 1), 0), -1)
+    take_next = into > out
+    t = np.where(take_next, into, out) / (k + 1)
     w = t * t * (3 - 2 * t)
-    return w, np.where(w > 0, a[np.where(take_next, cand[1], cand[0])], 0)
+    return w, np.where(w > 0, a[np.where(take_next, nxt, last)], 0)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,

@@ -144,8 +144,8 @@ def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.nda
     touch = hysteresis(((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON)).T,
                        ((h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF)).T)      # (F, sides x points)
     touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
-    stance = {s: _close_gaps(np.logical_or.reduce(t.T), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
-              for s, t in touching.items()}
+    max_gap, min_len = int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps)))
+    stance = {s: _close_gaps(np.logical_or.reduce(t.T), max_gap, min_len) for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
     return Contacts(touching, stance, float(fps))
@@ -300,7 +300,8 @@ def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray, out: np.ndarray | None 
     out = np.empty(q.shape) if out is None else out
     for k in range(q.shape[1]):         # one bone at a time: plain rows, no broadcasting
         w, x, y, z = q[:, k, 0], q[:, k, 1], q[:, k, 2], q[:, k, 3]
-        out[:, k, 0], out[:, k, 1], out[:, k, 2], out[:, k, 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+        o = out[:, k]
+        o[:, 0], o[:, 1], o[:, 2], o[:, 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
     return out
 
 

@@ -569,7 +569,8 @@ def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tupl
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None, :2] + d.pivots[..., :2]
+        # (F, pivot, xy) views of (pivot, xy, F) rows, which the detection reads row by row
+        points[s] = (d.pivots[..., :2].transpose(1, 2, 0) + d.p[:, 2, :2].T).transpose(2, 0, 1)
     return floor, detect_contacts({s: (h - floor).T for s, h in heights.items()}, points, fps, leg_m)
 
 

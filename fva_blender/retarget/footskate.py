@@ -486,8 +486,11 @@ def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarr
     forward_bend = legik.dot_cols(perp, front) > 0
     pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
     knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)
-    _arc_times(thigh, knee - hip, q[:, 0])
-    _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
+    m = len(q)
+    both = np.concatenate([q[:, 0], q[:, 1]])           # thighs, then shins: one pass for both bones
+    _arc_times(np.concatenate([thigh, ankle_src - knee_src], axis=1), np.concatenate([knee - hip, ankle - knee], axis=1),
+               both)
+    q[:, 0], q[:, 1] = both[:m], both[m:]
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,

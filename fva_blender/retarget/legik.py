@@ -31,7 +31,8 @@ def knee_angle_deg(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray) -> np.n
 def dot_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(F,) dot products of the columns of ``a, b (3, F)``, summed in the order ``np.einsum`` sums
     three products (x, z, then y), so results match the row-vector code to the last bit."""
-    return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1]
+    ab = a * b
+    return (ab[0] + ab[2]) + ab[1]
 
 
 def solve_two_bone(hip: np.ndarray, ankle_target: np.ndarray, pole: np.ndarray, thigh_m, shin_m,

@@ -458,10 +458,9 @@ def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> None:
     concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
     ux, uy, uz = u
     vx, vy, vz = v
-    aw = np.sqrt(legik.dot_cols(u, u) * legik.dot_cols(v, v)) + legik.dot_cols(u, v)
-    ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
-    aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
+    a = np.array([np.sqrt(legik.dot_cols(u, u) * legik.dot_cols(v, v)) + legik.dot_cols(u, v),
+                  uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
+    aw, ax, ay, az = a * (1.0 / np.sqrt(np.add.reduce(a * a)))       # summed row by row, w first
     bw, bx, by, bz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     q[:, 0], q[:, 1], q[:, 2], q[:, 3] = (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
                                           aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)

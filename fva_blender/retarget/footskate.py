@@ -294,14 +294,16 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(d[:, 1], d[:, 0])
 
 
+_TURN_SIGNS = np.array([-1.0, -1.0, 1.0, 1.0])[:, None, None]
+
+
 def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, K, 4)``,
     into ``out`` when given (which may be ``q`` itself)."""
+    rows = q.transpose(2, 1, 0)        # (4, K, F): w, x, y, z rows
+    turned = c * rows + s * (rows[[3, 2, 1, 0]] * _TURN_SIGNS)       # c q + s (-z, -y, x, w)
     out = np.empty(q.shape) if out is None else out
-    for k in range(q.shape[1]):         # one bone at a time: plain rows, no broadcasting
-        w, x, y, z = q[:, k, 0], q[:, k, 1], q[:, k, 2], q[:, k, 3]
-        o = out[:, k]
-        o[:, 0], o[:, 1], o[:, 2], o[:, 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+    out[...] = turned.transpose(2, 1, 0)
     return out
 
 

@@ -315,12 +315,16 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     """
     if not stances:
         return np.zeros(n), np.zeros(n, int)
-    a, b = np.array(stances).T
-    f = np.arange(n)
-    # Stances are sorted and disjoint, so of those begun by frame f the last has the highest ramp
-    # (1 inside it, then ramping out), and of those to come the next one (ramping in): only these
-    # two compete, the earlier winning a tie as the first of equal weights should. Ramps are counted
-    # in steps of 1 / (k + 1), at most k + 1; -1 where there is no such stance.
+    return _ownership_at(np.array(stances).T, np.arange(n), k)
+
+
+def _ownership_at(stances: np.ndarray, f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_ownership`` of sorted, disjoint ``stances (2, S)`` (first, stop frames) on frames ``f``."""
+    a, b = stances
+    # Of the stances begun by frame f the last has the highest ramp (1 inside it, then ramping
+    # out), and of those to come the next one (ramping in): only these two compete, the earlier
+    # winning a tie as the first of equal weights should. Ramps are counted in steps of 1 / (k + 1),
+    # at most k + 1; -1 where there is no such stance.
     after = a.searchsorted(f, side="right")
     last, nxt = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
     out = np.where(after > 0, np.minimum(np.maximum(b[last] + k - f, 0), k + 1), -1)
@@ -329,6 +333,20 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     t = np.where(take_next, into, out) / (k + 1)
     w = t * t * (3 - 2 * t)
     return w, np.where(w > 0, a[np.where(take_next, nxt, last)], 0)
+
+
+def _legs_ownership(runs: list[list[tuple[int, int]]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_ownership`` of several legs at once, their ``n`` frames stacked (leg i on rows i*n to
+    (i+1)*n): weights ``(L*n,)`` and the stacked row of each owning stance's first frame (leg i's
+    own row i*n where none owns it). The legs are laid out far enough apart that no ramp reaches
+    another leg's frames."""
+    gap = n + 2 * k + 2
+    spaced = [(a + i * gap, b + i * gap) for i, leg_runs in enumerate(runs) for a, b in leg_runs]
+    leg = np.arange(len(runs)).repeat(n)
+    if not spaced:
+        return np.zeros(len(leg)), leg * n
+    w, first = _ownership_at(np.array(spaced).T, leg * gap + np.tile(np.arange(n), len(runs)), k)
+    return w, np.where(w > 0, first - leg * (gap - n), leg * n)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
@@ -397,9 +415,7 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
     n = len(ankle) // len(legs)
-    parts = [_ownership(contacts.stances(s), n, max(1, int(round(BLEND_S * contacts.fps)))) for s in names]
-    w = np.concatenate([p[0] for p in parts])
-    first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
+    w, first = _legs_ownership([contacts.stances(s) for s in names], n, max(1, int(round(BLEND_S * contacts.fps))))
     ankle_xy = ankle[:, :2].T
     if mode != "lock":
         return ankle_xy, w

@@ -402,7 +402,7 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
         step[:, h - 1] = np.where(keep_old, old, new)
     total = np.zeros((2, n))
     np.where(inside, step, 0.0).cumsum(axis=1, out=total[:, 1:])
-    return np.where(owned, ankle_xy[:, first] + total - total[:, first], ankle_xy)
+    return np.where(owned, ankle_xy.take(first, axis=1) + total - total.take(first, axis=1), ankle_xy)
 
 
 def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,

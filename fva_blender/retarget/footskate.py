@@ -395,9 +395,9 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
         frames = np.concatenate([h - 1, h])
-        other = _turn_xy(turn[:, frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
-        new = other[:, :len(h)] - current[:, h]
-        old = current[:, h - 1] - other[:, len(h):]
+        other = _turn_xy(turn.take(frames, axis=1), at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
+        new = other[:, :len(h)] - current.take(h, axis=1)
+        old = current.take(h - 1, axis=1) - other[:, len(h):]
         keep_old = old[0] * old[0] + old[1] * old[1] < new[0] * new[0] + new[1] * new[1]
         step[:, h - 1] = np.where(keep_old, old, new)
     total = np.zeros((2, n))
@@ -420,7 +420,7 @@ def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends
     if mode != "lock":
         return ankle_xy, w
     yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
-    theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
+    theta = w * (np.mod(yaw.take(first) - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
     _turned(c, s, q_ends, out=q_ends)        # foot and toe
     turn = np.array([c * c - s * s, 2 * c * s])        # cos, sin of theta

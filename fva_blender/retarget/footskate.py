@@ -301,7 +301,7 @@ def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray, out: np.ndarray | None 
     """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, K, 4)``,
     into ``out`` when given (which may be ``q`` itself)."""
     rows = q.transpose(2, 1, 0)        # (4, K, F): w, x, y, z rows
-    turned = c * rows + s * (rows[[3, 2, 1, 0]] * _TURN_SIGNS)       # c q + s (-z, -y, x, w)
+    turned = c * rows + s * (rows.take([3, 2, 1, 0], axis=0) * _TURN_SIGNS)       # c q + s (-z, -y, x, w)
     out = np.empty(q.shape) if out is None else out
     out[...] = turned.transpose(2, 1, 0)
     return out

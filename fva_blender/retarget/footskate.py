@@ -320,19 +320,20 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
 
 def _ownership_at(stances: np.ndarray, f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """``_ownership`` of sorted, disjoint ``stances (2, S)`` (first, stop frames) on frames ``f``."""
-    a, b = stances
+    far = int(f[-1]) + 2 * k + 2 if len(f) else 0       # stances this far out have no ramp on f
+    a, b = (np.concatenate([[-far], row, [2 * far]]) for row in stances)
     # Of the stances begun by frame f the last has the highest ramp (1 inside it, then ramping
     # out), and of those to come the next one (ramping in): only these two compete, the earlier
     # winning a tie as the first of equal weights should. Ramps are counted in steps of 1 / (k + 1),
-    # at most k + 1; -1 where there is no such stance.
-    after = a.searchsorted(f, side="right")
-    last, nxt = np.maximum(after - 1, 0), np.minimum(after, len(a) - 1)
-    out = np.where(after > 0, np.minimum(np.maximum(b[last] + k - f, 0), k + 1), -1)
-    into = np.where(after < len(a), np.maximum(f - a[nxt] + (k + 1), 0), -1)
+    # at most k + 1. The stances added at both ends make "last" and "next" always exist.
+    nxt = a.searchsorted(f, side="right")
+    last = nxt - 1
+    out = np.minimum(np.maximum(b.take(last) + k - f, 0), k + 1)
+    into = np.maximum(f - a.take(nxt) + (k + 1), 0)
     take_next = into > out
     t = np.where(take_next, into, out) / (k + 1)
     w = t * t * (3 - 2 * t)
-    return w, np.where(w > 0, a[np.where(take_next, nxt, last)], 0)
+    return w, np.where(w > 0, a.take(np.where(take_next, nxt, last)), 0)
 
 
 def _legs_ownership(runs: list[list[tuple[int, int]]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -342,10 +343,11 @@ def _legs_ownership(runs: list[list[tuple[int, int]]], n: int, k: int) -> tuple[
     another leg's frames."""
     gap = n + 2 * k + 2
     spaced = [(a + i * gap, b + i * gap) for i, leg_runs in enumerate(runs) for a, b in leg_runs]
-    leg = np.arange(len(runs)).repeat(n)
+    rows = np.arange(len(runs) * n)
+    leg = rows // n
     if not spaced:
         return np.zeros(len(leg)), leg * n
-    w, first = _ownership_at(np.array(spaced).T, leg * gap + np.tile(np.arange(n), len(runs)), k)
+    w, first = _ownership_at(np.array(spaced).T, rows + leg * (gap - n), k)
     return w, np.where(w > 0, first - leg * (gap - n), leg * n)
 
 

@@ -364,11 +364,12 @@ def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, 
 
 
 def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(2, n) x and y rows of the horizontal parts of ``v (n, 2+)`` turned about Z by the angles
-    whose cosines and sines are the rows of ``cs (2, n)``."""
+    """(2, n) x and y rows of the horizontal vectors with x and y rows ``v (2, n)`` turned about Z by
+    the angles whose cosines and sines are the rows of ``cs (2, n)``."""
     c, s = cs
-    out = np.empty((2, len(v)))
-    out[0], out[1] = c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]
+    x, y = v
+    out = np.empty((2, len(x)))
+    out[0], out[1] = c * x - s * y, s * x + c * y
     return out
 
 
@@ -376,8 +377,8 @@ def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarr
                      owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(2, F) x and y rows of the ankle positions with the foot rolling on the floor without slipping.
 
-    at : ``at(frames, idx)`` the horizontal ``(n, 2)`` offsets from the ankle of sole points ``idx`` at
-    ``frames`` (``None``: every frame).
+    at : ``at(frames, idx)`` the x and y rows ``(2, n)`` of the offsets from the ankle of sole points
+    ``idx`` at ``frames`` (``None``: every frame).
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
@@ -438,11 +439,12 @@ def _padding(k_own: int, k: int) -> list[int]:
 
 def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
     """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
-    horizontal offsets from the ankle ``(n, 2)`` of sole points ``idx`` on stacked ``rows`` (``None``:
-    every row), from the legs' stacked foot (, toe) matrices ``m_ends`` (as ``_candidate_offsets``)."""
+    x and y rows ``(2, n)`` of the offsets from the ankle of sole points ``idx`` on stacked ``rows``
+    (``None``: every row), from the legs' stacked foot (, toe) matrices ``m_ends`` (as
+    ``_candidate_offsets``)."""
     n = len(ds[0].m_ends)
-    m_foot = m_ends[:, 0, :2]     # only x and y are asked for
-    m_toe = m_ends[:, 1, :2] if m_ends.shape[1] > 1 else None
+    m_foot = m_ends[:, 0, :2].transpose(1, 2, 0)     # (x and y rows, column, frame): only x, y are asked for
+    m_toe = m_ends[:, 1, :2].transpose(1, 2, 0) if m_ends.shape[1] > 1 else None
     pads = [_padding(d.sole_z.shape[1], k) for d in ds]
     # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
     foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
@@ -451,11 +453,17 @@ def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
 
     def at(rows: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
         key = (first_point if rows is None else first_point[rows]) + idx
-        out = np.einsum("rij,rj->ri", m_foot if rows is None else m_foot[rows], foot_part.take(key, axis=0))
+        out = _times_rows(m_foot if rows is None else m_foot[..., rows], foot_part.take(key, axis=0).T)
         if m_toe is not None:
-            out += np.einsum("rij,rj->ri", m_toe if rows is None else m_toe[rows], toe_part.take(key, axis=0))
+            out += _times_rows(m_toe if rows is None else m_toe[..., rows], toe_part.take(key, axis=0).T)
         return out
     return at
+
+
+def _times_rows(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``(R, n)`` products of matrices ``m (R, 3, n)`` and vectors ``v (3, n)``, frame by frame, summed
+    in the order ``np.einsum`` sums three products (x, z, then y; see ``legik.dot_cols``)."""
+    return (m[:, 0] * v[0] + m[:, 2] * v[2]) + m[:, 1] * v[1]
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:

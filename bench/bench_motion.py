@@ -8,11 +8,12 @@
    is checked against ours (bone-tail disagreement) so the two do the same work.
 3. The footskate cleanup (issue 13): the same retarget with ``feet="off"`` and ``feet="lock"``
    side by side (target: the cleanup adds <= 20 %). Measured 2026-12-15 with
-   ``.venv/bin/python bench/bench_motion.py --repeat 10 --clock cpu``, three runs each, on the
-   shared 2-core machine (other jobs running; best of 10 per side, so single runs vary by ~2 %):
-   before the cleanup's speed work (e66dfaf) off 9.6-9.8 ms, lock 12.0-12.1 ms, the cleanup adding
-   23.4-25.3 %; after it off 9.6-10.1 ms, lock 11.4-11.9 ms, adding 16.2-18.3 % (about 1.7-1.8 ms,
-   from 2.3-2.4 ms). The output is unchanged (tests/test_footskate_regression.py).
+   ``.venv/bin/python bench/bench_motion.py --repeat 10 --clock cpu`` on the shared 2-core machine
+   (other jobs running; best of 10 per side, so one run's figure moves by a few %), three runs
+   alternating with the code before the cleanup's speed work (e66dfaf): before, off 10.0-10.4 ms,
+   lock 12.8-13.2 ms, the cleanup adding 26.7-29.0 % (2.8-2.9 ms; earlier runs that day 20-25 %);
+   after, off 10.0-10.5 ms, lock 11.7-12.3 ms, adding 16.5-17.5 % (1.7-1.8 ms; other runs of
+   nearly the final code 14.4-21.0 %). The output is unchanged (tests/test_footskate_regression.py).
 
 Run:  .venv/bin/python bench/bench_motion.py [--repeat 5]
 Uses ../shared/fixtures/cmu/05_20_mb.bvh (1095 frames, tiled to 2000) when present, else the

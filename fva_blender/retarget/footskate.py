@@ -87,24 +87,28 @@ class Contacts:
 
 def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     """(F, ...) bool: on from a frame where ``enter`` holds until ``stay`` first fails."""
+    enter, stay = enter.T, stay.T       # frames last: long rows
     stay = stay | enter
-    n = len(stay)
-    idx = np.arange(n).reshape((n,) + (1,) * (stay.ndim - 1))
-    starts = stay & ~np.concatenate([np.zeros_like(stay[:1]), stay[:-1]])
-    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=0)
-    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=0)
-    return stay & (last_enter >= run_start)
+    idx = np.arange(stay.shape[-1])
+    starts = stay.copy()
+    starts[..., 1:] &= ~stay[..., :-1]
+    run_start = np.maximum.accumulate(np.where(starts, idx, 0), axis=-1)
+    last_enter = np.maximum.accumulate(np.where(enter, idx, -1), axis=-1)
+    return (stay & (last_enter >= run_start)).T
 
 
 def _close_gaps(mask: np.ndarray, max_gap: int, min_len: int) -> np.ndarray:
-    mask = mask.copy()
-    off = _runs(~mask)
-    for a, b in off:
-        if 0 < a and b < len(mask) and b - a <= max_gap:
+    runs = _runs(mask)
+    merged = runs[:1]
+    for a, b in runs[1:]:           # the gaps inside the clip lie between consecutive runs
+        if a - merged[-1][1] <= max_gap:
+            merged[-1] = (merged[-1][0], b)
+        else:
+            merged.append((a, b))
+    mask = np.zeros(len(mask), bool)
+    for a, b in merged:
+        if not (b - a < min_len and 0 < a and b < len(mask)):     # a clip may cut a stance short
             mask[a:b] = True
-    for a, b in _runs(mask):
-        if b - a < min_len and 0 < a and b < len(mask):     # a clip may cut a stance short
-            mask[a:b] = False
     return mask
 
 
@@ -123,20 +127,25 @@ def _close_flights(stance: dict[str, np.ndarray], max_gap: int) -> None:
 def detect_contacts(heights_m: dict[str, np.ndarray], points_m: dict[str, np.ndarray], fps: float,
                     leg_m: float) -> Contacts:
     """Stances from sole heights ``{side: (F, 2)}`` (heel, toe above the floor) and the horizontal
-    paths ``{side: (F, 2, 3)}`` of the same points (see the module doc for the thresholds)."""
+    paths ``{side: (F, 2, 2+)}`` (x, y, ...) of the same points (see the module doc for the thresholds)."""
     size = max(1, int(round(SMOOTH_S * fps)) | 1)
-    # Both feet at once: (F, sides x points) columns.
-    pts = uniform_filter1d(np.concatenate([points_m[s][..., :2] for s in SIDES], axis=1), size=size, axis=0,
-                           mode="nearest")
-    h = uniform_filter1d(np.concatenate([heights_m[s] for s in SIDES], axis=1), size=size, axis=0, mode="nearest")
-    dp = pts[1:] - pts[:-1]
-    step = np.sqrt(dp[..., 0] ** 2 + dp[..., 1] ** 2)
-    speed = np.concatenate([step[:1], 0.5 * (step[1:] + step[:-1]), step[-1:]]) * (fps / leg_m)
-    touch = hysteresis((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON), (h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF))
     n_pts = heights_m[SIDES[0]].shape[1]
+    # Both feet at once, a row per side and point (x and y rows alternating): numpy runs a few long
+    # rows much faster than many short ones.
+    rows = np.array([points_m[s][:, k, c] for s in SIDES for k in range(n_pts) for c in (0, 1)]
+                    + [heights_m[s][:, k] for s in SIDES for k in range(n_pts)])
+    # (scipy's filters are given their output arrays: working out a new one's dtype costs them more
+    # than filtering a clip's few rows)
+    rows = uniform_filter1d(rows, size=size, axis=1, output=np.empty_like(rows), mode="nearest")
+    xy, h = rows[:4 * n_pts], rows[4 * n_pts:]
+    dp = xy[:, 1:] - xy[:, :-1]
+    step = np.sqrt(dp[0::2] ** 2 + dp[1::2] ** 2)
+    speed = np.concatenate([step[:, :1], 0.5 * (step[:, 1:] + step[:, :-1]), step[:, -1:]], axis=1) * (fps / leg_m)
+    touch = hysteresis(((h < HEIGHT_ON * leg_m) & (speed < SPEED_ON)).T,
+                       ((h < HEIGHT_OFF * leg_m) & (speed < SPEED_OFF)).T)      # (F, sides x points)
     touching = {s: touch[:, k * n_pts:(k + 1) * n_pts] for k, s in enumerate(SIDES)}
-    stance = {s: _close_gaps(t.any(axis=1), int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps))))
-              for s, t in touching.items()}
+    max_gap, min_len = int(round(MAX_GAP_S * fps)), max(1, int(round(MIN_STANCE_S * fps)))
+    stance = {s: _close_gaps(np.logical_or.reduce(t.T), max_gap, min_len) for s, t in touching.items()}
     _close_flights(stance, int(round(MAX_FLIGHT_S * fps)))
     touching = {s: t & stance[s][:, None] for s, t in touching.items()}
     return Contacts(touching, stance, float(fps))
@@ -236,7 +245,7 @@ def _sole_z(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None) -> np.ndarr
 
 def _matrices(q: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices of unit ``q (..., 4)`` (``rot.to_matrix`` without its normalizing)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    w, x, y, z = np.ascontiguousarray(q.transpose((q.ndim - 1,) + tuple(range(q.ndim - 1))))   # contiguous components
     x2, y2, z2 = 2 * x, 2 * y, 2 * z
     xx, yy, zz, xy, xz, yz = x * x2, y * y2, z * z2, x * y2, x * z2, y * z2
     wx, wy, wz = w * x2, w * y2, w * z2
@@ -250,7 +259,7 @@ def _matrices(q: np.ndarray) -> np.ndarray:
 def _times_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(F, K, 3) points ``(K, 3)`` turned by each of the matrices ``m (F, 3, 3)`` (one 2-D product:
     numpy's stacked matmul is several times slower on 3 x 3 blocks)."""
-    return np.swapaxes((m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)), 1, 2)
+    return (m.reshape(-1, 3) @ points.T).reshape(len(m), 3, len(points)).swapaxes(1, 2)
 
 
 def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -269,8 +278,11 @@ def _sole_frames(leg: _Leg, m_foot: np.ndarray, m_toe: np.ndarray | None) -> tup
 def _heel_toe(leg: _Leg, z: np.ndarray) -> np.ndarray:
     """(F, 2) lowest of the foot's and of the toe's sole points in ``_sole_z`` heights."""
     n = len(leg.foot_local)
-    heel = z[:, :n].min(axis=1)
-    return np.stack([heel, z[:, n:].min(axis=1) if z.shape[1] > n else heel], axis=1)
+    z = z.T.copy()          # numpy takes minima down long columns far faster than along short rows
+    out = np.empty((2, z.shape[1]))         # stored as rows, for the same reason
+    out[0] = np.minimum.reduce(z[:n])
+    out[1] = np.minimum.reduce(z[n:]) if len(z) > n else out[0]
+    return out.T
 
 
 def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
@@ -282,12 +294,16 @@ def _yaw_angle(q: np.ndarray, rest: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(d[:, 1], d[:, 0])
 
 
-def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, ..., 4)``."""
-    c, s = (a.reshape(a.shape + (1,) * (q.ndim - 2)) for a in (c, s))
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape)
-    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+_TURN_SIGNS = np.array([-1.0, -1.0, 1.0, 1.0])[:, None, None]
+
+
+def _turned(c: np.ndarray, s: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``Rz(theta) * q`` for ``c, s = cos(theta / 2), sin(theta / 2)`` ``(F,)`` and ``q (F, K, 4)``,
+    into ``out`` when given (which may be ``q`` itself)."""
+    rows = q.transpose(2, 1, 0)        # (4, K, F): w, x, y, z rows
+    turned = c * rows + s * (rows.take([3, 2, 1, 0], axis=0) * _TURN_SIGNS)       # c q + s (-z, -y, x, w)
+    out = np.empty(q.shape) if out is None else out
+    out[...] = turned.transpose(2, 1, 0)
     return out
 
 
@@ -299,13 +315,40 @@ def _ownership(stances: list[tuple[int, int]], n: int, k: int) -> tuple[np.ndarr
     """
     if not stances:
         return np.zeros(n), np.zeros(n, int)
-    a, b = np.array(stances).T[:, :, None]          # all stances at once: (S, F) ramps
-    f = np.arange(n)
-    t = np.clip(np.minimum((f - (a - k) + 1) / (k + 1), (b + k - f) / (k + 1)), 0.0, 1.0)
-    ws = t * t * (3 - 2 * t)
-    best = np.argmax(ws, axis=0)                     # the first of equal weights wins
-    w = ws[best, f]
-    return w, np.where(w > 0, a[best, 0], 0)
+    return _ownership_at(np.array(stances).T, np.arange(n), k)
+
+
+def _ownership_at(stances: np.ndarray, f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_ownership`` of sorted, disjoint ``stances (2, S)`` (first, stop frames) on frames ``f``."""
+    far = int(f[-1]) + 2 * k + 2 if len(f) else 0       # stances this far out have no ramp on f
+    a, b = (np.concatenate([[-far], row, [2 * far]]) for row in stances)
+    # Of the stances begun by frame f the last has the highest ramp (1 inside it, then ramping
+    # out), and of those to come the next one (ramping in): only these two compete, the earlier
+    # winning a tie as the first of equal weights should. Ramps are counted in steps of 1 / (k + 1),
+    # at most k + 1. The stances added at both ends make "last" and "next" always exist.
+    nxt = a.searchsorted(f, side="right")
+    last = nxt - 1
+    out = np.minimum(np.maximum(b.take(last) + k - f, 0), k + 1)
+    into = np.maximum(f - a.take(nxt) + (k + 1), 0)
+    take_next = into > out
+    t = np.where(take_next, into, out) / (k + 1)
+    w = t * t * (3 - 2 * t)
+    return w, np.where(w > 0, a.take(np.where(take_next, nxt, last)), 0)
+
+
+def _legs_ownership(runs: list[list[tuple[int, int]]], n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_ownership`` of several legs at once, their ``n`` frames stacked (leg i on rows i*n to
+    (i+1)*n): weights ``(L*n,)`` and the stacked row of each owning stance's first frame (leg i's
+    own row i*n where none owns it). The legs are laid out far enough apart that no ramp reaches
+    another leg's frames."""
+    gap = n + 2 * k + 2
+    spaced = [(a + i * gap, b + i * gap) for i, leg_runs in enumerate(runs) for a, b in leg_runs]
+    rows = np.arange(len(runs) * n)
+    leg = rows // n
+    if not spaced:
+        return np.zeros(len(leg)), leg * n
+    w, first = _ownership_at(np.array(spaced).T, rows + leg * (gap - n), k)
+    return w, np.where(w > 0, first - leg * (gap - n), leg * n)
 
 
 def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, frames: np.ndarray,
@@ -321,65 +364,71 @@ def _candidate_offsets(leg: _Leg, q_foot: np.ndarray, q_toe: np.ndarray | None, 
 
 
 def _turn_xy(cs: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Horizontal parts of ``v (n, 3)`` turned about Z by the angles whose ``cs (n, 2)`` = cos, sin."""
-    c, s = cs[:, 0], cs[:, 1]
-    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
+    """(2, n) x and y rows of the horizontal vectors with x and y rows ``v (2, n)`` turned about Z by
+    the angles whose cosines and sines are the rows of ``cs (2, n)``."""
+    c, s = cs
+    x, y = v
+    out = np.empty((2, len(x)))
+    out[0], out[1] = c * x - s * y, s * x + c * y
+    return out
 
 
 def _pinned_ankle_xy(at, turn: np.ndarray, ankle_xy: np.ndarray, first: np.ndarray,
                      owned: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-    """(F, 2) ankle positions with the foot rolling on the floor without slipping.
+    """(2, F) x and y rows of the ankle positions with the foot rolling on the floor without slipping.
 
-    at : ``at(frames, idx)`` the ``(n, 3)`` offsets from the ankle of sole points ``idx`` at ``frames``.
+    at : ``at(frames, idx)`` the x and y rows ``(2, n)`` of the offsets from the ankle of sole points
+    ``idx`` at ``frames`` (``None``: every frame).
     pivot : (F,) index of the lowest sole point on each frame (foot points, then toe points). From
     one frame to the next the foot turns about that point, which stays where it is, so the ankle
     moves by the change of the pivot's offset. A stance starts from the source ankle on its first
-    frame and accumulates these moves both ways (its ramps included). ``turn`` : (F, 2) cosine and
-    sine of the yaw turn applied to the foot.
+    frame and accumulates these moves both ways (its ramps included). ``turn`` : (2, F) cosine and
+    sine of the yaw turn applied to the foot. ``ankle_xy`` : (2, F) x and y rows. (Rows, not (F, 2)
+    columns: numpy runs long rows much faster.)
     """
-    n = len(ankle_xy)
+    n = ankle_xy.shape[1]
     inside = owned[1:] & owned[:-1] & (first[1:] == first[:-1])        # steps k-1 -> k inside a stance
-    if not inside.any():
+    if not np.logical_or.reduce(inside):
         return ankle_xy.copy()
-    current = _turn_xy(turn, at(np.arange(n), pivot))            # each frame's pivot, on that frame
-    step = current[:-1] - current[1:]
-    h = np.flatnonzero(inside & (pivot[1:] != pivot[:-1])) + 1        # ... where the pivot changes
+    current = _turn_xy(turn, at(None, pivot))            # each frame's pivot, on that frame
+    step = current[:, :-1] - current[:, 1:]
+    h = (inside & (pivot[1:] != pivot[:-1])).nonzero()[0] + 1        # ... where the pivot changes
     if len(h):
         # Where the pivot changes, the foot rolls about whichever of the old and the new pivot moves
         # less in the foot's frame over the step: a flat foot whose toe bone glitches for a frame
         # (xia_old_13_000 flips its toe 178 deg) must not be dragged by the glitching point.
         frames = np.concatenate([h - 1, h])
-        other = _turn_xy(turn[frames], at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
-        new = other[:len(h)] - current[h]
-        old = current[h - 1] - other[len(h):]
-        keep_old = np.einsum("ij,ij->i", old, old) < np.einsum("ij,ij->i", new, new)
-        step[h - 1] = np.where(keep_old[:, None], old, new)
-    total = np.zeros((n, 2))
-    np.cumsum(np.where(inside[:, None], step, 0.0), axis=0, out=total[1:])
-    return np.where(owned[:, None], ankle_xy[first] + total - total[first], ankle_xy)
+        other = _turn_xy(turn.take(frames, axis=1), at(frames, np.concatenate([pivot[h], pivot[h - 1]])))
+        new = other[:, :len(h)] - current.take(h, axis=1)
+        old = current.take(h - 1, axis=1) - other[:, len(h):]
+        keep_old = old[0] * old[0] + old[1] * old[1] < new[0] * new[0] + new[1] * new[1]
+        step[:, h - 1] = np.where(keep_old, old, new)
+    total = np.zeros((2, n))
+    np.where(inside, step, 0.0).cumsum(axis=1, out=total[:, 1:])
+    return np.where(owned, ankle_xy.take(first, axis=1) + total - total.take(first, axis=1), ankle_xy)
 
 
 def _foot_targets(legs: list[_Leg], contacts: Contacts, names: list[str], q_ends: np.ndarray, ankle: np.ndarray,
                   pivot: np.ndarray, at, mode: str):
-    """Blended ankle xy ``(L*F, 2)``, foot and toe world rotations and the blend weight ``(L*F,)`` of
-    the legs ``names`` stacked along the first axis (F frames each).
+    """Blended ankle x and y rows ``(2, L*F)`` and the blend weight ``(L*F,)`` of the legs ``names``
+    stacked along the first axis (F frames each); their foot and toe world rotations ``q_ends
+    (L*F, 2, 4)`` are turned in place.
 
     Locking turns the foot about the vertical by ``w`` times the yaw it gained since its stance
     began (``w`` the blend weight), which is the slerp between the source and the locked foot.
     """
     n = len(ankle) // len(legs)
-    parts = [_ownership(contacts.stances(s), n, max(1, int(round(BLEND_S * contacts.fps)))) for s in names]
-    w = np.concatenate([p[0] for p in parts])
-    first = np.concatenate([p[1] + k * n for k, p in enumerate(parts)])     # rows of the stacked arrays
+    w, first = _legs_ownership([contacts.stances(s) for s in names], n, max(1, int(round(BLEND_S * contacts.fps))))
+    ankle_xy = ankle[:, :2].T
     if mode != "lock":
-        return ankle[:, :2], q_ends, w
+        return ankle_xy, w
     yaw = np.concatenate([_yaw_angle(q_ends[k * n:(k + 1) * n, 0], g.foot_rest) for k, g in enumerate(legs)])
-    theta = w * (np.mod(yaw[first] - yaw + np.pi, 2 * np.pi) - np.pi)
+    theta = w * (np.mod(yaw.take(first) - yaw + np.pi, 2 * np.pi) - np.pi)
     c, s = np.cos(0.5 * theta), np.sin(0.5 * theta)
-    q_ends = _turned(c, s, q_ends)        # foot and toe
-    turn = np.stack([c * c - s * s, 2 * c * s], axis=1)        # cos, sin of theta
-    pinned = _pinned_ankle_xy(at, turn, ankle[:, :2], first, w > 0, pivot)
-    return ankle[:, :2] + w[:, None] * (pinned - ankle[:, :2]), q_ends, w
+    _turned(c, s, q_ends, out=q_ends)        # foot and toe
+    turn = np.array([c * c - s * s, 2 * c * s])        # cos, sin of theta
+    pinned = _pinned_ankle_xy(at, turn, ankle_xy, first, w > 0, pivot)
+    return ankle_xy + w * (pinned - ankle_xy), w
 
 
 def _padding(k_own: int, k: int) -> list[int]:
@@ -388,78 +437,87 @@ def _padding(k_own: int, k: int) -> list[int]:
     return [*range(k_own)] + [0] * (k - k_own)
 
 
-def _sole_points_at(ds: list, k: int):
+def _sole_points_at(ds: list, m_ends: np.ndarray, k: int):
     """``at(rows, idx)`` for the legs ``ds`` stacked along the frame axis (padded to ``k`` points):
-    offsets from the ankle ``(n, 3)`` of sole points ``idx`` on stacked ``rows``, from the legs'
-    foot and toe matrices (as ``_candidate_offsets``)."""
+    x and y rows ``(2, n)`` of the offsets from the ankle of sole points ``idx`` on stacked ``rows``
+    (``None``: every row), from the legs' stacked foot (, toe) matrices ``m_ends`` (as
+    ``_candidate_offsets``)."""
     n = len(ds[0].m_ends)
-    m_foot = np.concatenate([d.m_ends[:, 0] for d in ds])
-    toes = all(d.m_ends.shape[1] > 1 for d in ds)
-    m_toe = np.concatenate([d.m_ends[:, 1] for d in ds]) if toes else None
+    m_foot = m_ends[:, 0, :2].transpose(1, 2, 0)     # (x and y rows, column, frame): only x, y are asked for
+    m_toe = m_ends[:, 1, :2].transpose(1, 2, 0) if m_ends.shape[1] > 1 else None
     pads = [_padding(d.sole_z.shape[1], k) for d in ds]
-    foot_part = np.stack([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
-    toe_part = np.stack([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+    # (legs * k, 3) tables: row leg * k + idx is point idx of that leg
+    foot_part = np.concatenate([d.leg.carried[0][pad] for d, pad in zip(ds, pads)])
+    toe_part = np.concatenate([d.leg.carried[1][pad] for d, pad in zip(ds, pads)])
+    first_point = (np.arange(len(ds)) * k).repeat(n)
 
-    def at(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        leg = rows // n
-        out = np.einsum("rij,rj->ri", m_foot[rows], foot_part[leg, idx])
+    def at(rows: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
+        key = (first_point if rows is None else first_point[rows]) + idx
+        out = _times_rows(m_foot if rows is None else m_foot[..., rows], foot_part.take(key, axis=0).T)
         if m_toe is not None:
-            out += np.einsum("rij,rj->ri", m_toe[rows], toe_part[leg, idx])
+            out += _times_rows(m_toe if rows is None else m_toe[..., rows], toe_part.take(key, axis=0).T)
         return out
     return at
+
+
+def _times_rows(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``(R, n)`` products of matrices ``m (R, 3, n)`` and vectors ``v (3, n)``, frame by frame, summed
+    in the order ``np.einsum`` sums three products (x, z, then y; see ``legik.dot_cols``)."""
+    return (m[:, 0] * v[0] + m[:, 2] * v[2]) + m[:, 1] * v[1]
 
 
 def _floor_level(lowest_m: np.ndarray, fps: float) -> np.ndarray:
     """(F,) smooth floor height under a walk from the lower foot's sole height per frame."""
     window = max(3, int(round(FLOOR_WINDOW_S * fps)))
-    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, mode="nearest")
-    return uniform_filter1d(level, size=window, mode="nearest")
+    level = percentile_filter(lowest_m, FLOOR_PERCENTILE, size=window, output=np.empty_like(lowest_m), mode="nearest")
+    return uniform_filter1d(level, size=window, output=np.empty_like(level), mode="nearest")
 
 
 def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
     """A smooth curve at or above ``drop (F,)`` (max filter, then a box average of the same width)."""
     size = max(1, int(round(HIPS_SMOOTH_S * fps)) | 1)
-    return uniform_filter1d(maximum_filter1d(drop, size=size, mode="nearest"), size=size, mode="nearest")
+    top = maximum_filter1d(drop, size=size, output=np.empty_like(drop), mode="nearest")
+    return uniform_filter1d(top, size=size, output=np.empty_like(top), mode="nearest")
 
 
-def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``rot.mul(a, q)`` where ``a`` is the shortest arc taking ``u`` onto ``v`` (``(F, 3)``, any lengths,
-    never opposite here) for ``q (F, 4)``, written out (np.cross, a concatenation and the broadcasting
-    product cost more than the arithmetic on a clip's frames)."""
-    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
-    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
-    aw = np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v)) + np.einsum("ij,ij->i", u, v)
-    ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    n = 1.0 / np.sqrt(aw * aw + ax * ax + ay * ay + az * az)
-    aw, ax, ay, az = aw * n, ax * n, ay * n, az * n
+def _arc_times(u: np.ndarray, v: np.ndarray, q: np.ndarray) -> None:
+    """``q (F, 4)`` := ``rot.mul(a, q)`` (in place) where ``a`` is the shortest arc taking ``u`` onto
+    ``v`` (columns of ``(3, F)``, any lengths, never opposite here), written out (np.cross, a
+    concatenation and the broadcasting product cost more than the arithmetic on a clip's frames)."""
+    ux, uy, uz = u
+    vx, vy, vz = v
+    a = np.array([np.sqrt(legik.dot_cols(u, u) * legik.dot_cols(v, v)) + legik.dot_cols(u, v),
+                  uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
+    aw, ax, ay, az = a * (1.0 / np.sqrt(np.add.reduce(a * a)))       # summed row by row, w first
     bw, bx, by, bz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    out = np.empty((len(q), 4))
-    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    q[:, 0], q[:, 1], q[:, 2], q[:, 3] = (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                                          aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
 def _solve_legs(legs: list[_Leg], q: np.ndarray, p: np.ndarray, target: np.ndarray) -> None:
     """Thigh and shin world rotations ``q[:, 0:2]`` (in place) that put the ankles on ``target``.
 
     The legs are stacked along the first axis (F frames each): q : (L*F, 2+, 4) world rotations of
-    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (L*F, 3).
+    thigh, shin, ...; p : (L*F, 3, 3) hip, knee, ankle positions; target : (3, L*F) its columns
+    the targets. Vectors are worked on as columns of (3, L*F) arrays (``legik.solve_two_bone_cols``).
     """
     n = len(p) // len(legs)
     thigh_m, shin_m = ((getattr(legs[0], k) if all(getattr(g, k) == getattr(legs[0], k) for g in legs)
                         else np.repeat([getattr(g, k) for g in legs], n)) for k in ("thigh_m", "shin_m"))
-    hip, knee_src, ankle_src = p[:, 0], p[:, 1], p[:, 2]
+    hip, knee_src, ankle_src = np.ascontiguousarray(p.transpose(1, 2, 0))
     reach, thigh = ankle_src - hip, knee_src - hip
-    perp = thigh - (np.einsum("ij,ij->i", thigh, reach) / np.maximum(np.einsum("ij,ij->i", reach, reach),
-                                                                     1e-12))[:, None] * reach
-    front = rot.rotate(q[:, 0], np.repeat([g.thigh_front for g in legs], n, axis=0))
-    forward_bend = (np.einsum("ij,ij->i", perp, front) > 0)[:, None]
-    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.reshape(thigh_m, (-1, 1)) * front
-    knee, ankle = legik.solve_two_bone(hip, target, pole, thigh_m, shin_m)
-    q[:, 0] = _arc_times(thigh, knee - hip, q[:, 0])
-    q[:, 1] = _arc_times(ankle_src - knee_src, ankle - knee, q[:, 1])
+    perp = thigh - (legik.dot_cols(thigh, reach) / np.maximum(legik.dot_cols(reach, reach), 1e-12)) * reach
+    # the body's forward at rest turned with each thigh (one vector a leg, broadcast over its frames)
+    front = rot.rotate(q[:, 0].reshape(len(legs), n, 4), np.array([g.thigh_front for g in legs])[:, None])
+    front = front.reshape(-1, 3).T
+    forward_bend = legik.dot_cols(perp, front) > 0
+    pole = np.where(forward_bend, perp, 0.0) + 0.05 * np.asarray(thigh_m) * front
+    knee, ankle = legik.solve_two_bone_cols(hip, target, pole, thigh_m, shin_m)
+    m = len(q)
+    both = np.concatenate([q[:, 0], q[:, 1]])           # thighs, then shins: one pass for both bones
+    _arc_times(np.concatenate([thigh, ankle_src - knee_src], axis=1), np.concatenate([knee - hip, ankle - knee], axis=1),
+               both)
+    q[:, 0], q[:, 1] = both[:m], both[m:]
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,
@@ -470,10 +528,54 @@ def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray,
 
 
 @dataclass
+class _Group:
+    """Legs with the same bones, stacked along the frame axis (leg k on rows k*F to (k+1)*F): world
+    rotations ``q (L*F, J, 4)`` of thigh, shin, foot (, toe), positions ``p (L*F, 3, 3)`` of hip, knee,
+    ankle and the foot's (, toe's) rotation matrices ``m_ends (L*F, J-2, 3, 3)``. The legs' ``_Side``
+    arrays are views of these, so batched work needs no concatenation."""
+
+    names: list[str]
+    q: np.ndarray
+    p: np.ndarray
+    m_ends: np.ndarray
+
+
+def _stacked(a: np.ndarray, joints: list[list[int]]) -> np.ndarray:
+    """``a[:, joints[k]]`` ``(F, J, ...)`` of each leg k stacked along the frame axis: ``(L*F, J, ...)``,
+    stored joint by joint (a joint's rows adjacent: the layout the per-joint arithmetic runs fastest on)."""
+    n_legs, n_joints = len(joints), len(joints[0])
+    # Fancy indexing along axis 1 stores the picked joints outermost, so the reshape is a view.
+    picked = a[:, [joints[k][j] for j in range(n_joints) for k in range(n_legs)]]
+    axes = (1, 0) + tuple(range(2, a.ndim))
+    return picked.transpose(axes).reshape((n_joints, n_legs * a.shape[0]) + a.shape[2:]).transpose(axes)
+
+
+def _groups(legs: dict[str, _Leg], world: np.ndarray, positions: np.ndarray) -> tuple[list[_Group], dict]:
+    """The legs batched in groups of equal bones (both legs together unless only one has a toe) and
+    each leg's ``_Side`` (views into its group's arrays)."""
+    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
+    order = list(legs)
+    names = [order] if len({len(j) for j in js.values()}) == 1 else [[s] for s in order]
+    groups, sides, n = [], {}, len(world)
+    for group in names:
+        q = _stacked(world, [js[s] for s in group])
+        p = _stacked(positions, [js[s][:3] for s in group])
+        m_ends = _matrices(q[:, 2:])
+        groups.append(_Group(group, q, p, m_ends))
+        for k, s in enumerate(group):
+            rows, g = slice(k * n, (k + 1) * n), legs[s]
+            m = m_ends[rows]
+            sole_z, pivots = _sole_frames(g, m[:, 0], m[:, 1] if m.shape[1] > 1 else None)
+            sides[s] = _Side(g, js[s], q[rows], p[rows], sole_z, pivots, m, _heel_toe(g, sole_z))
+    return groups, sides
+
+
+@dataclass
 class _Side:
     """One leg's working arrays: world rotations ``q (F, 3|4, 4)`` of thigh, shin, foot (, toe),
     positions ``p (F, 3, 3)`` of hip, knee, ankle, the sole points' heights ``sole_z (F, N+M)``, the
-    heel and ball pivots' offsets ``pivots (F, 2, 3)`` and the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)``."""
+    heel and ball pivots' offsets ``pivots (F, 2, 3)``, the foot's (, toe's) ``m_ends (F, 1|2, 3, 3)`` and
+    ``heel_toe (F, 2)``, the lowest of the foot's and of the toe's points in ``sole_z``."""
 
     leg: _Leg
     joints: list[int]
@@ -482,6 +584,7 @@ class _Side:
     sole_z: np.ndarray
     pivots: np.ndarray
     m_ends: np.ndarray
+    heel_toe: np.ndarray
 
     @property
     def q_toe(self) -> np.ndarray | None:
@@ -490,56 +593,48 @@ class _Side:
 
 def _level_and_detect(sides: dict[str, _Side], fps: float, leg_m: float) -> tuple[np.ndarray, Contacts]:
     """Take the floor level off the legs' heights (in place); the floor level ``(F,)`` and the contacts."""
-    heights = {s: d.p[:, 2, 2:3] + _heel_toe(d.leg, d.sole_z) for s, d in sides.items()}
-    floor = _floor_level(np.min([h.min(axis=1) for h in heights.values()], axis=0), fps)
+    heights = {s: d.p[:, 2, 2] + d.heel_toe.T for s, d in sides.items()}         # (2, F) rows
+    lowest = [np.minimum(h[0], h[1]) for h in heights.values()]
+    floor = _floor_level(lowest[0] if len(lowest) == 1 else np.minimum(*lowest), fps)
     points = {}
     for s, d in sides.items():
         d.p[..., 2] -= floor[:, None]
-        points[s] = d.p[:, 2, None] + d.pivots
-    return floor, detect_contacts({s: h - floor[:, None] for s, h in heights.items()}, points, fps, leg_m)
+        # (F, pivot, xy) views of (pivot, xy, F) rows, which the detection reads row by row
+        points[s] = (d.pivots[..., :2].transpose(1, 2, 0) + d.p[:, 2, :2].T).transpose(2, 0, 1)
+    return floor, detect_contacts({s: (h - floor).T for s, h in heights.items()}, points, fps, leg_m)
 
 
-def _plan(sides: dict[str, _Side], contacts: Contacts, mode: str, fps: float) -> tuple[dict, np.ndarray]:
-    """Per group of legs (a tuple of sides) the stacked ankle targets (before the hips come down) and foot/toe rotations (set
-    in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach. Both legs in one
-    batch when they have the same bones."""
+def _plan(groups: list[_Group], sides: dict[str, _Side], contacts: Contacts, mode: str,
+          fps: float) -> tuple[list, np.ndarray]:
+    """Per group of legs the stacked ankle targets (before the hips come down) and foot/toe rotations
+    (set in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
     n = len(contacts.stance[SIDES[0]])
-    targets, drop = {}, np.zeros(n)
-    order = list(sides)
-    groups = [order] if len({len(d.joints) for d in sides.values()}) == 1 else [[s] for s in order]
-    for group in groups:
-        ds = [sides[s] for s in group]
+    targets, drop = [], np.zeros(n)
+    for gr in groups:
+        group, ds, p = gr.names, [sides[s] for s in gr.names], gr.p
         k_pts = max(d.sole_z.shape[1] for d in ds)
         # the yaw lock leaves the sole heights as they were: lowest point and its depth per frame
-        pivot = np.concatenate([np.argmin(d.sole_z, axis=1) for d in ds])
-        lock_z = -np.concatenate([d.sole_z[np.arange(n), pv] for d, pv in zip(ds, np.split(pivot, len(ds)))])
-        p = np.concatenate([d.p for d in ds])
-        xy, q_ends, w = _foot_targets([d.leg for d in ds], contacts, group, np.concatenate([d.q[:, 2:] for d in ds]),
-                                      p[:, 2], pivot, _sole_points_at(ds, k_pts), mode)
-        planted = np.concatenate([xy, (p[:, 2, 2] + w * (lock_z - p[:, 2, 2]))[:, None]], axis=1)
-        reach = np.repeat([legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds], n)
+        pivot = np.concatenate([d.sole_z.argmin(axis=1) for d in ds])
+        lock_z = -np.concatenate([np.minimum(d.heel_toe[:, 0], d.heel_toe[:, 1]) for d in ds])    # at the pivot
+        xy, w = _foot_targets([d.leg for d in ds], contacts, group, gr.q[:, 2:], p[:, 2], pivot,
+                                      _sole_points_at(ds, gr.m_ends, k_pts), mode)
+        planted = np.array([xy[0], xy[1], p[:, 2, 2] + w * (lock_z - p[:, 2, 2])]).T
+        reach = [legik.max_reach(d.leg.thigh_m, d.leg.shin_m) for d in ds]
+        reach = reach[0] if all(r == reach[0] for r in reach) else np.repeat(reach, n)
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
-        drop = np.maximum(drop, need.reshape(len(ds), n).max(axis=0))
-        targets[tuple(group)] = (xy, w, lock_z)
-        for k, d in enumerate(ds):
-            d.q[:, 2:] = q_ends[k * n:(k + 1) * n]
+        drop = np.maximum(drop, np.maximum.reduce(need.reshape(len(ds), n)))
+        targets.append((xy, w, lock_z))
     return targets, _smooth_drop(drop, fps)
 
 
-def _solve(sides: dict[str, _Side], targets: dict, drop: np.ndarray) -> None:
+def _solve(groups: list[_Group], legs: dict[str, _Leg], targets: list, drop: np.ndarray) -> None:
     """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
-    n = len(drop)
-    for group, (xy, w, lock_z) in targets.items():     # both legs in one batch when they have the same bones
-        ds = [sides[s] for s in group]
-        for d in ds:
-            d.p[..., 2] -= drop[:, None]
-        p = np.concatenate([d.p for d in ds])
+    for gr, (xy, w, lock_z) in zip(groups, targets):
+        p = gr.p
+        p[..., 2] -= np.concatenate([drop] * len(gr.names))[:, None]
         z = p[:, 2, 2]
-        q_all = np.concatenate([d.q for d in ds])
-        _solve_legs([d.leg for d in ds], q_all, p,
-                    np.concatenate([xy, np.maximum(z + w * (lock_z - z), lock_z)[:, None]], axis=1))
-        for k, d in enumerate(ds):
-            d.q = q_all[k * n:(k + 1) * n]
+        _solve_legs([legs[s] for s in gr.names], gr.q, p,
+                    np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:
@@ -551,31 +646,24 @@ def report_for_frames(report: dict, n_frames: int) -> dict:
 
 
 def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
-                found: dict[str, int], sole: SoleModel, mode: str = "lock") -> tuple[np.ndarray, np.ndarray, dict]:
+                found: dict[str, int], sole: SoleModel, mode: str = "lock", *,
+                in_place: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
     """The cleanup on FK arrays: world rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` (metres,
     Z up) of a motion on ``skeleton`` and its root path ``(F, 3)``.
 
     Returns new world rotations (only the legs' joints differ), the new root path and the report
     (mode, stances as frame ranges, floor level taken off, hips lowered, sole facts).
+    ``in_place``: the legs' new rotations are written into ``world`` itself, which is returned
+    (for a caller whose ``world`` is its own temporary: it saves copying the whole array).
     """
     check_mode(mode)
     legs = _cached_legs(skeleton, found, sole)
     leg_m = sum(g.thigh_m + g.shin_m for g in legs.values()) / len(legs)
-    js = {s: [j for j in (g.upleg, g.leg, g.foot, g.toe) if j is not None] for s, g in legs.items()}
-    q_all = world[:, [j for s in legs for j in js[s]]]                # fancy indexing: copies
-    p_all = positions[:, [j for s in legs for j in js[s][:3]]]
-    ends = np.cumsum([0] + [len(js[s]) for s in legs])        # each leg's slice of q_all
-    m_ends = _matrices(q_all[:, [i for a, b in zip(ends, ends[1:]) for i in range(a + 2, b)]])
-    sides, e = {}, 0
-    for k, (s, g) in enumerate(legs.items()):
-        n = len(js[s])
-        sides[s] = _Side(g, js[s], q_all[:, ends[k]:ends[k + 1]], p_all[:, 3 * k:3 * k + 3],
-                         *_sole_frames(g, m_ends[:, e], m_ends[:, e + 1] if n > 3 else None), m_ends[:, e:e + n - 2])
-        e += n - 2
+    groups, sides = _groups(legs, world, positions)
     floor, contacts = _level_and_detect(sides, fps, leg_m)
-    targets, drop = _plan(sides, contacts, mode, fps)
-    _solve(sides, targets, drop)
-    out = world.copy()
+    targets, drop = _plan(groups, sides, contacts, mode, fps)
+    _solve(groups, legs, targets, drop)
+    out = world if in_place else world.copy()
     for d in sides.values():
         out[:, d.joints] = d.q
     root = root.copy()

@@ -14,6 +14,10 @@
    lock 12.8-13.2 ms, the cleanup adding 26.7-29.0 % (2.8-2.9 ms; earlier runs that day 20-25 %);
    after, off 10.0-10.5 ms, lock 11.7-12.3 ms, adding 16.5-17.5 % (1.7-1.8 ms; other runs of
    nearly the final code 14.4-21.0 %). The output is unchanged (tests/test_footskate_regression.py).
+   The lead's runs of the merged code, 18:44-18:50 on the otherwise idle machine: best-of figures
+   22.6, 18.9, 15.2, 18.8, 16.9, 18.1, 20.9, 21.6, 20.3, 17.0 % (median 18.85 %); the second figure,
+   the median of the ten paired off/lock repeats (each pair back to back, so less disturbed by
+   load), 18.1, 20.6, 17.9, 16.4, 18.2 % with --clock cpu and 16.8, 19.6 % with --clock wall.
 
 Run:  .venv/bin/python bench/bench_motion.py [--repeat 5]
 Uses ../shared/fixtures/cmu/05_20_mb.bvh (1095 frames, tiled to 2000) when present, else the
@@ -190,11 +194,13 @@ def main() -> None:
         target, tmap = load_rig_skeleton("mixamo")
         ours = retarget(source, target, target_map=tmap, floor=False)
         t_rt = t_rt_floor = t_rt_lock = float("inf")
-        runs = []
+        runs, paired = [], []
         for _ in range(args.repeat):          # interleaved with the bake, as above
             t_rt = min(t_rt, timed(lambda: retarget(source, target, target_map=tmap, floor=False), 1))
-            t_rt_floor = min(t_rt_floor, timed(lambda: retarget(source, target, target_map=tmap), 1))
-            t_rt_lock = min(t_rt_lock, timed(lambda: retarget(source, target, target_map=tmap, feet="lock"), 1))
+            off = timed(lambda: retarget(source, target, target_map=tmap), 1)
+            lock = timed(lambda: retarget(source, target, target_map=tmap, feet="lock"), 1)
+            t_rt_floor, t_rt_lock = min(t_rt_floor, off), min(t_rt_lock, lock)
+            paired.append(lock / off)       # the two sides back to back: less disturbed by other load
             with quiet():
                 runs.append(blender_bake(bpy, clip, read_bvh(clip, keep_tpose=True), target, tmap))
         setup, bake = min((r[0], r[1]) for r in runs)
@@ -209,6 +215,8 @@ def main() -> None:
         print(f"{'  with feet-on-floor pass':44s} fva {t_rt_floor * 1e3:8.1f} ms | ratio {t_b / t_rt_floor:6.1f}x")
         print(f"{'  footskate cleanup: feet=off vs feet=lock':44s} off {t_rt_floor * 1e3:8.1f} ms | lock "
               f"{t_rt_lock * 1e3:8.1f} ms | cleanup adds {100 * (t_rt_lock / t_rt_floor - 1):5.1f} % (target <= 20 %)")
+        print(f"{'    the same, median of paired repeats':44s} cleanup adds {100 * (np.median(paired) - 1):5.1f} % "
+              f"(range {100 * (min(paired) - 1):.1f}-{100 * (max(paired) - 1):.1f} %)")
         print(f"{'  bake vs fva bone directions':44s} largest disagreement {dis:.4f} deg over sampled frames")
 
 

@@ -18,7 +18,24 @@ skeletons <= 60 s, overhead <= 10 %.
     .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
     .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
 
-Measured 2026-12-15 17:04-17:11, 49-gait skeleton set only (``--skip-validation``), the code before
+Measured 2026-12-15 18:47-18:57, a whole run of this script on the otherwise idle machine (load
+average 0.8 at the start), after the fast path's single evaluation pass, the contact sheet from
+the encoder's pictures, x264 on one thread, figure reuse and thread-slot executors:
+- 49-gait skeleton set, fast, --jobs 2: 35.6 s wall, drawing+encoding 55.2 s, overhead 22.4 %
+  (other runs that hour, shared with a helper's benchmarks: 32.5-37.9 s wall, 20.4-23.8 %).
+- validation set, full length, preview 640x480: --jobs 1 191.2 s, --jobs 2 156.8 s (x1.22: a
+  Workbench render already keeps both cores busy), --dask-local 2 179.2 s (x1.07); overhead
+  5.9 % / 6.6 % / 6.0 %; byte-identical outputs. Per stimulus (--jobs 1, render s / job s):
+  gait_1 13.4/13.7, gait_2 13.9/14.4, gait_3 13.5/13.9, gazing_lr 18.5/21.0, gazing_rl 16.1/18.0,
+  nodding_lr 14.1/14.8, nodding_rl 13.9/14.6, shaking_lr 13.6/14.3, shaking_rl 13.5/14.2,
+  waving_1 16.6/17.0, waving_2 16.9/17.3, waving_3 16.0/16.5.
+What is left on the fast path, per video in one worker (idle): motion from the BVH 22 ms, the rig
+QA in Blender (skin at 12 frames 25 ms, poses 15 ms), contact sheet 30 ms (resize, PNG),
+confounds 8 ms, keyframes and stage 10 ms, record/hash/sidecar 10 ms; per run ~6 worker-s of
+fixed costs (a fresh interpreter with bpy and a character per worker, validating the 49 files,
+the merge and chart, the odd last video), ~9 % of this run by itself.
+
+Earlier, 2026-12-15 17:04-17:11, 49-gait skeleton set only (``--skip-validation``), the code before
 (3807038) and after the overhead work (fewer child starts for fast-path sets, the contact sheet
 converts only its 12 frames, QA reuses a kept figure's rigid vertices, matplotlib imported while
 the workers render) run one after the other on the shared machine (CI load, load average 2.7-5.4);

@@ -18,7 +18,7 @@ def executor_options(f):
         click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False), metavar="DIR",
                      help="Output folder (shared by every worker): videos, contact sheets, sidecars, manifest."),
         click.option("--jobs", "jobs_n", type=click.IntRange(1, 256), default=1, show_default=True,
-                     help="Worker processes on this machine (spawned; each task runs in a fresh interpreter)."),
+                     help="Tasks run at once on this machine, each in a fresh worker interpreter (never forked)."),
         click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
                      help="Start a Dask LocalCluster of N worker processes (1 thread each) and run on it."),
         click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",

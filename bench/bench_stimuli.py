@@ -31,9 +31,11 @@ the encoder's pictures, x264 on one thread, figure reuse and thread-slot executo
   waving_1 16.6/17.0, waving_2 16.9/17.3, waving_3 16.0/16.5.
 What is left on the fast path, per video in one worker (idle): motion from the BVH 22 ms, the rig
 QA in Blender (skin at 12 frames 25 ms, poses 15 ms), contact sheet 30 ms (resize, PNG),
-confounds 8 ms, keyframes and stage 10 ms, record/hash/sidecar 10 ms; per run ~6 worker-s of
-fixed costs (a fresh interpreter with bpy and a character per worker, validating the 49 files,
-the merge and chart, the odd last video), ~9 % of this run by itself.
+confounds 8 ms, keyframes and stage 10 ms, record/hash/sidecar 10 ms (~0.14 s in the batch);
+per run ~8 worker-s of fixed costs (19:03 run, 34.5 s wall, 24.1 %: 2.0 s before the first jobs:
+CLI, validating the 49 files, child interpreters; 3.0 s of first-job setup: import bpy, the
+first character; 3.1 s after the last jobs: the odd last video, the merge and chart, the exit),
+~12 % of the run by itself.
 
 Earlier, 2026-12-15 17:04-17:11, 49-gait skeleton set only (``--skip-validation``), the code before
 (3807038) and after the overhead work (fewer child starts for fast-path sets, the contact sheet

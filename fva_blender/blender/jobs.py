@@ -242,7 +242,8 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
     ``warnings`` are the job's own, returned after the engine's. ``evaluated`` : the fast path's
     evaluation pass, when the job made it already (its seconds count as rendering).
     """
-    settings, drawn = _film(scene, figure, look, options, outputs, timings, t0, evaluated)
+    picks = tuple(int(i) for i in video.sheet_picks(n_frames))        # the contact sheet's frames
+    settings, drawn = _film(scene, figure, look, options, outputs, timings, t0, evaluated, picks)
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
@@ -269,10 +270,11 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
 
 
 def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,
-          timings: dict, t0: float, evaluated: fastpath.Evaluated | None = None
+          timings: dict, t0: float, evaluated: fastpath.Evaluated | None = None, picks: tuple[int, ...] = ()
           ) -> tuple[rd.EngineSettings, dict | None]:
     """Render the MP4 (and PNG sequence) with the chosen engine; fills ``timings``. Returns the
-    engine settings and, on the fast path, the drawn frames the contact sheet shows (else None)."""
+    engine settings and, on the fast path, the encoder's pictures of the frames ``picks`` (0-based:
+    the contact sheet's), else None."""
     if options.engine == FAST_ENGINE:
         settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="",
                                      antialiasing="LINE_AA", samples=None, seed=options.seed, denoise=False,
@@ -280,10 +282,9 @@ def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOption
         before = 0.0 if evaluated is None else evaluated.seconds
         timings["scene_s"] = time.perf_counter() - t0 - before
         colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
-        n = scene.frame_end - scene.frame_start + 1
         seconds, drawn = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
                                               floor_colour=FAST_FLOOR if look.floor else None,
-                                              evaluated=evaluated, keep=tuple(int(i) for i in video.sheet_picks(n)))
+                                              evaluated=evaluated, keep=picks)
         timings["render_s"] = before + seconds
         return settings, drawn
     settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,

@@ -70,7 +70,7 @@ def _foreground_rows(frame: np.ndarray, tol: int = 24) -> np.ndarray:
 
 def video_confounds(mp4: str | Path, n_frames: int) -> dict:
     """Confounds from ``SAMPLES`` decoded frames of ``mp4`` (see :func:`frame_confounds`)."""
-    picks = np.unique(np.linspace(0, n_frames - 1, SAMPLES).round().astype(int))
+    picks = video.sheet_picks(n_frames, SAMPLES, 1)
     return frame_confounds(video.read_frames(mp4, list(picks)))
 
 

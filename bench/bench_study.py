@@ -39,7 +39,7 @@ from fva_blender.friendliness.ratings import read_ratings
 from fva_blender.friendliness.stats import analyse
 from fva_blender.friendliness.synthetic import synthetic_ratings_csv
 from fva_blender.study.analysis import analyze
-from fva_blender.study.manifest_in import Agent, Stimulus, StimulusSet
+from fva_blender.io.manifest import Agent, Stimulus, StimulusSet
 from fva_blender.study.ratings_in import read_ratings_fast
 from fva_blender.study.responses import read_responses
 from fva_blender.study.validation import validate

@@ -1,20 +1,14 @@
 """Building stimulus sets for the study tests: small MP4s and a manifest per the shared contract.
 
-The manifest written here follows /work/coord's contract ("fva-stimuli-manifest/1"), the same
-format `fva stimuli render` writes; tests build their own so they don't depend on the batch engine.
+The manifest is written by the contract's own module (``fva_blender.io.manifest``), as the batch
+writes it; tests build their own videos so they don't depend on the batch engine.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
-
-CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,"
-              "f_pred_hi,gait,hand,head,xi,rig,description").split(",")
-
 
 def write_mp4(path: Path, frames: np.ndarray, fps: int = 30) -> Path:
     """Encode ``frames`` ``(N, H, W, 3) uint8`` RGB as H.264 yuv420p with PyAV."""
@@ -73,20 +67,13 @@ def stimulus(folder: Path, sid: str, group: str, file: str, agents: list[dict], 
 
 
 def write_manifest(folder: Path, stimuli: list[dict], name: str = "test-set") -> Path:
-    """``manifest.json`` and ``manifest.csv`` in ``folder`` per the contract; returns the JSON path."""
-    doc = {"format": "fva-stimuli-manifest/1", "set": {"name": name, "file": "", "sha256": ""},
-           "versions": {"fva_blender": "0.1.0"}, "stimuli": sorted(stimuli, key=lambda s: s["id"])}
-    (folder / "manifest.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
-    with (folder / "manifest.csv").open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(CSV_HEADER)
-        for s in doc["stimuli"]:
-            for a in s["agents"]:
-                lo, hi = (a["f_pred"], a["f_pred"]) if not isinstance(a["f_pred"], list) else a["f_pred"]
-                w.writerow([s["id"], s["group"], s["file"], s["sha256"], s["frames"], s["fps"], *s["resolution"],
-                            s["duration_s"], s["seed"], a["rating_id"], a["side"], lo, hi, "", "", "", "",
-                            a["rig"], a["description"]])
-    return folder / "manifest.json"
+    """``manifest.json`` and ``manifest.csv`` in ``folder``, written by the contract's own writer
+    (``fva_blender.io.manifest``, as the batch writes them); returns the JSON path."""
+    from fva_blender.io.manifest import FORMAT, write_manifest as write
+
+    doc = {"format": FORMAT, "set": {"name": name, "file": "", "sha256": ""},
+           "versions": {"fva_blender": "0.1.0"}, "stimuli": stimuli}
+    return write(folder, doc)[0]
 
 
 def tiny_set(folder: Path, n_single: int = 5, pair: bool = True) -> Path:

@@ -15,7 +15,7 @@ from fva_blender.stimuli import batch
 from fva_blender.stimuli.expand import parse_shard, sha256_file, shard
 from fva_blender.behavior.agents import AgentSpec
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec
-from fva_blender.stimuli.manifest import CSV_HEADER, ManifestError, read_manifest, write_manifest
+from fva_blender.io.manifest import CSV_HEADER, ManifestError, read_manifest, write_manifest
 from fva_blender.stimuli.run import file_names, record_path
 from fva_blender.errors import SceneError
 
@@ -139,7 +139,7 @@ def test_read_manifest_errors_name_key(tmp_path):
     doc["stimuli"][0]["agents"][0]["side"] = "left"
     del doc["stimuli"][0]["sha256"]
     path.write_text(json.dumps(doc))
-    with pytest.raises(ManifestError, match=r"'stimuli\[0\]\.sha256' is missing"):
+    with pytest.raises(ManifestError, match=r"stimuli\[0\]\.sha256: missing"):
         read_manifest(path)
     with pytest.raises(ManifestError, match="format"):
         write_manifest(tmp_path, {"format": "x"})

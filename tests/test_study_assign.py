@@ -10,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 from fva_blender.cli import main
 from fva_blender.errors import StudyError
 from fva_blender.study.assign import assign, fnv1a32, min_participants, read_assignment, slot_for
-from fva_blender.study.manifest_in import Agent, Stimulus, StimulusSet
+from fva_blender.io.manifest import Agent, Stimulus, StimulusSet
 from study_helpers import tiny_set
 
 

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from conftest import REPO
 from fva_blender.cli import main
 from fva_blender.errors import StudyError
-from fva_blender.study.manifest_in import read_stimulus_set
+from fva_blender.io.manifest import read_stimulus_set
 from study_helpers import tiny_set
 
 needs_npm = pytest.mark.skipif(not (REPO / "web" / "node_modules" / "jspsych").is_dir(),

@@ -12,7 +12,7 @@ from fva_blender.errors import RatingsError
 from fva_blender.friendliness.ratings import parse_ratings
 from fva_blender.friendliness.stats import analyse
 from fva_blender.friendliness.synthetic import synthetic_ratings_csv
-from fva_blender.study.manifest_in import read_stimulus_set
+from fva_blender.io.manifest import read_stimulus_set
 from fva_blender.study.validation import validate
 from study_helpers import tiny_set
 
@@ -103,7 +103,7 @@ def test_collect_merges_downloads_and_posts(tmp_path):
     runner = CliRunner()
     res = runner.invoke(main, ["study", "collect", str(d), str(post), "-o", str(out), "--exclude-failed-attention"])
     assert res.exit_code == 0, res.output
-    assert "2 participants, 16 rows; skipped 1 identical copies; excluded (attention check failed): c" in res.output
+    assert "2 participants, 16 rows; skipped 1 identical copy; excluded (attention check failed): c" in res.output
     merged = parse_ratings(out.read_text())
     assert sorted({r.participant for r in merged.responses}) == ["a", "b"]
     assert out.read_text().splitlines()[0].startswith("participant,gender,stimulus,item,rating,age,video")

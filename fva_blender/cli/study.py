@@ -67,7 +67,7 @@ def assign_cmd(manifest, k, m, participants, pids, spare, seed, output) -> None:
     is rated first alternates. The bundle reads a participant's list from ?pid=.
     """
     from fva_blender.io.atomic import write_text_atomic
-    from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.io.manifest import read_stimulus_set
 
     stimuli = read_stimulus_set(manifest)
     a = _assignment(stimuli, k, m, participants, pids, spare, seed)
@@ -111,7 +111,7 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
     POSTed to --endpoint when hosted. Runs from file:// and any static host; no network.
     """
     from fva_blender.study.bundle import build_bundle, find_runtime
-    from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.io.manifest import read_stimulus_set
     from fva_blender.study.webconfig import BundleOptions, load_texts
 
     find_runtime(web_dir)                     # the likeliest problem on a new machine: say it first
@@ -176,9 +176,13 @@ def collect_cmd(results, output, exclude_failed_attention) -> None:
     parse_ratings(text, str(output))              # the merged file must read as one study
     write_text_atomic(output, text)
     click.echo(f"{len(got.participants) - len(got.excluded)} participants, {len(got.rows)} rows"
-               + (f"; skipped {len(got.duplicates)} identical copies" if got.duplicates else "")
+               + (f"; skipped {_copies(len(got.duplicates))}" if got.duplicates else "")
                + (f"; excluded (attention check failed): {', '.join(got.excluded)}" if got.excluded else ""))
     click.echo(f"wrote {output}")
+
+
+def _copies(n: int) -> str:
+    return "1 identical copy" if n == 1 else f"{n} identical copies"
 
 
 @study.command("validate")
@@ -196,7 +200,7 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
     Also Cronbach's alpha, the gender t-tests and the mean unnaturalness. RATINGS is the ratings
     CSV (docs/ratings_format.md) whose stimulus column holds the manifest's rating ids.
     """
-    from fva_blender.study.manifest_in import read_stimulus_set
+    from fva_blender.io.manifest import read_stimulus_set
     from fva_blender.study.ratings_in import read_ratings_fast
     from fva_blender.study.report import validation_json, validation_table
     from fva_blender.study.validation import validate

@@ -127,6 +127,69 @@ def _check_integers(data: dict, error: Error, path) -> None:
             raise error(f"key {quote(key)}: integer out of the 64-bit range", path=path)
 
 
+# ---------------------------------------------------------------- JSON files
+
+MAX_JSON_BYTES = 64_000_000  # a manifest of thousands of stimuli is a few MB
+MAX_JSON_DIGITS = 18         # an integer literal longer than this is out of the 64-bit range anyway
+
+
+class _NotANumber:
+    """What a JSON literal that is no usable number (``NaN``, ``Infinity``, a 5000-digit integer,
+    ``1e400``) parses to, so the check after parsing can name its key."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def problem(self) -> str:
+        t = self.text
+        if t in ("NaN", "Infinity", "-Infinity"):
+            return f"{t} is not a number (JSON has no NaN or Infinity); expected a finite number"
+        digits = len(t.lstrip("-"))
+        if digits > 24:
+            return f"a {digits}-digit number; expected a finite number of at most {MAX_JSON_DIGITS} digits"
+        return f"{t} is out of range; expected a finite number of at most {MAX_JSON_DIGITS} digits"
+
+
+def _json_int(text: str):
+    return _NotANumber(text) if len(text.lstrip("-")) > MAX_JSON_DIGITS else int(text)
+
+
+def _json_float(text: str):
+    x = float(text)
+    return x if math.isfinite(x) else _NotANumber(text)
+
+
+def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> object:
+    """Parse a JSON file; every failure is ``error`` naming the file (and the line or the key).
+
+    Stricter than ``json.loads``: ``NaN``/``Infinity`` (not JSON, but Python accepts them),
+    integers of more than 18 digits and numbers that overflow a float are refused, naming the key
+    that holds them (``stimuli[0].resolution[0]``); so is nesting too deep for the parser.
+    """
+    import json
+
+    raw = read_bytes(path, error=error, what=what)
+    if len(raw) > MAX_JSON_BYTES:
+        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_JSON_BYTES})", path=path)
+    text = decode_utf8(raw, error=error, path=path)
+    try:
+        doc = json.loads(text, parse_constant=_NotANumber, parse_int=_json_int, parse_float=_json_float)
+    except json.JSONDecodeError as exc:
+        raise error(f"column {exc.colno}: not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+    except RecursionError:
+        raise error("arrays or objects nested too deeply to read", path=path) from None
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, _NotANumber):
+            raise error(f"{key or 'the document'}: {value.problem()}", path=path)
+        if isinstance(value, dict):
+            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
+        elif isinstance(value, list):
+            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    return doc
+
+
 # ---------------------------------------------------------------- TOML values
 
 

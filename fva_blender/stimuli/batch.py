@@ -24,7 +24,7 @@ from fva_blender.io.atomic import write_text_atomic
 from fva_blender.stimuli import confounds, executors
 from fva_blender.io.digest import sha256_file
 from fva_blender.stimuli.job import Job
-from fva_blender.stimuli.manifest import FORMAT, write_manifest
+from fva_blender.io.manifest import FORMAT, write_manifest
 from fva_blender.stimuli.run import STATE_DIR, file_names, record_path
 
 TASKS_PER_WORKER = 2

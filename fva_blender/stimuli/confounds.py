@@ -147,7 +147,8 @@ def plot_confounds(out_png: Path, rows: list[list]) -> Path:
 
     ids = [r[0] for r in rows]
     groups = sorted({r[1] for r in rows})
-    colours = {g: plt.cm.tab10(i % 10) for i, g in enumerate(groups)}
+    singles = len(groups) == len(rows)          # a gait study: every video is its own group, no legend
+    colours = {g: plt.cm.tab10(0 if singles else i % 10) for i, g in enumerate(groups)}
     panels = (("duration (s)", 2), ("mean walking speed (m/s)", 3), ("figure height (px)", 4),
               ("mean luminance (0-255)", 6))
     fig, axes = plt.subplots(1, 4, figsize=(16, max(3.0, 0.28 * len(ids) + 1.2)), sharey=True)
@@ -158,8 +159,9 @@ def plot_confounds(out_png: Path, rows: list[list]) -> Path:
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(range(len(ids)), ids, fontsize=8)
     axes[0].invert_yaxis()
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[g]) for g in groups]
-    fig.legend(handles, groups, loc="lower center", ncol=min(len(groups), 8), fontsize=8, frameon=False)
+    if not singles:
+        handles = [plt.Rectangle((0, 0), 1, 1, color=colours[g]) for g in groups]
+        fig.legend(handles, groups, loc="lower center", ncol=min(len(groups), 8), fontsize=8, frameon=False)
     fig.suptitle("Confounds per stimulus: conditions should differ only in the intended cues", fontsize=11)
     height_in = fig.get_size_inches()[1]       # fixed margins: tight_layout would draw the figure twice
     fig.subplots_adjust(left=min(0.4, (0.25 + 0.07 * max(map(len, ids))) / 16), right=0.99, wspace=0.08,

@@ -86,7 +86,7 @@ def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skel
     for sid, f in sorted(ids.items()):
         walk = AgentSpec(rig=rig, action="walk", bvh=str(f.resolve()), in_place=in_place, label=f.stem)
         agent = AgentJob(rating_id=f.stem, spec=walk, description=f"skeleton walk of {f.name}")
-        jobs.append(Job(id=sid, group="gaits", kind="gait", description=f"gait {f.stem} ({style}, "
+        jobs.append(Job(id=sid, group=sid, kind="gait", description=f"gait {f.stem} ({style}, "
                         f"{'in place' if in_place else 'across the frame'})", seed=derive_seed(seed, sid),
                         agents=(agent,), render=spec, inputs=hashed_inputs({"motion": str(f)}), out_dir=out))
     digest = hashlib.sha256("".join(f"{j.id}:{j.inputs['motion']['sha256']}\n" for j in jobs).encode()).hexdigest()

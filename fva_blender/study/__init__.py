@@ -1,6 +1,7 @@
 """From a rendered stimulus set to a web study and back (paper Sections 4.1, 4.5 and 6).
 
-- ``manifest_in``: read the stimulus-set manifest (``manifest.json`` of ``fva stimuli render``).
+- the stimulus-set manifest is read with ``fva_blender.io.manifest`` (the module the batch writes
+  it with): ``read_stimulus_set`` takes the output folder, ``manifest.json`` or ``manifest.csv``.
 - ``assign``: seeded, balanced assignment of videos to participants (K each, >= M per video).
 - ``webconfig``, ``bundle``, ``exports``: the self-contained jsPsych 8 study folder.
 - ``collect``: merge the per-participant result files into one ratings CSV.

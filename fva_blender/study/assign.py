@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fva_blender.errors import StudyError
-from fva_blender.study.manifest_in import StimulusSet
+from fva_blender.io.manifest import StimulusSet
 
 FORMAT = "fva-study-assignment/1"
 

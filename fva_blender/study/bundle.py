@@ -24,7 +24,7 @@ import fva_blender
 from fva_blender.errors import StudyError
 from fva_blender.study.assign import Assignment
 from fva_blender.study.exports import (psychopy_conditions, readme_text, timeline_variables, write_poster)
-from fva_blender.study.manifest_in import StimulusSet
+from fva_blender.io.manifest import StimulusSet
 from fva_blender.study.webconfig import BundleOptions, study_config
 
 DEFAULT_WEB = Path(fva_blender.__file__).resolve().parents[1] / "web"

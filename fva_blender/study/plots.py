@@ -40,19 +40,22 @@ def _save(plt, fig, stem: Path) -> list[Path]:
 
 def plot_validation(v, stem: str | Path) -> list[Path]:
     """``v``: a :class:`~fva_blender.study.validation.Validation`; writes ``stem``.png/.svg."""
-    rows = sorted(v.rows, key=lambda r: (sum(r.f_pred) / 2, r.rating_id))
+    centre = (lambda r: sum(r.f_pred) / 2 if r.f_pred is not None else (r.f_obtained or 0.0))
+    rows = sorted(v.rows, key=lambda r: (centre(r), r.rating_id))
     plt, fig, ax = _figure(max(5.0, 0.75 * len(rows) + 2.0), 4.2)
     x = np.arange(len(rows))
     for i, r in enumerate(rows):
-        lo, hi = r.f_pred
-        if lo == hi:
+        lo, hi = r.f_pred or (None, None)
+        if lo is None:
+            pass                                # nothing predicted (a gait study): f_obtained only
+        elif lo == hi:
             ax.add_patch(plt.Rectangle((i - 0.35, lo - v.tolerance), 0.7, 2 * v.tolerance, color="#dddddd", lw=0))
             ax.plot([i - 0.35, i + 0.35], [lo, lo], color="#555555", lw=2)
         else:
             ax.add_patch(plt.Rectangle((i - 0.35, lo), 0.7, hi - lo, color="#dddddd", lw=0))
         if r.f_obtained is None:
             continue
-        colour = HIT if r.hit else MISS
+        colour = NONE if r.hit is None else (HIT if r.hit else MISS)
         err = None if r.ci95 is None else [[r.f_obtained - r.ci95[0]], [r.ci95[1] - r.f_obtained]]
         ax.errorbar([i], [r.f_obtained], yerr=err, fmt="o", color=colour, capsize=4, ms=7, zorder=3)
     ax.set_xticks(x, [f"{r.rating_id}\n(n={r.n_raters})" for r in rows], rotation=30, ha="right", fontsize=8)
@@ -76,7 +79,7 @@ def plot_f_distribution(v, stem: str | Path) -> list[Path]:
         rng = np.random.default_rng(0)            # jitter only; fixed so the figure is reproducible
         for i, d in enumerate(data):
             ax.scatter(i + rng.uniform(-0.18, 0.18, d.size), d, s=6, color="#333333", alpha=0.35, lw=0)
-            ax.plot([i - 0.3, i + 0.3], [rows[i].f_obtained] * 2, color=HIT if rows[i].hit else MISS, lw=2)
+            ax.plot([i - 0.3, i + 0.3], [rows[i].f_obtained] * 2, color=NONE if rows[i].hit is None else (HIT if rows[i].hit else MISS), lw=2)
     ax.set_xticks(np.arange(len(rows)), [r.rating_id for r in rows], rotation=30, ha="right", fontsize=8)
     ax.set_ylim(-0.02, 1.02)
     ax.set_ylabel("per-response f = (mean of 7 items - 1) / 6")

@@ -11,7 +11,9 @@ def _f(x: float | None, spec: str = ".3f") -> str:
     return "n/a" if x is None or x != x else format(x, spec)
 
 
-def _pred(f_pred: tuple[float, float]) -> str:
+def _pred(f_pred: tuple[float, float] | None) -> str:
+    if f_pred is None:
+        return "-"
     lo, hi = f_pred
     if lo == hi:
         return f"{lo:.2f}"
@@ -40,13 +42,23 @@ def validation_table(v) -> str:
              f"{'unnat':>5}  as predicted"]
     for r in v.rows:
         ci = "n/a" if r.ci95 is None else f"{r.ci95[0]:.2f}..{r.ci95[1]:.2f}"
-        verdict = "not rated" if r.hit is None else ("yes" if r.hit else "NO")
-        if r.hit is not None and r.f_pred[0] == r.f_pred[1]:
-            verdict += f" (|diff| {'<=' if r.hit else '>'} {v.tolerance:g}; CI {'covers' if r.ci_covers else 'misses'})"
+        verdict = _verdict(r, v.tolerance)
         lines.append(f"{r.rating_id:<{w}}  {_pred(r.f_pred):>11}  {_f(r.f_obtained):>10}  {ci:>13}  "
                      f"{r.n_raters:>4}  {_f(r.unnatural_mean, '.2f'):>5}  {verdict}")
     lines.append(f"{v.n_hits} of {v.n_judged} rated agents as predicted")
     return "\n".join(lines)
+
+
+def _verdict(r, tolerance: float) -> str:
+    if r.f_obtained is None:
+        return "not rated"
+    if r.f_pred is None:
+        return "no prediction"
+    verdict = "yes" if r.hit else "NO"
+    if r.f_pred[0] == r.f_pred[1]:
+        ci = "no CI (one response)" if r.ci_covers is None else f"CI {'covers' if r.ci_covers else 'misses'}"
+        verdict += f" (|diff| {'<=' if r.hit else '>'} {tolerance:g}; {ci})"
+    return verdict
 
 
 def validation_json(v) -> dict:

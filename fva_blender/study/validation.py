@@ -23,7 +23,7 @@ from scipy import stats as sps
 from fva_blender.errors import RatingsError
 from fva_blender.friendliness.ratings import Ratings
 from fva_blender.friendliness.stats import GenderTest, cronbach_alpha, gender_test, normalise
-from fva_blender.study.manifest_in import StimulusSet
+from fva_blender.io.manifest import StimulusSet
 
 DEFAULT_TOLERANCE = 0.1
 
@@ -35,7 +35,7 @@ class AgentRow:
     rating_id: str
     stimuli: tuple[str, ...]
     description: str
-    f_pred: tuple[float, float]
+    f_pred: tuple[float, float] | None      # None: nothing predicted (a skeleton study measures f)
     f_obtained: float | None
     ci95: tuple[float, float] | None
     n_raters: int
@@ -44,9 +44,10 @@ class AgentRow:
     ci_covers: bool | None
 
     def to_dict(self) -> dict:
-        lo, hi = self.f_pred
+        pred = None if self.f_pred is None else (self.f_pred[0] if self.f_pred[0] == self.f_pred[1]
+                                                 else list(self.f_pred))
         return {"stimulus": self.rating_id, "videos": list(self.stimuli), "description": self.description,
-                "f_pred": lo if lo == hi else [lo, hi], "f_obtained": self.f_obtained,
+                "f_pred": pred, "f_obtained": self.f_obtained,
                 "ci95": None if self.ci95 is None else list(self.ci95), "n_raters": self.n_raters,
                 "unnatural_mean": self.unnatural_mean, "as_predicted": self.hit, "ci_covers": self.ci_covers}
 
@@ -89,14 +90,16 @@ def response_arrays(ratings: Ratings) -> dict[str, np.ndarray]:
 
 
 def _ci(mean: float, sd: float, n: int) -> tuple[float, float] | None:
+    """The 95 % t-interval of the mean score (1..7), cut to the scale: with few raters (two: t =
+    12.7) the interval is wider than the scale, and f cannot leave [0, 1]."""
     if n < 2:
         return None
     half = float(sps.t.ppf(0.975, n - 1) * sd / np.sqrt(n))
-    return mean - half, mean + half
+    return max(1.0, mean - half), min(7.0, mean + half)
 
 
-def _verdict(f_pred: tuple[float, float], f: float | None, ci, tol: float) -> tuple[bool | None, bool | None]:
-    if f is None:
+def _verdict(f_pred: tuple[float, float] | None, f: float | None, ci, tol: float) -> tuple[bool | None, bool | None]:
+    if f is None or f_pred is None:
         return None, None
     lo, hi = f_pred
     if lo != hi:                       # a range: ci_covers is only defined for a single value

@@ -15,7 +15,7 @@ import pytest
 
 from fva_blender.io import video
 from fva_blender.stimuli.batch import _pid_alive
-from fva_blender.stimuli.manifest import read_manifest
+from fva_blender.io.manifest import read_manifest
 
 REPO = Path(__file__).resolve().parents[2]
 FVA = [sys.executable, "-m", "fva_blender.cli"]

@@ -128,11 +128,11 @@ def _poster_halves(driver) -> tuple[float, float]:
 
 
 def _rate(driver, answers: dict) -> None:
-    """Tick the answer (1..7) of every question on the likert page: ``answers`` = {names, values}."""
+    """Tick the answer (1..7) of every statement on a rating page: ``answers`` = {names, values}."""
     driver.execute_script("""const answers = arguments[0];
-        document.querySelectorAll('ul.jspsych-survey-likert-opts').forEach((ul) => {
-          const i = answers.names.indexOf(ul.dataset.name);
-          ul.querySelector(`input[value="${answers.values[i] - 1}"]`).click(); });""", answers)
+        document.querySelectorAll('.fva-item').forEach((row) => {
+          const i = answers.names.indexOf(row.dataset.name);
+          row.querySelector(`input[value="${answers.values[i]}"]`).click(); });""", answers)
 
 
 JS_TRIAL = """if (document.getElementById('fva-download')) return [-1, {fva_role: 'final'}];
@@ -143,13 +143,14 @@ return t && t.data ? [js.getProgress().current_trial_global, t.data] : null;"""
 def _next_trial(driver, last: int) -> tuple[int, dict]:
     """Wait for a trial other than the one numbered ``last`` (jsPsych's global trial counter)."""
     return _wait(driver, lambda: (r := driver.execute_script(JS_TRIAL)) and r[0] != last and
-                 r[1].get("fva_role") != "preload" and r, what="the next page")
+                 r[1].get("fva_role") not in ("preload", "save") and r, what="the next page")
 
 
 def _demographics(driver, session: Session, shots: Path | None) -> None:
     from selenium.webdriver.support.ui import Select
 
-    form = _wait(driver, lambda: _by_css(driver, "#jspsych-survey-html-form"), what="demographics")
+    form = _wait(driver, lambda: _by_css(driver, "#jspsych-survey-html-form select"), what="demographics")
+    form = _by_css(driver, "#jspsych-survey-html-form")
     Select(form.find_element("name", "gender")).select_by_value("female")
     form.find_element("name", "age").send_keys("34")
     _shot(driver, session, "demographics", shots)
@@ -165,18 +166,30 @@ def _video_page(driver, session: Session, data: dict, again: bool, shots: Path |
     buttons[0 if again else 1].click()
 
 
-def run_participant(driver, url: str, answers: dict[str, list[int]], item_names: list[str], *,
-                    replay: frozenset[str] = frozenset(), shots: Path | None = None) -> Session:
-    """Take part in the study at ``url``: consent, instructions, demographics, every video (watching
-    those in ``replay`` twice), every rating page answered with ``answers[rating_id]`` (values 1..7
-    in ``item_names`` order), the attention check answered as asked; returns at the final page."""
+def leave_warning(driver) -> bool:
+    """True if leaving the page now would ask first: a ``beforeunload`` handler cancels the event.
+    (The dialog itself cannot be seen here: chromedriver accepts beforeunload prompts by itself.)"""
+    return driver.execute_script("const e = new Event('beforeunload', {cancelable: true}); "
+                                 "window.dispatchEvent(e); return e.defaultPrevented;")
+
+
+def reload_page(driver) -> None:
+    """Reload as the participant would (the browser's reload), and wait for the page."""
+    driver.refresh()
+    _wait(driver, lambda: driver.execute_script("return document.readyState") == "complete", what="the reload")
+
+
+def run_participant(driver, url: str | None, answers: dict[str, list[int]], item_names: list[str], *,
+                    replay: frozenset[str] = frozenset(), shots: Path | None = None,
+                    reload_after: int | None = None) -> Session:
+    """Take part in the study at ``url`` (None: go on from the page the driver is on): consent,
+    instructions, demographics, every video (watching those in ``replay`` twice), every rating
+    page answered with ``answers[rating_id]`` (values 1..7 in ``item_names`` order) and its
+    attention statement as asked; returns at the final page. ``reload_after`` : return on the
+    rating page after that many were answered, leaving it unanswered (to test a reload)."""
     session = Session()
-    driver.get(url)
-    consent = _wait(driver, lambda: _by_css(driver, "#jspsych-html-button-response-btngroup button"), what="consent")
-    _shot(driver, session, "consent", shots)
-    consent.click()                                  # a real click: the gesture that allows autoplay
-    _wait(driver, lambda: _by_css(driver, "#jspsych-instructions-next"), what="instructions").click()
-    _demographics(driver, session, shots)
+    if url is not None:
+        driver.get(url)
     last, replayed = -2, set()
     while True:
         last, data = _next_trial(driver, last)
@@ -184,25 +197,36 @@ def run_participant(driver, url: str, answers: dict[str, list[int]], item_names:
         if role == "final":
             _shot(driver, session, "final", shots)
             return session
-        if role == "video":
+        if role == "consent":
+            consent = _wait(driver, lambda: _by_css(driver, "#jspsych-html-button-response-btngroup button"),
+                            what="consent")
+            _shot(driver, session, "consent", shots)
+            consent.click()                          # a real click: the gesture that allows autoplay
+        elif role == "resume":
+            _shot(driver, session, "resume", shots)
+            _wait(driver, lambda: _by_css(driver, "#jspsych-html-button-response-btngroup button"), what="resume").click()
+        elif role == "instructions":
+            _wait(driver, lambda: _by_css(driver, "#jspsych-instructions-next"), what="instructions").click()
+        elif role == "demographics":
+            _demographics(driver, session, shots)
+        elif role == "video":
             again = data["stimulus_id"] in replay and data["stimulus_id"] not in replayed
             replayed.add(data["stimulus_id"])
             _video_page(driver, session, data, again, shots)
-            continue
-        if role == "save":
-            continue
-        _wait(driver, lambda: _by_css(driver, "#jspsych-survey-likert-next"), what="likert page")
-        if role == "rating":
-            _rate(driver, {"names": item_names, "values": answers[data["rating_id"]]})
+        elif role == "rating":
+            _wait(driver, lambda: _by_css(driver, ".fva-item"), what="rating page")
+            if reload_after is not None and len(session.rated) >= reload_after:
+                return session                       # on this rating page, not answered
+            names = driver.execute_script("return [...document.querySelectorAll('.fva-item')].map(r => r.dataset.name)")
+            wanted = driver.execute_script("return window.FVA_STUDY.attention_answer")
+            values = dict(zip(item_names, answers[data["rating_id"]]), attention=wanted)
+            _rate(driver, {"names": names, "values": [values[n] for n in names]})
             session.rated.append((data["stimulus_id"], data["rating_id"], int(data["rating_position"])))
             if data["side"] != "center":
                 session.pair_poster.append((data["side"], *_poster_halves(driver)))
-            _shot(driver, session, "rating_pair" if data["side"] != "center" else "rating", shots)
-        elif role == "attention":
-            wanted = driver.execute_script("return window.FVA_STUDY.attention_answer") + 1
-            _rate(driver, {"names": ["attention"], "values": [wanted]})
-            _shot(driver, session, "attention", shots)
-        _by_css(driver, "#jspsych-survey-likert-next").click()
+            _shot(driver, session, "rating_attention" if "attention" in names else
+                  ("rating_pair" if data["side"] != "center" else "rating"), shots)
+            _by_css(driver, "#jspsych-survey-html-form-next").click()
 
 
 def wait_download(folder: Path, timeout: float = 15.0) -> Path:

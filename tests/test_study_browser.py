@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from browser_driver import browser_missing, make_driver, run_participant, wait_download
+from browser_driver import browser_missing, leave_warning, make_driver, reload_page, run_participant, wait_download
 from study_helpers import agent, side_by_side, stimulus, write_manifest
 
 pytestmark = [pytest.mark.browser,
@@ -177,6 +177,7 @@ class _StudyServer:
 
         self.received: list[bytes] = []
         self.folder: Path | None = None
+        self.status = 200                      # what /collect answers (500: a failing server)
         server = self
 
         class Handler(http.server.SimpleHTTPRequestHandler):
@@ -186,7 +187,7 @@ class _StudyServer:
             def do_POST(self):
                 body = self.rfile.read(int(self.headers["Content-Length"]))
                 server.received.append(body)
-                self.send_response(200 if self.path == "/collect" else 404)
+                self.send_response(server.status if self.path == "/collect" else 404)
                 self.end_headers()
 
             def log_message(self, *args):
@@ -234,3 +235,154 @@ def test_hosted_preloads_posts_and_redirects(rendered_set, tmp_path):
     v = session.videos[0]
     assert v.video_width > 0 and v.later_time > v.first_time + 0.1 and v.source.startswith("blob:")   # preloaded
     assert any(d.get("fva_role") == "demographics" for d in doc["jspsych_data"])
+
+
+def _wait_for(cond, timeout: float = 15.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise TimeoutError("condition not met")
+
+
+def _csv_answers(text: str) -> dict[tuple[str, str], int]:
+    """{(rating_id, item): rating} of a ratings CSV; an answer given twice fails the test."""
+    import csv
+    import io
+
+    out = {}
+    for row in csv.DictReader(io.StringIO(text)):
+        key = (row["stimulus"], row["item"])
+        assert key not in out, f"answer doubled: {key}"
+        out[key] = int(row["rating"])
+    return out
+
+
+def _expected(rated, answers) -> dict[tuple[str, str], int]:
+    return {(rid, it): answers[rid][i] for _, rid, _ in rated for i, it in enumerate(ITEMS)}
+
+
+def test_reload_mid_study_resumes_without_losing_or_doubling(bundle, tmp_path):
+    driver, dl = _driver(tmp_path, "reload")
+    try:
+        url = (bundle / "index.html").as_uri() + "?pid=p001"
+        driver.get(url)
+        _wait_for(lambda: driver.find_elements("css selector", "#jspsych-html-button-response-btngroup button"))
+        assert not leave_warning(driver)                         # nothing to lose yet
+        first = run_participant(driver, url, ANSWERS["p001"], ITEMS, reload_after=2)
+        kept = driver.execute_script("return JSON.parse(localStorage.getItem(window.fvaStudy.stateKey))")
+        assert sorted(k for k in kept["done"] if k.startswith("rate:")) == sorted(
+            k for k in kept["records"] if k.startswith("rate:"))
+        assert leave_warning(driver)                             # leaving now asks first
+        reload_page(driver)
+        assert driver.execute_script("return window.fvaStudy.jsPsych.getCurrentTrial().data.fva_role") == "resume"
+        rest = run_participant(driver, None, ANSWERS["p001"], ITEMS)
+        csv_file = wait_download(dl)
+        assert not leave_warning(driver)                         # finished: leaving asks nothing
+        reload_page(driver)
+        _wait_for(lambda: driver.find_elements("id", "fva-download"))          # the end again, no restart
+        assert not driver.find_elements("css selector", ".fva-item, #jspsych-html-button-response-btngroup")
+    finally:
+        driver.quit()
+    # the reloaded session started at the first page not answered: nothing shown twice, nothing skipped
+    assert not set(first.rated) & set(rest.rated) and len(first.rated) == 2
+    slot = json.loads((bundle / "assignment.json").read_text())["slots"][0]
+    seen = [sid for sid, _, _ in first.rated + rest.rated]
+    assert list(dict.fromkeys(seen)) == [t["stimulus"] for t in slot["trials"]]
+    assert _csv_answers(csv_file.read_text()) == _expected(first.rated + rest.rated, ANSWERS["p001"])
+
+
+def test_a_failed_post_never_redirects(rendered_set, tmp_path):
+    with _StudyServer() as server:
+        server.folder = tmp_path / "hosted"
+        server.status = 500
+        _fva("study", "bundle", str(rendered_set), "-o", str(server.folder), "--per-participant", "1",
+             "--min-responses", "1", "--seed", "1", "--endpoint", f"{server.url}/collect", "--download", "fallback",
+             "--completion-code", "FVA-OK", "--redirect-url", f"{server.url}/README.txt?cc={{cc}}")
+        driver, dl = _driver(tmp_path, "post500")
+        try:
+            session = run_participant(driver, f"{server.url}/index.html?pid=p001", ANSWERS["p001"], ITEMS)
+            assert len(server.received) == 1                    # tried, and the server said 500
+            time.sleep(5.0)                                      # longer than the redirect delay (4 s)
+            assert driver.current_url.startswith(f"{server.url}/index.html")
+            assert driver.find_elements("id", "fva-unsent") and not driver.find_elements("id", "fva-code")
+            assert wait_download(dl).is_file()                   # --download fallback: the file, at once
+            server.status = 200                                  # the server is back: "Try again"
+            driver.find_element("id", "fva-retry").click()
+            end = time.monotonic() + 15
+            while "README.txt" not in driver.current_url and time.monotonic() < end:
+                time.sleep(0.1)
+            assert driver.current_url.endswith("/README.txt?cc=FVA-OK")
+        finally:
+            driver.quit()
+    assert len(server.received) == 2
+    a, b = (json.loads(x) for x in server.received)
+    assert a["ratings_csv"] == b["ratings_csv"] and len(session.videos) == 1
+
+
+JS_BOXES = """const vis = (el) => { const r = el.getBoundingClientRect(); const s = getComputedStyle(el);
+  return r.width > 1 && r.height > 1 && s.visibility !== 'hidden' && s.display !== 'none' ? r : null; };
+const box = (el) => { const r = vis(el); return r && {x: r.left, y: r.top + scrollY, w: r.width, h: r.height,
+  font: parseFloat(getComputedStyle(el).fontSize), text: el.textContent.trim().slice(0, 40)}; };
+const q = (sel) => [...document.querySelectorAll(sel)].map(box).filter(Boolean);
+const c = document.getElementById('fva-study');
+return {labels: q('.fva-statement, .fva-opt-text, .fva-scale-head span, .fva-progress, .fva-prompt'),
+        radios: q('.fva-opt input'), targets: q('.fva-opt'), button: box(document.getElementById('jspsych-survey-html-form-next')),
+        width: document.documentElement.scrollWidth, inner: [innerWidth, innerHeight],
+        overflow: c.scrollHeight - c.clientHeight};"""
+
+
+def _overlaps(boxes: list[dict]) -> list[tuple[str, str]]:
+    out = []
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            if a["x"] < b["x"] + b["w"] - 0.5 and b["x"] < a["x"] + a["w"] - 0.5 and \
+               a["y"] < b["y"] + b["h"] - 0.5 and b["y"] < a["y"] + a["h"] - 0.5:
+                out.append((a["text"], b["text"]))
+    return out
+
+
+def _rating_page_layout(driver, width: int, height: int, mobile: bool) -> dict:
+    driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride",
+                           {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": mobile})
+    time.sleep(0.3)
+    return driver.execute_script(JS_BOXES)
+
+
+def test_rating_pages_fit_1280x720_and_work_at_390_px(bundle, tmp_path):
+    """Element boxes from the browser: at 390 px no label overlaps another, targets are >= 24 px
+    and nothing is wider than the screen; at 1280x720 a rating page needs no scrolling."""
+    driver, _ = _driver(tmp_path, "layout")
+    try:
+        url = (bundle / "index.html").as_uri() + "?pid=p002"
+        run_participant(driver, url, ANSWERS["p002"], ITEMS, reload_after=0)     # up to the first rating page
+        pages = 0
+        for _ in range(2):                                       # a single agent's page and the next one
+            wide = _rating_page_layout(driver, 1280, 720, False)
+            assert wide["button"]["y"] + wide["button"]["h"] <= 720 and wide["overflow"] <= 0, wide["button"]
+            assert not _overlaps(wide["labels"]) and wide["width"] <= 1280
+            phone = _rating_page_layout(driver, 390, 844, True)
+            assert phone["width"] <= 390, phone["width"]                          # no sideways scrolling
+            assert not _overlaps(phone["labels"]), _overlaps(phone["labels"])[:3]
+            assert all(lb["font"] >= 14 for lb in phone["labels"]) and len(phone["labels"]) >= 8 * 8
+            assert all(r["w"] >= 24 and r["h"] >= 24 for r in phone["radios"])
+            assert all(t["h"] >= 24 and t["w"] >= 200 for t in phone["targets"])  # the whole labelled row is the target
+            names = driver.execute_script("return [...document.querySelectorAll('.fva-item')].map(r => r.dataset.name)")
+            values = dict(zip(ITEMS, ANSWERS["p002"]["neutral"]), attention=3)
+            _rate_page(driver, [values[n] for n in names])
+            pages += 1
+            while driver.execute_script("return (window.fvaStudy.jsPsych.getCurrentTrial() || {data: {}}).data.fva_role") \
+                    not in ("rating", "video"):
+                time.sleep(0.1)
+            if driver.execute_script("return window.fvaStudy.jsPsych.getCurrentTrial().data.fva_role") != "rating":
+                break
+        assert pages >= 1
+    finally:
+        driver.quit()
+
+
+def _rate_page(driver, values: list[int]) -> None:
+    driver.execute_script("""const v = arguments[0];
+        document.querySelectorAll('.fva-item').forEach((row, i) => row.querySelector(`input[value="${v[i]}"]`).click());
+        document.getElementById('jspsych-survey-html-form-next').click();""", values)

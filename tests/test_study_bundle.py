@@ -47,11 +47,22 @@ def test_bundle_contents(manifest, tmp_path):
     assert (out / "lib" / "jspsych.js").read_bytes() == \
         (REPO / "web/node_modules/jspsych/dist/index.browser.min.js").read_bytes()
     licences = (out / "lib" / "LICENSES.txt").read_text()
-    for pkg in ("jspsych 8.3.0 (MIT)", "@jspsych/plugin-video-button-response 2.1.1", "@jspsych/plugin-survey-likert 2.2.0",
-                "random-words", "seedrandom", "Permission is hereby granted"):
+    for pkg in ("jspsych 8.3.0 (MIT)", "@jspsych/plugin-video-button-response 2.1.1",
+                "@jspsych/plugin-survey-html-form 2.1.0", "random-words", "seedrandom", "Permission is hereby granted"):
         assert pkg in licences
+    sections = licences.split("\n==== ")[1:]
+    shipped = [s.split()[0] for s in sections]
+    assert "@jspsych/plugin-survey-likert" not in shipped                 # the page no longer uses it
+    for sec in sections:                                                  # every notice is complete
+        assert re.search(r"^Copyright \S", sec, re.M), sec[:200]
+        assert "Permission is hereby granted" in sec or "SIL OPEN FONT LICENSE Version 1.1" in sec, sec[:200]
+    font = next(sec for sec in sections if sec.startswith("Open Sans"))
+    assert "Copyright 2020 The Open Sans Project Authors" in font and "PERMISSION & CONDITIONS" in font
+    assert "@fontsource/open-sans" in (out / "lib" / "jspsych.css").read_text()   # what the notice is for
+    assert "warning: no --consent FILE.html: participants see the placeholder consent" in res.output
     cfg = _config(out)
     assert cfg["endpoint"] == "https://example.org/collect" and cfg["completion_code"] == "C0DE"
+    assert "no --endpoint" not in res.output and len(cfg["storage_key"]) == 16 and cfg["attention_positions"] == [0]
     assert [i["name"] for i in cfg["items"]] == ["pleasant", "sensitive", "friendly", "helpful", "likable",
                                                  "approachable", "sociable", "unnatural"]
     assert len(cfg["scale_labels"]) == 7 and cfg["csv_columns"][:5] == ["participant", "gender", "stimulus", "item",
@@ -141,6 +152,7 @@ def test_texts_and_consent_override(manifest, tmp_path):
     res = _run("study", "bundle", str(manifest), "-o", str(out), "--per-participant", "1",
                "--consent", str(tmp_path / "consent.html"), "--texts", str(tmp_path / "texts.json"), "--jatos")
     assert res.exit_code == 0, res.output
+    assert "warning: no --consent" not in res.output and "no --endpoint or --jatos" not in res.output   # JATOS collects
     cfg = _config(out)
     assert cfg["consent_html"] == "<p>Our IRB-approved consent text.</p>" and cfg["text"]["replay"] == "Nochmal ansehen"
     assert cfg["text"]["continue"] == "Continue to the questions"

@@ -86,7 +86,8 @@ def assign_cmd(manifest, k, m, participants, pids, spare, seed, output) -> None:
 @click.option("--assignment", "assignment_path", type=PATH,
               help="Assignment from `fva study assign`; default: made now from the options below.")
 @assignment_options
-@click.option("--title", default="How do these virtual agents come across?", show_default=True)
+@click.option("--title", help="Page title [default: 'How do these virtual agents come across?', or 'How do these "
+              "walkers come across?' for a skeleton gait study].")
 @click.option("--consent", type=PATH, help="HTML file with your consent text (replaces the placeholder).")
 @click.option("--texts", type=PATH, help="JSON {key: text} overriding the page's wording (keys in docs/study.md).")
 @click.option("--endpoint", help="URL the page POSTs the results to when hosted over http(s).")
@@ -94,21 +95,28 @@ def assign_cmd(manifest, k, m, participants, pids, spare, seed, output) -> None:
 @click.option("--redirect-url", help="URL opened at the end, {cc}/{pid} replaced (?redirect= overrides it).")
 @click.option("--download", type=click.Choice(["always", "fallback", "never"]), default="always",
               show_default=True, help="Save the ratings CSV as a download: always, or only if the POST failed.")
-@click.option("--no-attention-check", is_flag=True, help="Leave out the attention-check question.")
-@click.option("--randomize-items", is_flag=True, help="Shuffle the order of the rating items per page.")
+@click.option("--attention-checks", type=click.IntRange(0, 100), default=1, show_default=True, metavar="N",
+              help="Rating pages (of N videos spread over each participant's list) that include an instructed "
+                   "statement (\"please choose Somewhat disagree here\"); the CSV's attention column says passed/failed.")
+@click.option("--no-attention-check", is_flag=True, help="The same as --attention-checks 0.")
+@click.option("--randomize-items", is_flag=True,
+              help="Shuffle the order of the rating items per page, seeded per participant (the same on a reload).")
 @click.option("--video-width", type=int, help="Display width of the videos in pixels (default: native).")
 @click.option("--jatos", is_flag=True, help="Load jatos.js and submit results to JATOS.")
 @click.option("--web", "web_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Folder with package.json and node_modules (default: the repo's web/).")
 def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spare, seed, title, consent, texts,
-               endpoint, completion_code, redirect_url, download, no_attention_check, randomize_items,
-               video_width, jatos, web_dir) -> None:
+               endpoint, completion_code, redirect_url, download, attention_checks, no_attention_check,
+               randomize_items, video_width, jatos, web_dir) -> None:
     """Write a self-contained jsPsych 8 study for MANIFEST's videos into a folder.
 
-    Consent, instructions, demographics, then each participant's videos (replayable), each
-    followed by the seven friendliness items and the "unnatural" question per rated agent. The
-    answers download as a ratings CSV that `fva model fit` and `fva study validate` read, and are
-    POSTed to --endpoint when hosted. Runs from file:// and any static host; no network.
+    MANIFEST is the stimulus set's output folder, its manifest.json or its manifest.csv (a
+    validation set or a skeleton gait study). Consent, instructions, demographics, then each
+    participant's videos (replayable, "Video 3 of 6"), each followed by the seven friendliness
+    items and the "unnatural" question per rated agent. Answers are kept in the browser as they
+    are given (a reload resumes), download as a ratings CSV that `fva model fit` and `fva study
+    validate` read, and are POSTed to --endpoint when hosted; a failed POST never redirects.
+    Runs from file:// and any static host; no network.
     """
     from fva_blender.study.bundle import build_bundle, find_runtime
     from fva_blender.io.manifest import read_stimulus_set
@@ -118,16 +126,29 @@ def bundle_cmd(manifest, output, assignment_path, k, m, participants, pids, spar
     stimuli = read_stimulus_set(manifest)
     opts = BundleOptions(title=title, consent_html=_read_text(consent), texts=load_texts(texts) if texts else None,
                          endpoint=endpoint, completion_code=completion_code, redirect_url=redirect_url,
-                         attention_check=not no_attention_check, download=download, video_width=video_width,
-                         randomize_items=randomize_items, jatos=jatos)
+                         attention_checks=0 if no_attention_check else attention_checks, download=download,
+                         video_width=video_width, randomize_items=randomize_items, jatos=jatos)
     a = _bundle_assignment(stimuli, assignment_path, k, m, participants, pids, spare, seed)
-    if download == "never" and not endpoint and not jatos:
-        click.echo("warning: --download never without --endpoint or --jatos: answers are kept only if the "
-                   "participant presses 'Save my answers again'", err=True)
     res = build_bundle(stimuli, output, a, opts, web_dir)
+    for line in bundle_warnings(opts):
+        click.echo(f"warning: {line}", err=True)
     click.echo(f"{res.n_videos} videos, {a.named} listed participants x {a.per_participant} videos "
                f"(+{res.n_slots - a.named} spare), jsPsych {res.runtime['jspsych']}")
     click.echo(f"wrote {res.folder}/ (open {res.index} or host the folder; see README.txt)")
+
+
+def bundle_warnings(opts) -> list[str]:
+    """What a researcher about to host the bundle should hear: a placeholder consent, no place for the data."""
+    out = []
+    if opts.consent_html is None:
+        out.append("no --consent FILE.html: participants see the placeholder consent text (with a note to "
+                   "researchers); use your approved consent form before running the study")
+    if not opts.endpoint and not opts.jatos:
+        where = ("the answers are lost unless the participant presses 'Save my answers'" if opts.download == "never"
+                 else "the answers stay in each participant's Downloads folder (the page asks them to send the file)")
+        out.append(f"no --endpoint or --jatos: hosted online, {where}; fine in a lab (file://), but to collect "
+                   "online give --endpoint URL (see README.txt)")
+    return out
 
 
 def _bundle_assignment(stimuli, path, k, m, participants, pids, spare, seed):

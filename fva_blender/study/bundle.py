@@ -37,11 +37,16 @@ RUNTIME = (
     ("@jspsych/plugin-survey-html-form", "dist/index.browser.min.js", "jsPsychSurveyHtmlForm"),
     ("@jspsych/plugin-preload", "dist/index.browser.min.js", "jsPsychPreload"),
     ("@jspsych/plugin-video-button-response", "dist/index.browser.min.js", "jsPsychVideoButtonResponse"),
-    ("@jspsych/plugin-survey-likert", "dist/index.browser.min.js", "jsPsychSurveyLikert"),
     ("@jspsych/plugin-call-function", "dist/index.browser.min.js", "jsPsychCallFunction"),
 )
 # Packages compiled into jspsych's browser file, whose licences travel with it.
 EMBEDDED = ("auto-bind", "random-words", "seedrandom")
+# Copyright lines of MIT packages whose npm package ships no licence file: jsPsych's own (its
+# repository's license.txt covers the core and the plugins), seedrandom's (its README).
+COPYRIGHT = {"jspsych": "Copyright (c) 2014-2018 Joshua R. de Leeuw", "@jspsych/": "Copyright (c) 2014-2018 Joshua R. de Leeuw",
+             "seedrandom": "Copyright 2019 David Bau"}
+# jspsych.css embeds the Open Sans fonts (@fontsource/open-sans) under the SIL Open Font Licence.
+FONT_LICENCE = "licenses/OFL-1.1-open-sans.txt"
 MIT_TEXT = """Permission is hereby granted, free of charge, to any person obtaining a copy of this software and
 associated documentation files (the "Software"), to deal in the Software without restriction, including
 without limitation the rights to use, copy, modify, merge, publish, distribute, sublicense, and/or sell
@@ -90,17 +95,20 @@ def _licence_text(modules: Path, pkg: str) -> str:
     for f in sorted((modules / pkg).iterdir()):
         if f.is_file() and f.name.lower().startswith(("license", "licence", "copying")):
             return f"{head}\n{f.read_text(encoding='utf-8', errors='replace').strip()}\n"
-    author = meta.get("author")
-    author = author.get("name") if isinstance(author, dict) else author
     repo = meta.get("repository")
     repo = repo.get("url") if isinstance(repo, dict) else repo
-    body = MIT_TEXT if meta.get("license") == "MIT" else "(no licence file in the npm package)\n"
-    return (f"{head}\nThe npm package ships no licence file; its package.json declares "
-            f"{meta.get('license')!r}, author {author}, source {repo}.\n\n{body}")
+    copyright_line = next((line for key, line in COPYRIGHT.items() if pkg == key or (key.endswith("/") and
+                           pkg.startswith(key))), None)
+    if meta.get("license") != "MIT" or copyright_line is None:
+        raise StudyError(f"no licence notice known for the npm package {pkg} ({meta.get('license')!r}): add it to "
+                         f"COPYRIGHT in {__name__} before shipping it in a bundle")
+    return (f"{head}\n(source {repo}; the npm package ships no licence file)\n\nThe MIT License (MIT)\n\n"
+            f"{copyright_line}\n\n{MIT_TEXT}")
 
 
 def copy_runtime(modules: Path, lib: Path) -> tuple[list[str], dict[str, str]]:
-    """Copy the built browser files and jspsych.css into ``lib``; the script paths, package versions."""
+    """Copy the built browser files and jspsych.css into ``lib`` with every licence notice they
+    need (``LICENSES.txt``); returns the script paths and package versions."""
     lib.mkdir(parents=True)
     scripts, versions, licences = [], {}, []
     for pkg, dist, _ in RUNTIME:
@@ -109,11 +117,15 @@ def copy_runtime(modules: Path, lib: Path) -> tuple[list[str], dict[str, str]]:
         scripts.append(f"lib/{name}")
         versions[pkg] = _package(modules, pkg)["version"]
         licences.append(_licence_text(modules, pkg))
-    shutil.copyfile(modules / "jspsych" / "css" / "jspsych.css", lib / "jspsych.css")
+    css = modules / "jspsych" / "css" / "jspsych.css"
+    shutil.copyfile(css, lib / "jspsych.css")
     for pkg in EMBEDDED:
         if (modules / pkg / "package.json").is_file():
-            licences.append(_licence_text(modules, pkg) + f"(compiled into lib/jspsych.js)\n")
-    (lib / "LICENSES.txt").write_text("Third-party code in this folder, with its licences.\n\n"
+            licences.append(_licence_text(modules, pkg) + "(compiled into lib/jspsych.js)\n")
+    if "@fontsource/open-sans" in css.read_text(encoding="utf-8", errors="replace"):
+        font = (modules.parent / FONT_LICENCE).read_text(encoding="utf-8")
+        licences.append(f"==== Open Sans fonts (OFL-1.1), embedded in lib/jspsych.css\n{font}")
+    (lib / "LICENSES.txt").write_text("Third-party code and fonts in this folder, with their licences.\n\n"
                                       + "\n".join(licences), encoding="utf-8")
     return scripts, versions
 
@@ -199,18 +211,21 @@ def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignme
         for name in ("fva-study.js", "fva-study.css"):
             shutil.copyfile(web / "src" / name, tmp / "study" / name)
         minutes = max(2, round(assignment.per_participant * 1.5 + 3))
-        config = study_config(pages, assignment.to_dict(), opts, minutes)
+        manifest_sha = _sha256(stimuli.path)
+        key = hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}".encode()).hexdigest()[:16]
+        config = study_config(pages, assignment.to_dict(), opts, minutes, kind=stimuli.kind,
+                              has_pairs=stimuli.has_pairs, storage_key=key)
         (tmp / "study" / "config.js").write_text(
             "// Written by `fva study bundle`; edit texts or the endpoint here, or rebuild.\n"
             f"window.FVA_STUDY = {json.dumps(config, indent=1)};\n", encoding="utf-8")
-        (tmp / "index.html").write_text(_index_html(opts.title, scripts, opts.jatos), encoding="utf-8")
+        (tmp / "index.html").write_text(_index_html(config["title"], scripts, opts.jatos), encoding="utf-8")
         (tmp / "assignment.json").write_text(json.dumps(assignment.to_dict(), indent=1), encoding="utf-8")
         (tmp / "timeline_variables.json").write_text(json.dumps(timeline_variables(pages), indent=1),
                                                      encoding="utf-8")
         (tmp / "psychopy_conditions.csv").write_text(psychopy_conditions(pages), encoding="utf-8")
         (tmp / "README.txt").write_text(readme_text(stimuli, assignment, opts, versions), encoding="utf-8")
         meta = {"format": "fva-study-bundle/1", "fva_blender": fva_blender.__version__,
-                "manifest": str(stimuli.path), "manifest_sha256": _sha256(stimuli.path), "set": stimuli.name,
+                "manifest": str(stimuli.path), "manifest_sha256": manifest_sha, "set": stimuli.name,
                 "runtime": versions, "videos": len(pages), "slots": len(assignment.slots),
                 "named_slots": assignment.named, "seed": assignment.seed}
         (tmp / MARKER).write_text(json.dumps(meta, indent=1), encoding="utf-8")

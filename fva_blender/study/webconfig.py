@@ -29,6 +29,7 @@ TEXT = {
     "declined": "<p>You did not consent, so the study ends here. Thank you for your interest; you can close this page.</p>",
     "next": "Continue", "previous": "Back", "loading": "Loading the videos...",
     "demographics": "A few questions about you:",
+    "progress": "Video {n} of {of}",
     "replay": "Watch again", "continue": "Continue to the questions",
     "video_prompt": "Watch the video. You can watch it again as often as you like.",
     "video_prompt_pair": "Watch the two agents in the video. You can watch it again as often as you like.",
@@ -39,16 +40,32 @@ TEXT = {
     "subject_single": "the agent", "subject_pair": "the agent on the {side}",
     "side_left": "left", "side_right": "right", "side_center": "centre",
     "attention_prompt": "To show that you read each statement, please choose <b>{label}</b> here.",
+    "resumed": "Welcome back. Your answers so far are kept: you continue where you left off.",
+    "resume": "Continue",
     "thanks": "Thank you for taking part!", "code_is": "Your completion code:",
     "saved_online": "Your answers have been sent.",
-    "post_failed": "Your answers could not be sent. They were saved as a file in your downloads; please send it to the researchers.",
-    "saved_download": "Your answers were saved as a CSV file in your downloads.",
-    "download_again": "Save my answers again",
+    "post_failed": "Your answers could not be sent yet (the connection or the study's server failed). "
+                   "Please keep this page open and press <b>Try again</b>; your completion code appears "
+                   "once they are sent.",
+    "post_failed_file": "If it keeps failing, press <b>Save my answers</b> and send the file to the researchers.",
+    "retry": "Try again", "retrying": "Sending...",
+    "saved_download": "Your answers were saved as a file in your downloads ({file}).",
+    "send_file": "Please send this file to the researchers, as they asked you to.",
+    "download_again": "Save my answers",
     "redirecting": "You will be taken back in a few seconds.", "redirect_link": "Continue now",
 }
+# A skeleton-only gait study (paper Section 4.1) shows a walking figure, not an agent.
+SKELETON_TEXT = {
+    "video_prompt": "Watch the walking figure. You can watch it again as often as you like.",
+    "rate_single": "How do you see the walking figure in the video you just watched?",
+    "subject_single": "the walking figure",
+}
+DEFAULT_TITLE = "How do these virtual agents come across?"
+SKELETON_TITLE = "How do these walkers come across?"
+ATTENTION_ANSWER = 3          # the attention statement asks for this scale point ("Somewhat disagree")
 
 DEFAULT_CONSENT = """<div class="fva-consent"><h2>{title}</h2>
-<p>In this study you will watch {n} short videos of animated virtual agents and say how you see them.
+<p>In this study you will watch {n} short videos of {what} and say how you see them.
 It takes about {minutes} minutes. There are no right or wrong answers.</p>
 <p>Taking part is voluntary; you can stop at any time by closing the page. We record your answers,
 your age and gender, and no other personal information. The answers are used for research only.</p>
@@ -59,10 +76,12 @@ INSTRUCTIONS = (
     "<div class='fva-consent'><h3>What you will do</h3><p>You will see {n} videos, one after another. "
     "Each video plays once by itself; press <b>Watch again</b> as often as you like, then "
     "<b>Continue to the questions</b>.</p><p>After each video you say how much you agree with a few "
-    "statements about the agent, from <i>Strongly disagree</i> to <i>Strongly agree</i>. Some videos show "
-    "two agents: then you rate the left and the right agent separately; the one you rate is shown clearly "
-    "and the other is greyed out.</p></div>",
+    "statements about {subject}, from <i>Strongly disagree</i> to <i>Strongly agree</i>.{pairs}</p>"
+    "<p>Your answers are kept in this browser as you go: if the page is closed or reloaded, open "
+    "the same link again to continue.</p></div>",
 )
+PAIRS_NOTE = (" Some videos show two agents: then you rate the left and the right agent separately; the "
+              "one you rate is shown clearly and the other is greyed out.")
 
 DEMOGRAPHICS_HTML = """<div class="fva-form">
 <label>Gender <select name="gender" required><option value="" disabled selected>please choose</option>
@@ -75,13 +94,13 @@ DEMOGRAPHICS_HTML = """<div class="fva-form">
 class BundleOptions:
     """The choices a researcher makes for one bundle (``fva study bundle`` options)."""
 
-    title: str = "How do these virtual agents come across?"
+    title: str | None = None            # None: DEFAULT_TITLE, or SKELETON_TITLE for a gait study
     consent_html: str | None = None
     texts: dict | None = None
     endpoint: str | None = None
     completion_code: str | None = None
     redirect_url: str | None = None
-    attention_check: bool = True
+    attention_checks: int = 1           # rating pages (videos) that include the attention statement
     download: str = "always"            # always | fallback (only if the POST did not succeed) | never
     video_width: int | None = None
     randomize_items: bool = False
@@ -107,21 +126,43 @@ def load_texts(path: str | Path) -> dict:
     return doc
 
 
-def study_config(stimuli: dict, assignment: dict, opts: BundleOptions, minutes: int) -> dict:
-    """The ``window.FVA_STUDY`` object the page reads (``stimuli``: id -> what the page needs)."""
+def attention_positions(per_participant: int, n_checks: int) -> list[int]:
+    """The videos (0-based positions) whose first rating page holds the attention statement:
+    ``n_checks`` spread evenly over a participant's ``per_participant`` videos."""
+    n = max(0, min(n_checks, per_participant))
+    return sorted({min(per_participant - 1, max(0, round((i + 1) * per_participant / (n + 1)) - 1)) for i in range(n)})
+
+
+def study_title(opts: BundleOptions, kind: str) -> str:
+    return opts.title or (SKELETON_TITLE if kind == "skeletons" else DEFAULT_TITLE)
+
+
+def study_config(stimuli: dict, assignment: dict, opts: BundleOptions, minutes: int, *, kind: str = "",
+                 has_pairs: bool = True, storage_key: str = "") -> dict:
+    """The ``window.FVA_STUDY`` object the page reads (``stimuli``: id -> what the page needs).
+
+    kind : the set's kind ("skeletons": a gait study's wording). storage_key : names this bundle's
+    answers in the browser's localStorage (a different bundle on the same site keeps its own).
+    """
     n = assignment["per_participant"]
-    consent = opts.consent_html or DEFAULT_CONSENT.format(title=html.escape(opts.title), n=n, minutes=minutes)
+    skeletons = kind == "skeletons"
+    title = study_title(opts, kind)
+    text = dict(TEXT, **(SKELETON_TEXT if skeletons else {}), **(opts.texts or {}))
+    what = "a walking figure" if skeletons else "animated virtual agents"
+    consent = opts.consent_html or DEFAULT_CONSENT.format(title=html.escape(title), n=n, minutes=minutes, what=what)
+    subject = "the walking figure" if skeletons else "the agent"
     return {
-        "title": opts.title, "consent_html": consent,
-        "instructions_pages": [p.format(n=n) for p in INSTRUCTIONS],
+        "title": title, "consent_html": consent,
+        "instructions_pages": [p.format(n=n, subject=subject, pairs=PAIRS_NOTE if has_pairs else "")
+                               for p in INSTRUCTIONS],
         "demographics_html": DEMOGRAPHICS_HTML,
         "items": [{"name": k, "prompt": v} for k, v in ITEM_PROMPTS.items()],
-        "scale_labels": list(SCALE_LABELS), "scale_width": None,
+        "scale_labels": list(SCALE_LABELS),
         "gender_values": GENDER_VALUES, "csv_columns": list(CSV_COLUMNS), "pid_params": list(PID_PARAMS),
-        "stimuli": stimuli, "assignment": assignment,
+        "stimuli": stimuli, "assignment": assignment, "seed": assignment["seed"], "storage_key": storage_key,
         "endpoint": opts.endpoint, "post_timeout_ms": 15000, "download": opts.download,
         "completion_code": opts.completion_code, "redirect_url": opts.redirect_url, "redirect_delay_ms": 4000,
-        "attention_check": opts.attention_check, "attention_answer": 2,
+        "attention_positions": attention_positions(n, opts.attention_checks), "attention_answer": ATTENTION_ANSWER,
         "randomize_items": opts.randomize_items, "video_width": opts.video_width,
-        "text": dict(TEXT, **(opts.texts or {})),
+        "text": text,
     }

@@ -30,6 +30,7 @@ class _Result:
 
     def __init__(self, n_frames: int, fps: float):
         self.n_frames, self.fps, self.sheet_image = n_frames, fps, np.zeros((3 * 480, 4 * 480, 3), np.uint8)
+        self.motion_energy = 0.5
 
 
 def _skeleton_set(out: Path) -> Path:

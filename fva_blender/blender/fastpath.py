@@ -28,6 +28,8 @@ from fva_blender.blender.animation import PoseReader, meshes_hidden
 from fva_blender.blender.styles import Figure
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import atomic_path
+from fva_blender.synth.pointlight import POINT_JOINTS, PointLight
+from fva_blender.synth.pointlight import display as pointlight_display
 
 SUBPIXEL_BITS = 4                     # cv2 drawing with 1/16-pixel coordinates
 
@@ -184,14 +186,29 @@ def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int], k
     return kept
 
 
+@dataclass(frozen=True)
+class FastRender:
+    """What ``render_fast`` made: wall seconds (evaluation included when done there), the encoder's
+    pictures of the kept frames, the clip's motion energy (``io.video.MotionEnergy`` of the frames
+    as drawn) and, for a point-light display, the dots as drawn (``synth.pointlight.Display``)."""
+
+    seconds: float
+    kept: dict
+    motion_energy: float
+    dots: object = None
+
+
 def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, colour, background,
-                floor_colour=None, evaluated: Evaluated | None = None,
-                keep: tuple[int, ...] = ()) -> tuple[float, dict]:
+                floor_colour=None, evaluated: Evaluated | None = None, keep: tuple[int, ...] = (),
+                pointlight: PointLight | None = None, seed: int = 0) -> FastRender:
     """Draw and encode the scene's frame range (from ``evaluated``, else evaluated now).
 
-    Returns the wall seconds (evaluation included when done here) and the encoder's pictures of
-    the 0-based frames in ``keep`` (``encode_mp4``: the contact sheet's tiles, so it needs no decode).
+    ``keep`` : 0-based frames whose encoder pictures are returned (``encode_mp4``: the contact
+    sheet's tiles, so it needs no decode). ``pointlight`` : a 13-dot display or a control
+    (``synth.pointlight``) for a ``points`` figure, its randomness from ``seed``.
     """
+    from fva_blender.io.video import MotionEnergy
+
     if not figure.objects:
         raise RenderError("the fast path draws the skeleton and points styles only, not the character mesh")
     t0 = time.perf_counter()
@@ -200,17 +217,38 @@ def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, 
     mats, ends = ev.cameras, ev.ends
     radii = np.array([p.radius_m for p in figure.parts])
     fps = scene.render.fps / scene.render.fps_base
+    focal = [float(np.linalg.norm(m[1, :3])) * size[1] / 2 for m in mats]   # row 1 of P @ V: the focal scale
+    projected = [project(mats[k], ends[k], size) for k in range(len(ev.frames))]
+    dots = None
+    if pointlight is not None and not pointlight.plain:
+        dots, projected, radii = _point_light(figure, projected, radii, pointlight, seed)
+    energy = MotionEnergy()
 
     def drawn():
-        for k in range(len(ev.frames)):
-            px, depth = project(mats[k], ends[k], size)
-            # Row 1 of P @ V is P[1,1] times a unit camera axis (no lens shift): its length is the focal scale.
-            focal_px = float(np.linalg.norm(mats[k][1, :3])) * size[1] / 2
+        for k, (px, depth) in enumerate(projected):
             horizon = _horizon_row(mats[k], scene.camera, size) if floor_colour is not None else None
-            yield draw_frame(px, depth, radii, focal_px, size, colour, background, floor_colour, horizon)
+            rgb = np.ascontiguousarray(draw_frame(px, depth, radii, focal[k], size, colour, background,
+                                                  floor_colour, horizon))
+            energy.add(rgb)
+            yield rgb
 
     kept = encode_mp4(drawn(), out_mp4, fps, size, keep)
-    return time.perf_counter() - t0, kept
+    return FastRender(seconds=time.perf_counter() - t0, kept=kept, motion_energy=energy.value, dots=dots)
+
+
+def _point_light(figure: Figure, projected: list, radii: np.ndarray, spec: PointLight, seed: int):
+    """The dots of ``spec`` in place of the figure's 15 joint spheres: (display, per-frame
+    ``(px (D, 2, 2), depth (D, 2))`` as ``draw_frame`` takes them, radii ``(D,)``)."""
+    missing = [j for j in POINT_JOINTS if j not in figure.labels]
+    if missing:
+        raise RenderError(f"a point-light control needs all 15 point-light joints; this figure lacks {', '.join(missing)}")
+    order = [figure.labels.index(j) for j in POINT_JOINTS]
+    joints_px = np.stack([px[order, 0] for px, _ in projected])           # spheres: both ends coincide
+    joints_depth = np.stack([depth[order, 0] for _, depth in projected])
+    shown = pointlight_display(joints_px, joints_depth, spec, seed)
+    frames = [(np.repeat(shown.px[k][:, None], 2, axis=1), np.repeat(shown.depth[k][:, None], 2, axis=1))
+              for k in range(len(projected))]
+    return shown, frames, np.full(shown.px.shape[1], float(radii[order].mean()))
 
 
 def _horizon_row(matrix: np.ndarray, camera: bpy.types.Object, size: tuple[int, int]) -> float:

@@ -29,6 +29,7 @@ from fva_blender.errors import BVHError, RenderError
 from fva_blender.io import video
 from fva_blender.io.atomic import check_writable_dir
 from fva_blender.io.bvh import read_bvh
+from fva_blender.synth.pointlight import DEFAULT_LIFETIME_FRAMES, PointLight
 
 
 FAST_ENGINE = "fast"
@@ -45,6 +46,9 @@ class RenderOptions:
     resolution : (width, height), even.  fps : output frame rate (the motion is resampled to it).
     camera : ``side|front|three-quarter|viewer``; ``eye_m`` for ``viewer``.  follow : camera follows.
     max_frames : render only the first N frames (quick previews and tests); None = all.
+    control, dots, lifetime_frames : a point-light display's control (``synth.pointlight``:
+    none, inverted, scrambled, limited-lifetime), 13 or 15 dots, a dot's lifetime (frames);
+    style ``points`` on the ``fast`` engine only.
     """
 
     style: str = "character"
@@ -60,10 +64,21 @@ class RenderOptions:
     max_frames: int | None = None
     verbose: bool = False
     lens_mm: float = 50.0
+    control: str = "none"
+    dots: int = 15
+    lifetime_frames: int = DEFAULT_LIFETIME_FRAMES
+
+    @property
+    def pointlight(self) -> PointLight | None:
+        return PointLight(self.control, self.dots, self.lifetime_frames) if self.style == "points" else None
 
     def check(self) -> None:
         """RenderError for any option that cannot work, before Blender does anything."""
         styles.check_style(self.style)
+        spec = PointLight(self.control, self.dots, self.lifetime_frames).check(RenderError)
+        if not spec.plain and (self.style != "points" or self.engine != FAST_ENGINE):
+            raise RenderError(f"a point-light control ({self.control}) or {self.dots} dots needs --style points "
+                              f"and --engine fast (Workbench draws the plain 15-dot display)")
         if self.engine == FAST_ENGINE:
             if self.style == "character":
                 raise RenderError("engine 'fast' (OpenCV drawing) renders the skeleton and points styles only")
@@ -122,6 +137,8 @@ class RenderResult:
     timings_s: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     sheet_image: np.ndarray | None = field(default=None, repr=False)     # the contact sheet as written (BGR)
+    motion_energy: float | None = None        # the fast path measures it on the frames it draws
+    dots: object = field(default=None, repr=False)   # a point-light control's dots as drawn (synth.pointlight.Display)
 
     def paths(self) -> list[Path]:
         return [p for p in (self.mp4, self.sidecar, self.contact_sheet, self.blend, self.png_dir) if p is not None]
@@ -142,12 +159,14 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
                 camera: str = "side", out_mp4: str | Path, blend: str | Path | None = None,
                 png_dir: str | Path | None = None, seed: int = 0, in_place: bool = False,
                 verbose: bool = False, follow: bool = True, max_frames: int | None = None,
-                eye_m: tuple[float, float, float] | None = None, feet: str = "lock") -> RenderResult:
+                eye_m: tuple[float, float, float] | None = None, feet: str = "lock", control: str = "none",
+                dots: int = 15, lifetime_frames: int = DEFAULT_LIFETIME_FRAMES) -> RenderResult:
     """Render the walk in ``src_bvh`` on character ``rig`` (``default``, ``default-b`` or a file).
 
     ``camera="viewer"`` films from ``eye_m`` (world metres; the walk starts at the origin facing -Y).
     ``feet`` : footskate cleanup ``off|floor|lock`` (``retarget.footskate``), with the character's
-    soles measured from its mesh; the detected stances go into the sidecar.
+    soles measured from its mesh; the detected stances go into the sidecar. ``control``, ``dots``,
+    ``lifetime_frames`` : a point-light display's control (``RenderOptions``), seeded by ``seed``.
     """
     from fva_blender.blender.soles import character_sole
     from fva_blender.retarget.footskate import check_mode, report_for_frames
@@ -155,7 +174,8 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
                             fps=float(fps), camera=camera, follow=follow, eye_m=eye_m, seed=seed,
-                            max_frames=max_frames, verbose=verbose)
+                            max_frames=max_frames, verbose=verbose, control=control, dots=dots,
+                            lifetime_frames=lifetime_frames)
     outputs = check_job(options, Outputs(mp4=Path(out_mp4), blend=blend, png_dir=png_dir))
     check_mode(feet)
     t0 = time.perf_counter()
@@ -243,11 +263,11 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
     evaluation pass, when the job made it already (its seconds count as rendering).
     """
     picks = tuple(int(i) for i in video.sheet_picks(n_frames))        # the contact sheet's frames
-    settings, drawn = _film(scene, figure, look, options, outputs, timings, t0, evaluated, picks)
+    settings, fast = _film(scene, figure, look, options, outputs, timings, t0, evaluated, picks)
     t1 = time.perf_counter()
     if outputs.blend is not None:
         rd.save_blend(outputs.blend)
-    tiles = None if drawn is None else {k: pic.to_ndarray(format="bgr24") for k, pic in drawn.items()}
+    tiles = None if fast is None else {k: pic.to_ndarray(format="bgr24") for k, pic in fast.kept.items()}
     sheet_image = video.sheet_image(outputs.mp4, n_frames=n_frames, frames=tiles)
     sheet = video.write_png(sheet_image, video.sheet_path(outputs.mp4))
     timings["outputs_s"] = time.perf_counter() - t1
@@ -258,6 +278,7 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
         "frames": {"count": n_frames, "start": scene.frame_start, "end": scene.frame_end, "fps": options.fps},
         "resolution": list(options.resolution),
         "seed": options.seed,
+        **({"pointlight": _pointlight_facts(options, fast)} if options.style == "points" else {}),
         "outputs": {"mp4": outputs.mp4.name, "contact_sheet": sheet.name,
                     "blend": outputs.blend and outputs.blend.name, "png_dir": outputs.png_dir and str(outputs.png_dir)},
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
@@ -266,15 +287,28 @@ def film_and_record(scene, figure: styles.Figure, look: styles.Look, options: Re
     return RenderResult(mp4=outputs.mp4, sidecar=sidecar, contact_sheet=sheet, blend=outputs.blend,
                         png_dir=outputs.png_dir, n_frames=n_frames, fps=options.fps,
                         resolution=tuple(options.resolution), timings_s=timings,
-                        warnings=settings.warnings + tuple(warnings), sheet_image=sheet_image)
+                        warnings=settings.warnings + tuple(warnings), sheet_image=sheet_image,
+                        motion_energy=None if fast is None else fast.motion_energy,
+                        dots=None if fast is None else fast.dots)
+
+
+def _pointlight_facts(options: RenderOptions, fast) -> dict:
+    """The sidecar's record of a point-light display: control, dots, lifetime, where the figure was."""
+    facts = {"control": options.control, "dots": options.dots, "seed": options.seed}
+    if options.control == "limited-lifetime":
+        facts["lifetime_frames"] = options.lifetime_frames
+    shown = None if fast is None else fast.dots
+    if shown is not None:
+        facts.update(centre_px=[round(c, 3) for c in shown.centre_px], box_px=[round(c, 3) for c in shown.box_px])
+    return facts
 
 
 def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOptions, outputs: Outputs,
           timings: dict, t0: float, evaluated: fastpath.Evaluated | None = None, picks: tuple[int, ...] = ()
-          ) -> tuple[rd.EngineSettings, dict | None]:
+          ) -> tuple[rd.EngineSettings, fastpath.FastRender | None]:
     """Render the MP4 (and PNG sequence) with the chosen engine; fills ``timings``. Returns the
-    engine settings and, on the fast path, the encoder's pictures of the frames ``picks`` (0-based:
-    the contact sheet's), else None."""
+    engine settings and, on the fast path, what it drew (``FastRender``: the encoder's pictures
+    of the frames ``picks``, 0-based, the contact sheet's; motion energy; dots), else None."""
     if options.engine == FAST_ENGINE:
         settings = rd.EngineSettings(engine=FAST_ENGINE, quality=options.quality, blender_engine="",
                                      antialiasing="LINE_AA", samples=None, seed=options.seed, denoise=False,
@@ -282,11 +316,11 @@ def _film(scene, figure: styles.Figure, look: styles.Look, options: RenderOption
         before = 0.0 if evaluated is None else evaluated.seconds
         timings["scene_s"] = time.perf_counter() - t0 - before
         colour = styles.POINT_COLOUR if options.style == "points" else FAST_SKELETON
-        seconds, drawn = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
-                                              floor_colour=FAST_FLOOR if look.floor else None,
-                                              evaluated=evaluated, keep=picks)
-        timings["render_s"] = before + seconds
-        return settings, drawn
+        fast = fastpath.render_fast(scene, figure, outputs.mp4, colour=colour, background=look.background,
+                                    floor_colour=FAST_FLOOR if look.floor else None, evaluated=evaluated, keep=picks,
+                                    pointlight=options.pointlight, seed=options.seed)
+        timings["render_s"] = before + fast.seconds
+        return settings, fast
     settings = rd.configure_engine(scene, options.engine, options.quality, seed=options.seed,
                                    denoise=options.denoise, flat=look.flat)
     timings["scene_s"] = time.perf_counter() - t0

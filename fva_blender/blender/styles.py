@@ -12,7 +12,7 @@ world metres, sized by the character's height.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from fva_blender.blender import session  # noqa: F401  (first: imports bpy itself)
 
@@ -21,6 +21,7 @@ import numpy as np
 
 from fva_blender.blender.scene import material
 from fva_blender.errors import RenderError
+from fva_blender.synth import pointlight
 
 STYLES = ("character", "skeleton", "points")
 
@@ -39,9 +40,7 @@ SKELETON_SEGMENTS = (
 )
 TORSO = {"hips", "spine", "spine1", "spine2", "neck"}
 # The 15 markers of a point-light walker: head, neck, shoulders, elbows, wrists, pelvis, hips, knees, ankles.
-POINT_JOINTS = ("head_centre", "neck", "left_arm", "right_arm", "left_forearm", "right_forearm",
-                "left_hand", "right_hand", "hips", "left_upleg", "right_upleg", "left_leg", "right_leg",
-                "left_foot", "right_foot")
+POINT_JOINTS = pointlight.POINT_JOINTS
 
 
 @dataclass(frozen=True)
@@ -153,6 +152,11 @@ def skeleton_parts(character) -> list[tuple[str, np.ndarray, list]]:
 
 def point_parts(character) -> list[tuple[str, np.ndarray, list]]:
     """``[(bone name, vertices, faces)]``: 15 small spheres (see ``POINT_JOINTS``)."""
+    return [part for _, part in _labelled_points(character)]
+
+
+def _labelled_points(character) -> list[tuple[str, tuple[str, np.ndarray, list]]]:
+    """``point_parts`` with the canonical joint of each sphere (``POINT_JOINTS`` order)."""
     found, pos, tips = _joint_positions(character)
     h = float(character.height_m)
     names = character.skeleton.names
@@ -160,9 +164,9 @@ def point_parts(character) -> list[tuple[str, np.ndarray, list]]:
     for c in POINT_JOINTS:
         if c == "head_centre":
             top = tips.get("head", pos["head"] + [0, 0, 0.12 * h])
-            parts.append((names[found["head"]], *uv_sphere(0.5 * (pos["head"] + top), 0.022 * h)))
+            parts.append((c, (names[found["head"]], *uv_sphere(0.5 * (pos["head"] + top), 0.022 * h))))
         elif c in found:
-            parts.append((names[found[c]], *uv_sphere(pos[c], 0.022 * h)))
+            parts.append((c, (names[found[c]], *uv_sphere(pos[c], 0.022 * h))))
     return parts
 
 
@@ -184,10 +188,14 @@ class Part:
 
 @dataclass
 class Figure:
-    """The geometry a style added: the mesh object and its parts (empty for ``character``)."""
+    """The geometry a style added: the mesh object and its parts (empty for ``character``).
+
+    labels : the canonical joint of each part, for ``points`` (``POINT_JOINTS`` names), else empty.
+    """
 
     objects: list
     parts: list[Part]
+    labels: list[str] = field(default_factory=list)
 
 
 def rigid_mesh(name: str, parts: list[tuple[str, np.ndarray, list]], rig: bpy.types.Object,
@@ -249,5 +257,7 @@ def apply_style(character, style: str) -> Figure:
         ob, parts = rigid_mesh(f"{character.name}_skeleton", skeleton_parts(character), character.rig, mat)
     else:
         mat = material("PointLight", POINT_COLOUR, emission=1.0)
-        ob, parts = rigid_mesh(f"{character.name}_points", point_parts(character), character.rig, mat)
+        labelled = _labelled_points(character)
+        ob, parts = rigid_mesh(f"{character.name}_points", [p for _, p in labelled], character.rig, mat)
+        return Figure([ob], parts, [label for label, _ in labelled])
     return Figure([ob], parts)

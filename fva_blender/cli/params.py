@@ -67,3 +67,25 @@ def rig_file(rig: str | Path) -> Path:
     from fva_blender.retarget.maps import RIGS_DIR
 
     return RIGS_DIR / f"{BUILTIN.get(str(rig), str(rig))}.toml"
+
+
+# The point-light controls (fva_blender.synth.pointlight), kept here so --help stays fast.
+CONTROLS = ("none", "inverted", "scrambled", "limited-lifetime")
+
+
+def pointlight_options(f):
+    """``--control``, ``--dots`` and ``--lifetime`` for point-light displays (``--style points``)."""
+    for deco in reversed([
+        click.option("--control", type=click.Choice(CONTROLS), default="none", show_default=True,
+                     help="Point-light control (--style points, fast engine): inverted = upside down about the "
+                          "figure's centre; scrambled = each dot keeps its motion but starts at a random place in "
+                          "the figure's box; limited-lifetime = each dot shows for --lifetime frames at a random "
+                          "point of the limbs, then moves. Seeded by --seed."),
+        click.option("--dots", type=click.Choice(("15", "13")), default="15", show_default=True,
+                     help="15 dots (head, neck, shoulders, elbows, wrists, pelvis, hips, knees, ankles) or Cutting's 13 "
+                          "(no neck, no pelvis); 13 needs the fast engine."),
+        click.option("--lifetime", "lifetime_frames", type=click.IntRange(1, 1000), default=6, show_default=True,
+                     metavar="N", help="Frames a limited-lifetime dot stays at one place of the limbs."),
+    ]):
+        f = deco(f)
+    return f

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import FPS, rig_file
+from fva_blender.cli.params import FPS, pointlight_options, rig_file
 from fva_blender.errors import RenderError
 from fva_blender.io.checks import check_outputs, quote
 
@@ -112,8 +112,9 @@ def render() -> None:
 @click.option("--in-place", is_flag=True, help="Remove the walk's horizontal travel (treadmill).")
 @click.option("--feet", type=click.Choice(FEET_MODES), default="lock", show_default=True,
               help=FEET_HELP + " The detected stances go in the sidecar.")
+@pointlight_options
 def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out, blend, png_dir, frames,
-         seed, verbose, in_place, feet) -> None:
+         seed, verbose, in_place, feet, control, dots, lifetime_frames) -> None:
     """Render the walk in SRC.bvh on a character.
 
     \b
@@ -127,6 +128,7 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
       fva render gait walk.bvh -o renders/walk.mp4
       fva render gait walk.bvh --style skeleton --camera front -o renders/walk_skel.mp4
       fva render gait walk.bvh --rig Xbot.glb --engine cycles --quality final -o renders/xbot.mp4
+      fva render gait walk.bvh --style points --engine fast --control scrambled --seed 3 -o scrambled.mp4
     """
     check_outputs(render_outputs(out, blend), [src, rig_file(rig)])     # before bpy is even imported
     from fva_blender.blender.jobs import render_gait
@@ -135,5 +137,6 @@ def gait(src, rig, style, engine, quality, resolution, fps, camera, fixed_camera
     result = render_gait(src, rig=rig, style=style, engine=engine, quality=quality,
                          resolution=parse_resolution(resolution), fps=fps, camera=camera, out_mp4=out,
                          blend=blend, png_dir=png_dir, seed=seed, in_place=in_place, verbose=verbose,
-                         follow=not fixed_camera, max_frames=frames, feet=feet)
+                         follow=not fixed_camera, max_frames=frames, feet=feet, control=control, dots=int(dots),
+                         lifetime_frames=lifetime_frames)
     report(result, shown)

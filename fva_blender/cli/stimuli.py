@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import pointlight_options
 from fva_blender.errors import SceneError
 
 
@@ -131,18 +132,26 @@ def _shown(path) -> str:
 @click.option("--across", is_flag=True, help="Walk across the frame (fixed camera) instead of in place.")
 @click.option("--rig", default="default", show_default=True, help="Figure whose proportions the skeleton has.")
 @click.option("--fps", type=float, default=30.0, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the set; each video's seed (a point-light control's randomness) derives from it and its id.")
+@pointlight_options
 def skeletons(bvh_dir, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, style, engine, duration,
-              across, rig, fps, seed) -> None:
+              across, rig, fps, seed, control, dots, lifetime_frames) -> None:
     """One skeleton-only video per gait in DIR_OF_BVH (paper Section 4.1), same camera for all.
 
     \b
     rating_id = the BVH's stem, so `fva model fit RATINGS.csv --gaits DIR_OF_BVH` reads the study.
-    Example:
-      fva stimuli skeletons ~/cmu_walks -o renders/gait_study --jobs 2
+    Point-light displays with the controls of biological-motion research: --style points
+    --control none|inverted|scrambled|limited-lifetime (--dots 13|15). confounds.csv has each
+    video's motion energy (mean absolute frame difference) to match conditions on.
+    Examples:
+      fva stimuli skeletons ~/cmu_walks -o renders/gait_study
+      fva stimuli skeletons ~/cmu_walks -o renders/pld_scrambled --style points --control scrambled --seed 1
     """
     from fva_blender.stimuli.skeletons import skeleton_jobs
+    from fva_blender.synth.pointlight import PointLight
 
+    spec = PointLight(control=control, dots=int(dots), lifetime_frames=lifetime_frames)
     jobs, info = skeleton_jobs(bvh_dir, out, style=style, engine=engine, duration_s=duration, in_place=not across,
-                               rig=rig, fps=fps, seed=seed, max_frames=max_frames)
+                               rig=rig, fps=fps, seed=seed, max_frames=max_frames, pointlight=spec)
     _run(jobs, info, out, jobs_n, dask_local, scheduler, shard, chunk)

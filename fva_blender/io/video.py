@@ -165,6 +165,43 @@ def frame_differences(frames: np.ndarray) -> np.ndarray:
     return np.abs(np.diff(f, axis=0)).mean(axis=(1, 2, 3))
 
 
+LUMA_BGR = np.array([[0.0722, 0.7152, 0.2126]])      # Rec. 709 luma weights, in OpenCV's BGR order
+LUMA_RGB = LUMA_BGR[:, ::-1].copy()
+
+
+class MotionEnergy:
+    """Motion energy of a clip: the mean absolute difference of consecutive frames' luma
+    (Rec. 709, 0-255), over every pixel and every pair of frames; frames are fed one by one
+    (``add``), so a renderer measures what it draws without keeping the clip."""
+
+    def __init__(self):
+        self._prev = None
+        self._total = 0.0
+        self.pairs = 0
+
+    def add(self, frame: np.ndarray, order: str = "rgb") -> None:
+        """One ``(H, W, 3) uint8`` frame, RGB (or ``order="bgr"``)."""
+        import cv2
+
+        y = cv2.transform(np.ascontiguousarray(frame), LUMA_RGB if order == "rgb" else LUMA_BGR)
+        if self._prev is not None:
+            self._total += cv2.mean(cv2.absdiff(y, self._prev))[0]
+            self.pairs += 1
+        self._prev = y
+
+    @property
+    def value(self) -> float:
+        return round(self._total / self.pairs, 4) if self.pairs else 0.0
+
+
+def motion_energy(path: str | Path) -> float:
+    """``MotionEnergy`` of every decoded frame of the video ``path``."""
+    energy = MotionEnergy()
+    for frame in iter_frames(path):
+        energy.add(frame)
+    return energy.value
+
+
 def sheet_path(video: str | Path) -> Path:
     """Where the contact sheet of ``video`` goes: ``walk.mp4`` -> ``walk.sheet.png`` beside it."""
     video = Path(video)

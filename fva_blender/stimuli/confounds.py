@@ -1,7 +1,10 @@
 """Confounds: what differs between stimuli besides the intended cues.
 
 Per stimulus: duration, mean walking speed (of the gait, from its BVH), on-screen figure height
-(pixels, from the rendered frames) and mean luminance (Rec. 709 luma of the rendered frames, 0-255).
+(pixels, from the rendered frames), mean luminance (Rec. 709 luma of the rendered frames, 0-255)
+and motion energy (the mean absolute difference of consecutive frames' luma, 0-255: how much of
+the picture changes per frame; ``io.video.MotionEnergy``, measured by the fast path on every frame
+it draws, else on the decoded video), so conditions can be matched on it.
 A researcher checks in ``confounds.csv`` / ``confounds.png`` that, say, the three gait videos do not
 also differ in how large or how bright the figure is. Pure Python (PyAV/OpenCV via ``io.video``).
 """
@@ -21,7 +24,7 @@ LABEL_BOX = (52, 24)               # (w, h) px of a tile's frame-number label, t
 SAMPLES = 12                       # frames examined per video (evenly spaced, like the contact sheet)
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 COLUMNS = ("id", "group", "duration_s", "walking_speed_m_s", "figure_height_px", "figure_height_frac",
-           "mean_luminance")
+           "mean_luminance", "motion_energy")
 
 
 def walking_speed_m_s(bvh: str | Path | None) -> float:
@@ -139,7 +142,7 @@ def preload_chart() -> None:
 
 
 def plot_confounds(out_png: Path, rows: list[list]) -> Path:
-    """Four bar panels (duration, speed, figure height, luminance), stimuli coloured by group."""
+    """Five bar panels (duration, speed, figure height, luminance, motion energy), by group colour."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -150,8 +153,8 @@ def plot_confounds(out_png: Path, rows: list[list]) -> Path:
     singles = len(groups) == len(rows)          # a gait study: every video is its own group, no legend
     colours = {g: plt.cm.tab10(0 if singles else i % 10) for i, g in enumerate(groups)}
     panels = (("duration (s)", 2), ("mean walking speed (m/s)", 3), ("figure height (px)", 4),
-              ("mean luminance (0-255)", 6))
-    fig, axes = plt.subplots(1, 4, figsize=(16, max(3.0, 0.28 * len(ids) + 1.2)), sharey=True)
+              ("mean luminance (0-255)", 6), ("motion energy (mean |frame diff|)", 7))
+    fig, axes = plt.subplots(1, len(panels), figsize=(19, max(3.0, 0.28 * len(ids) + 1.2)), sharey=True)
     for ax, (title, col) in zip(axes, panels):
         vals = [float(r[col]) if r[col] != "" else 0.0 for r in rows]
         ax.barh(range(len(ids)), vals, color=[colours[r[1]] for r in rows])
@@ -164,7 +167,7 @@ def plot_confounds(out_png: Path, rows: list[list]) -> Path:
         fig.legend(handles, groups, loc="lower center", ncol=min(len(groups), 8), fontsize=8, frameon=False)
     fig.suptitle("Confounds per stimulus: conditions should differ only in the intended cues", fontsize=11)
     height_in = fig.get_size_inches()[1]       # fixed margins: tight_layout would draw the figure twice
-    fig.subplots_adjust(left=min(0.4, (0.25 + 0.07 * max(map(len, ids))) / 16), right=0.99, wspace=0.08,
+    fig.subplots_adjust(left=min(0.4, (0.25 + 0.07 * max(map(len, ids))) / 19), right=0.99, wspace=0.08,
                         top=1 - 0.75 / height_in, bottom=0.85 / height_in)
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=100, metadata={"Software": None})

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 from fva_blender import __version__
 from fva_blender.behavior.agents import AgentSpec
+from fva_blender.synth.pointlight import DEFAULT_LIFETIME_FRAMES
 
 JOB_FORMAT = "fva-stimulus-job/1"
 
@@ -55,6 +56,9 @@ class RenderSpec:
     max_frames: int | None = None
     follow: bool = True
     eye_m: tuple[float, float, float] | None = None     # camera "viewer": a fixed camera position
+    control: str = "none"                                 # point-light control (synth.pointlight)
+    dots: int = 15
+    lifetime_frames: int = DEFAULT_LIFETIME_FRAMES
 
 
 @dataclass(frozen=True)

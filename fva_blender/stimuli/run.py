@@ -20,6 +20,7 @@ from pathlib import Path
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.stimuli import confounds
+from fva_blender.io import video
 from fva_blender.io.digest import sha256_file
 from fva_blender.stimuli.job import Job
 
@@ -104,7 +105,10 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
     n, fps = int(result.n_frames), float(result.fps)
     seen = confounds.sheet_confounds(stage / names["contact_sheet"], tuple(job.render.resolution), n,
                                      image=result.sheet_image)
-    conf = {"walking_speed_m_s": _walking_speed(job, facts), **seen}
+    energy = result.motion_energy
+    if energy is None:                  # a Blender engine: measured on the decoded video
+        energy = video.motion_energy(stage / names["file"])
+    conf = {"walking_speed_m_s": _walking_speed(job, facts), **seen, "motion_energy": energy}
     agents = [{"rating_id": a.rating_id, "side": a.side,
                "f_pred": None if a.f_pred is None else (a.f_pred[0] if a.f_pred[0] == a.f_pred[1] else list(a.f_pred)),
                "cues": dict(a.cues), "rig": a.spec.rig, "description": a.description, "action": a.spec.action,
@@ -117,7 +121,16 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
             "resolution": list(r.resolution), "duration_s": round(n / fps, 4), "description": job.description,
             "seed": job.seed, "agents": agents, "inputs": job.inputs,
             "render": {"style": r.style, "engine": r.engine, "quality": r.quality, "camera": r.camera,
-                       "framing": r.framing}, "confounds": {"duration_s": round(n / fps, 4), **conf}}
+                       "framing": r.framing, **_pointlight_entry(r)}, "confounds": {"duration_s": round(n / fps, 4), **conf}}
+
+
+def _pointlight_entry(r) -> dict:
+    if r.style != "points":
+        return {}
+    out = {"control": r.control, "dots": r.dots}
+    if r.control == "limited-lifetime":
+        out["lifetime_frames"] = r.lifetime_frames
+    return out
 
 
 def _render(job: Job, mp4: Path):

@@ -31,7 +31,7 @@ def options_of(job: Job, **extra) -> RenderOptions:
         extra.setdefault("eye_m", tuple(r.eye_m))
     return RenderOptions(style=r.style, engine=r.engine, quality=r.quality, resolution=tuple(r.resolution),
                          fps=float(r.fps), camera=r.camera, follow=r.follow, seed=job.seed, max_frames=r.max_frames,
-                         **extra)
+                         control=r.control, dots=r.dots, lifetime_frames=r.lifetime_frames, **extra)
 
 
 def target_frames(job: Job, natural: int) -> int:

@@ -18,6 +18,7 @@ from fva_blender.behavior.agents import AgentSpec
 from fva_blender.errors import SceneError
 from fva_blender.stimuli.expand import hashed_inputs
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec, derive_seed
+from fva_blender.synth.pointlight import PointLight
 
 LENS_TAN_HALF_H = 18.0 / 50.0        # the stage's 50 mm lens on a 36 mm sensor (blender/scene.py)
 FIGURE_M = 1.9                       # a generous standing height to frame (the built-in figures are ~1.75 m)
@@ -60,10 +61,18 @@ def gait_files(folder: str | Path) -> list[Path]:
 def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skeleton", engine: str = "fast",
                   duration_s: float = 4.0, in_place: bool = True, rig: str = "default",
                   resolution: tuple[int, int] = (640, 480), fps: float = 30.0, seed: int = 0,
-                  max_frames: int | None = None) -> tuple[list[Job], dict]:
-    """The jobs of a skeleton study over ``folder``'s BVH files, and the manifest's ``set`` block."""
+                  max_frames: int | None = None, pointlight: PointLight = PointLight()) -> tuple[list[Job], dict]:
+    """The jobs of a skeleton study over ``folder``'s BVH files, and the manifest's ``set`` block.
+
+    pointlight : for ``style="points"``, the control and dots (``synth.pointlight``); each video's
+    randomness comes from its own seed (derived from ``seed`` and its id).
+    """
     from fva_blender.io.bvh import read_bvh
 
+    pointlight.check(SceneError)
+    if not pointlight.plain and (style != "points" or engine != "fast"):
+        raise SceneError(f"--control {pointlight.control} / --dots {pointlight.dots} need --style points and "
+                         f"--engine fast")
     files = gait_files(folder)
     ids: dict[str, Path] = {}
     for f in files:
@@ -80,16 +89,23 @@ def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skel
     eye = (side_distance_m(resolution, path_m), 0.0, EYE_Z_M)
     spec = RenderSpec(style=style, engine=engine, quality="preview", resolution=tuple(resolution), fps=float(fps),
                       camera="viewer", framing="full", duration_s=float(duration_s), max_frames=max_frames,
-                      follow=in_place, eye_m=eye)
+                      follow=in_place, eye_m=eye, control=pointlight.control, dots=pointlight.dots,
+                      lifetime_frames=pointlight.lifetime_frames)
     out = str(Path(out_dir).resolve())
     jobs = []
     for sid, f in sorted(ids.items()):
         walk = AgentSpec(rig=rig, action="walk", bvh=str(f.resolve()), in_place=in_place, label=f.stem)
         agent = AgentJob(rating_id=f.stem, spec=walk, description=f"skeleton walk of {f.name}")
-        jobs.append(Job(id=sid, group=sid, kind="gait", description=f"gait {f.stem} ({style}, "
+        look = style if style != "points" or pointlight.plain else (
+            f"points, {pointlight.dots} dots, {pointlight.control}")
+        jobs.append(Job(id=sid, group=sid, kind="gait", description=f"gait {f.stem} ({look}, "
                         f"{'in place' if in_place else 'across the frame'})", seed=derive_seed(seed, sid),
                         agents=(agent,), render=spec, inputs=hashed_inputs({"motion": str(f)}), out_dir=out))
     digest = hashlib.sha256("".join(f"{j.id}:{j.inputs['motion']['sha256']}\n" for j in jobs).encode()).hexdigest()
     set_info = {"name": Path(folder).resolve().name, "file": str(Path(folder).resolve()), "sha256": digest,
-                "kind": "skeletons"}
+                "kind": "skeletons", "style": style,
+                **({"pointlight": {"control": pointlight.control, "dots": pointlight.dots,
+                                   **({"lifetime_frames": pointlight.lifetime_frames}
+                                      if pointlight.control == "limited-lifetime" else {})}}
+                   if style == "points" else {})}
     return jobs, set_info

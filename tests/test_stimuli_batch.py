@@ -253,3 +253,15 @@ def test_measured_sides_must_match_the_manifest():
     check_sides(job, {"agents": [{"label": "r1.0", "side": "left"}, {"label": "r1.1", "side": "right"}]})
     with pytest.raises(RenderError, match="should stand left but was rendered right"):
         check_sides(job, {"agents": [{"label": "r1.0", "side": "right"}]})
+
+
+def test_default_jobs_are_the_cores_this_process_may_use_within_memory(monkeypatch):
+    from fva_blender.stimuli import executors
+
+    monkeypatch.setattr(executors.os, "sched_getaffinity", lambda pid: {0, 3, 5})
+    monkeypatch.setattr(executors, "_available_memory", lambda: 64 << 30)
+    assert executors.default_workers() == 3                      # the allowed cores, not os.cpu_count()
+    monkeypatch.setattr(executors, "_available_memory", lambda: int(2.5 * (1 << 30)))
+    assert executors.default_workers() == 2                      # memory for two workers only
+    monkeypatch.setattr(executors, "_available_memory", lambda: 1 << 20)
+    assert executors.default_workers() == 1

@@ -18,8 +18,9 @@ def executor_options(f):
     for deco in reversed([
         click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False), metavar="DIR",
                      help="Output folder (shared by every worker): videos, contact sheets, sidecars, manifest."),
-        click.option("--jobs", "jobs_n", type=click.IntRange(1, 256), default=1, show_default=True,
-                     help="Tasks run at once on this machine, each in a fresh worker interpreter (never forked)."),
+        click.option("--jobs", "jobs_n", type=click.IntRange(1, 256), default=None, metavar="N",
+                     help="Tasks run at once on this machine, each in a fresh worker interpreter (never forked) "
+                          "[default: the cores this process may use, as far as memory allows (1 GB each)]."),
         click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
                      help="Start a Dask LocalCluster of N worker processes (1 thread each) and run on it."),
         click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
@@ -35,13 +36,17 @@ def executor_options(f):
     return f
 
 
-def _executor(jobs_n: int, dask_local: int | None, scheduler: str | None) -> tuple[str, int]:
+def _executor(jobs_n: int | None, dask_local: int | None, scheduler: str | None) -> tuple[str, int]:
     if dask_local and scheduler:
         raise SceneError("give either --dask-local N or --scheduler ADDRESS, not both")
     if scheduler:
         return "dask", 0
     if dask_local:
         return "dask", dask_local
+    if jobs_n is None:
+        from fva_blender.stimuli.executors import default_workers
+
+        jobs_n = default_workers()
     return ("pool", jobs_n) if jobs_n > 1 else ("serial", 1)
 
 
@@ -71,10 +76,30 @@ def _summary(s) -> None:
                + ("" if s.complete else f" (incomplete: {len(s.missing)} stimuli missing)"))
     if (s.out_dir / "confounds.csv").is_file():
         click.echo(f"confounds: {s.out_dir / 'confounds.csv'} and {s.out_dir / 'confounds.png'}")
+    for line in _gait_picks(s.manifest):
+        click.echo(line)
     for sid, err in sorted(s.failed.items()):
         click.echo(f"failed: {sid}: {err}", err=True)
     if s.failed:
         raise SystemExit(1)
+
+
+def _gait_picks(manifest: Path) -> list[str]:
+    """One line per walking agent of a rendered set: the gait the model picked, its f and |f - f_des|."""
+    import json
+
+    try:
+        doc = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    lines = []
+    for st in doc.get("stimuli", []):
+        for a in st.get("agents", []):
+            d = a.get("decision") or {}
+            if a.get("action") == "walk" and "gait_f" in d:
+                lines.append(f"gait: {a['rating_id']}: f = {d['f_des']:g} -> {d['gait']} (f = {d['gait_f']:.3f}, "
+                             f"|delta f| = {d['delta_f']:.3f}, {d.get('gait_source', '?')})")
+    return lines
 
 
 @click.group()
@@ -89,7 +114,10 @@ def stimuli() -> None:
               help="preview (the set's default: Workbench 640x480) or final (Cycles).")
 @click.option("--duration", type=click.FloatRange(0.1, 600), default=None, metavar="S",
               help="Override every stimulus's duration (seconds).")
-def render(set_file, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, quality, duration) -> None:
+@click.option("--library", "library", type=click.Path(dir_okay=False, exists=True), default=None, metavar="GAITS.toml",
+              help="Gait library to pick gaits from instead of the set's [set] library, e.g. the one "
+                   "`fva model fit` wrote from your gait study: each walk gets the gait with the nearest f.")
+def render(set_file, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, quality, duration, library) -> None:
     """Render every stimulus of SET.toml into DIR (see docs/scenes.md for the format).
 
     \b
@@ -102,11 +130,16 @@ def render(set_file, out, jobs_n, dask_local, scheduler, shard, chunk, max_frame
       fva stimuli render scenes/validation.toml -o renders/validation
       fva stimuli render scenes/validation.toml -o renders/validation --jobs 2
       fva stimuli render scenes/validation.toml -o /shared/val --quality final --scheduler tcp://head:8786
+      fva stimuli render scenes/validation.toml -o renders/validation --library fitted.toml
     """
+    from dataclasses import replace
+
     from fva_blender.stimuli.expand import expand_set, sha256_file
     from fva_blender.stimuli.scenes import load_set
 
     s = load_set(set_file)
+    if library is not None:
+        s = replace(s, library=Path(library).resolve())
     jobs = expand_set(s, out, quality=quality, max_frames=max_frames, duration_s=duration)
     info = {"name": s.name, "file": _shown(set_file), "sha256": sha256_file(set_file)}
     _run(jobs, info, out, jobs_n, dask_local, scheduler, shard, chunk)

@@ -186,7 +186,7 @@ def collect_cmd(results, output, exclude_failed_attention) -> None:
     ratings CSV for `fva model fit` and `fva study validate`.
 
     Each file is checked; a participant found in two different files is an error, an identical
-    second copy (from "Save my answers again") is skipped.
+    second copy (from "Save my answers") is skipped.
     """
     from fva_blender.friendliness.ratings import parse_ratings
     from fva_blender.io.atomic import write_text_atomic

@@ -23,8 +23,33 @@ _ONE_RENDER_AT_A_TIME = threading.Lock()     # per process: a Dask worker with s
 _CHILDREN: set[subprocess.Popen] = set()     # the worker children this process runs now (stopped on Ctrl-C)
 
 
+WORKER_MEMORY_BYTES = 1 << 30             # a worker rendering a pair with Workbench peaks at ~0.65 GB (measured)
+
+
 class ExecutorError(FVAError):
     """An executor that cannot start (no Dask scheduler at that address, ...)."""
+
+
+def default_workers() -> int:
+    """Workers to run at once on this machine by default: the cores this process may use
+    (``os.sched_getaffinity``: a taskset, cgroup cpuset or SLURM allocation, not the whole
+    machine), no more than the available memory holds at ``WORKER_MEMORY_BYTES`` each."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):              # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, _available_memory() // WORKER_MEMORY_BYTES))
+
+
+def _available_memory() -> int:
+    """MemAvailable from /proc/meminfo (bytes); a large number where it cannot be read."""
+    try:
+        for line in open("/proc/meminfo", encoding="ascii"):
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 1 << 50
 
 
 def run_task(jobs: list[dict]) -> list[dict]:

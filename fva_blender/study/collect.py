@@ -4,7 +4,7 @@ Participants' answers arrive as one file each: the CSV the page downloads
 (``fva-ratings-<pid>-<time>.csv``) or the JSON body it POSTs (``fva-study-result/1``, whose
 ``ratings_csv`` is the same CSV). Each file is checked with the project's ratings reader, so a
 broken file is named with its line. A participant who appears in two files is an error, unless the
-two are identical (the "Save my answers again" button downloads the same file twice), which is
+two are identical (the "Save my answers" button downloads the same file again), which is
 skipped and reported. ``exclude_failed_attention`` drops participants whose attention check failed.
 """
 from __future__ import annotations

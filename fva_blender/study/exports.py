@@ -68,6 +68,10 @@ RUNNING IT
 - Online: upload this whole folder to any static web space (a university web space, GitHub Pages,
   Netlify, JATOS as a plain study, Pavlovia, Cognition.run) and send participants the URL of
   index.html. For JATOS, rebuild with --jatos so the page loads jatos.js and submits its results there.
+- The page shows "Video 3 of {k}" and keeps every answer in the browser (localStorage) the moment it
+  is given: after a reload, a crash or a closed tab, the same link continues where the participant
+  was, with nothing lost or counted twice. Leaving mid-study asks first.
+- Attention checks: {attention}.
 
 WHICH VIDEOS A PARTICIPANT SEES (assignment.json, from `fva study assign`, seed {seed})
 - index.html?pid=p001 ... uses that participant's list. Listed pids: {pids}
@@ -86,7 +90,11 @@ WHERE THE ANSWERS GO
   --endpoint URL, or edit "endpoint" in study/config.js), the page POSTs a JSON body
   {{"format": "fva-study-result/1", "participant", "slot", "ratings_csv", "jspsych_data"}} with
   Content-Type text/plain (no CORS preflight). The server must answer 2xx and, for another origin,
-  send Access-Control-Allow-Origin.
+  send Access-Control-Allow-Origin. If the POST fails (no 2xx, no answer in 15 s), the page says so,
+  offers "Try again" and the file, and shows no completion code and does not redirect until the
+  answers are sent (so a Prolific submission never completes without data).
+- Hosted without an endpoint, the answers stay in each participant's Downloads folder and the last
+  page asks them to send the file to you.
 
 AT THE END
 - Completion code: {code}. ?cc=CODE overrides it (Prolific style).
@@ -113,6 +121,10 @@ def readme_text(stimuli, assignment, opts, versions: dict[str, str]) -> str:
         m=assignment.min_responses, jspsych=versions.get("jspsych", "?"), seed=assignment.seed, pids=shown,
         download={"always": "always, when the participant finishes",
                   "fallback": "only when the POST did not succeed",
-                  "never": "off (the participant can still press 'Save my answers again')"}[opts.download],
+                  "never": "off (the participant can still press 'Save my answers')"}[opts.download],
         endpoint=opts.endpoint or "none set", code=opts.completion_code or "none set (shown only if ?cc= is given)",
-        redirect=opts.redirect_url or "none set")
+        redirect=opts.redirect_url or "none set",
+        attention=("none (--attention-checks 0)" if opts.attention_checks == 0 else
+                   f"{opts.attention_checks} rating page(s) per participant hold an instructed statement "
+                   "(\"please choose Somewhat disagree here\"); the CSV's attention column says passed or failed, "
+                   "and `fva study collect --exclude-failed-attention` leaves those participants out"))

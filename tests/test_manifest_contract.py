@@ -61,9 +61,10 @@ def test_the_study_reads_what_the_skeleton_batch_writes(tmp_path):
     assert from_folder == from_json and from_json.kind == "skeletons"
     stems = sorted(p.stem for p in CMU_DIR.glob("*.bvh"))
     assert [a.rating_id for a in from_json.agents().values()] == stems and from_json.agents()[stems[0]].f_pred is None
-    # the CSV carries everything the study uses (not the set's name and kind, nor a stimulus's description)
-    strip = (lambda s: replace(s, path=None, kind="", name="", stimuli=tuple(replace(x, description="") for x in s.stimuli)))
-    assert strip(from_csv) == strip(from_json)
+    # the CSV carries everything the study uses but a stimulus's description (and the set's name and
+    # kind, taken from the manifest.json beside it)
+    strip = (lambda s: replace(s, path=None, stimuli=tuple(replace(x, description="") for x in s.stimuli)))
+    assert strip(from_csv) == strip(from_json) and from_csv.kind == "skeletons"
     runner = CliRunner()
     for manifest in (tmp_path, path, tmp_path / "manifest.csv"):
         out = tmp_path / f"assignment-{manifest.name}.json"

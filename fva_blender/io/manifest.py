@@ -505,4 +505,21 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
         stimuli.append(entry)
     for s in stimuli:
         del s["_key"]
-    return {"format": FORMAT, "set": {"name": path.parent.name}, "stimuli": stimuli}, lines
+    return {"format": FORMAT, "set": _sibling_set(path), "stimuli": stimuli}, lines
+
+
+def _sibling_set(csv_path: Path) -> dict:
+    """The ``set`` block (name, kind) of the manifest.json beside a manifest.csv, which the CSV has
+    no column for; the folder's name where there is none."""
+    fallback = {"name": csv_path.parent.name}
+    js = csv_path.with_suffix(".json")
+    try:
+        if not js.is_file():
+            return fallback
+        doc = load_json(js, error=ManifestError, what="manifest")
+    except (ManifestError, OSError):
+        return fallback
+    info = doc.get("set") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        return fallback
+    return {k: info[k] for k in ("name", "kind") if isinstance(info.get(k), str)} or fallback

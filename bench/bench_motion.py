@@ -39,7 +39,7 @@ sys.path.insert(0, str(REPO))
 from fva_blender.core import rotations as rot  # noqa: E402
 from fva_blender.core.motion import BVH_TO_WORLD, change_basis  # noqa: E402
 from fva_blender.io.bvh import read_bvh  # noqa: E402
-from fva_blender.retarget.maps import detect_map  # noqa: E402
+from fva_blender.retarget.detect import detect_map  # noqa: E402
 from fva_blender.retarget.solve import (  # noqa: E402
     leg_length, load_rig_skeleton, retarget, segment_directions,
 )

@@ -19,7 +19,7 @@ from fva_blender.cli import main
 from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import RigError
 from fva_blender.io.bvh import read_bvh
-from fva_blender.retarget import maps
+from fva_blender.retarget import detect, maps
 from fva_blender.retarget.automap import helper_kind, infer_map, name_tokens, side_of
 from fva_blender.retarget.inspect import motion_info
 from fva_blender.retarget.quality import segment_offsets_deg
@@ -62,7 +62,7 @@ def test_family_is_mapped_retargeted_and_measured(name, cmu_mb, tmp_path):
     assert _fitting_maps(src) == []        # no map under rigs/ fits: the inferred one is used
     inf = infer_map(src.skeleton)
     assert {c: inf.roles.get(c) for c in fam.truth} == fam.truth
-    assert maps.detect_map(src.skeleton) is inf.rig_map
+    assert detect.detect_map(src.skeleton) is inf.rig_map
     target, tmap = load_rig_skeleton("mixamo")
     out = retarget(src, target, target_map=tmap)
     err = limb_errors_deg(src, fam, out, tmap)
@@ -128,7 +128,7 @@ def test_written_map_under_rigs_gives_byte_identical_output(cmu_mb, tmp_path, mo
         r = run("mocap", "map", src, "-o", rigs / f"my_{name}.toml")
         assert r.exit_code == 0, r.output
         monkeypatch.setattr(maps, "RIGS_DIR", rigs)
-        assert maps.detect_map(read_bvh(src).skeleton).name == f"my_{name}"
+        assert detect.detect_map(read_bvh(src).skeleton).name == f"my_{name}"
         fixed = tmp_path / f"{name}_map.bvh"
         assert run("mocap", "retarget", src, "--fps", 30, "-o", fixed).exit_code == 0
         assert fixed.read_bytes() == auto.read_bytes()
@@ -287,7 +287,7 @@ def test_any_axis_aligned_orientation_is_found(cmu_mb, k):
     """The CMU skeleton turned so that its up and facing are any signed axes: same roles, and the
     inferred file -> world rotation is the one that undoes the turn."""
     from fva_blender.core.motion import BVH_TO_WORLD
-    from fva_blender.retarget.solve import file_to_world
+    from fva_blender.retarget.rest import file_to_world
     m = _proper_axis_rotations()[k]
     sk = read_bvh(cmu_mb).skeleton
     turned = Skeleton(names=sk.names, parents=sk.parents, offsets=sk.offsets @ m.T,

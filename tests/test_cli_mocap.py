@@ -7,7 +7,7 @@ from click.testing import CliRunner
 from conftest import TEST_DATA
 from fva_blender.cli import main
 from fva_blender.io.bvh import read_bvh
-from fva_blender.retarget.maps import detect_map
+from fva_blender.retarget.detect import detect_map
 
 
 def run(*args):

@@ -16,7 +16,7 @@ import pytest
 from conftest import cmu_files
 from fva_blender.io.bvh import read_bvh
 from fva_blender.retarget import footskate as fs
-from fva_blender.retarget.maps import detect_map
+from fva_blender.retarget.detect import detect_map
 from fva_blender.retarget.solve import load_rig_skeleton, retarget
 
 WALKS = [f for f in cmu_files() if "05_20" not in f.stem]      # 05_20 is a dance

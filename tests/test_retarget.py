@@ -8,7 +8,8 @@ from fva_blender.core.motion import BVH_TO_WORLD, change_basis
 from fva_blender.core.skeleton import bone_matrix, skeleton_from_bones
 from fva_blender.errors import RigError
 from fva_blender.io.bvh import read_bvh
-from fva_blender.retarget.maps import detect_map, load_map, normalize_name
+from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.maps import load_map, normalize_name
 from fva_blender.retarget.quality import segment_offsets_deg
 from fva_blender.retarget.solve import load_rig_skeleton, retarget, to_canonical
 

@@ -14,7 +14,7 @@ from fva_blender.core.skeleton import end_site_positions
 from fva_blender.errors import FVAError
 from fva_blender.io.bvh import detect_tpose_frame, read_bvh, write_bvh
 from fva_blender.retarget.contacts import detect_contacts, foot_points_m, foot_slide, world_fk
-from fva_blender.retarget.maps import detect_map
+from fva_blender.retarget.detect import detect_map
 from fva_blender.synth import STYLES, UNIT_M, GaitStyle, random_style, synthesize_gait, walker_skeleton
 from fva_blender.synth.body import two_bone_ik
 from fva_blender.synth.library import MANIFEST_NAME, library_jobs

@@ -92,7 +92,7 @@ def map_(src: Path, output: Path | None, name: str | None) -> None:
     from fva_blender.io.bvh import read_bvh
     from fva_blender.retarget.automap import infer_map, rig_toml
 
-    from fva_blender.retarget.maps import detect_map
+    from fva_blender.retarget.detect import detect_map
 
     motion = read_bvh(src)
     inference = infer_map(motion.skeleton, where=str(src))

@@ -25,8 +25,9 @@ from scipy.ndimage import percentile_filter, uniform_filter1d
 
 from fva_blender.core.motion import Motion, change_basis
 from fva_blender.errors import RigError
-from fva_blender.retarget.maps import RigMap, detect_map
-from fva_blender.retarget.solve import file_to_world, leg_length
+from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.maps import RigMap
+from fva_blender.retarget.rest import file_to_world, leg_length
 
 SIDES = ("left", "right")
 DEFAULT_HEIGHT_TOL_M = 0.03

@@ -6,8 +6,9 @@ import numpy as np
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
 from fva_blender.errors import RigError
-from fva_blender.retarget.maps import TIP_END, RigMap, detect_map
-from fva_blender.retarget.solve import file_to_world
+from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.maps import TIP_END, RigMap
+from fva_blender.retarget.rest import file_to_world
 from fva_blender.retarget.stature import Stature, infer_unit, standing_height, unit_name
 
 

@@ -84,6 +84,17 @@ class RigMap:
         return lookup.get(normalize_name(tip))
 
 
+# The built-in characters' names (``--rig default``) and their definitions under rigs/.
+BUILTIN = {"default": "model_a", "default-a": "model_a", "model_a": "model_a",
+           "default-b": "model_b", "model_b": "model_b"}
+
+
+def definition_path(rig: str | Path) -> Path | None:
+    """The TOML of a built-in character name (``default``, ``default-b``, ``model_a``...), else None."""
+    key = str(rig)
+    return RIGS_DIR / f"{BUILTIN[key]}.toml" if key in BUILTIN else None
+
+
 def _rig_path(name_or_path: str | Path, base: Path | None = None) -> Path:
     """A rig name (``mixamo``) -> ``rigs/mixamo.toml``; a ``.toml`` path as given (relative to
     ``base``, the folder of the file that names it, when there is one)."""
@@ -217,32 +228,3 @@ def available_maps() -> list[RigMap]:
         except FVAError as exc:
             _SKIPPED[str(p)] = str(exc)
     return maps
-
-
-def detect_map(skeleton: Skeleton, *, where: str = "") -> RigMap:
-    """The map that fits ``skeleton`` best (most joints matched, all required present).
-
-    Raises ``RigError`` naming, for the closest map, the required joints it could not find.
-    """
-    best, best_score, best_missing = None, float("-inf"), None
-    for m in available_maps():
-        lookup = {normalize_name(n) for n in skeleton.names}
-        matched = {c for c, n in m.joints.items() if normalize_name(n) in lookup}
-        missing = REQUIRED_JOINTS - matched
-        score = len(matched) - 100 * len(missing)
-        if score > best_score:
-            best, best_score, best_missing = m, score, missing
-    if best is None:
-        raise RigError("no rig maps found in " + str(RIGS_DIR))
-    if best_missing:
-        from fva_blender.retarget.automap import infer_map   # no map fits: infer one from the skeleton
-        try:
-            return infer_map(skeleton, where=where).rig_map
-        except RigError as auto:
-            inferred = f" ({auto.message})"
-        names = ", ".join(f"{c} (expected '{best.joints.get(c, '?')}')"
-                          for c in sorted(best_missing, key=CANONICAL_JOINTS.index))
-        raise RigError(f"no rig map fits this skeleton; closest is '{best.name}', which lacks the required "
-                       f"joints {names}. Add a map under rigs/ for this naming convention{inferred}.",
-                       path=where or None)
-    return best

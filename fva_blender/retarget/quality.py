@@ -23,6 +23,8 @@ from fva_blender.core.skeleton import Skeleton
 from fva_blender.core.motion import Motion
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CANONICAL_REST_DIR, CanonicalMotion
 from fva_blender.retarget.maps import RigMap
+from fva_blender.retarget.rest import file_to_world
+from fva_blender.retarget.solve import from_canonical, segment_directions
 
 UP = np.array([0.0, 0.0, 1.0])
 FORWARD = np.array([0.0, -1.0, 0.0])
@@ -47,8 +49,6 @@ def canonical_tpose(n_frames: int = 1, fps: float = 30.0) -> CanonicalMotion:
 def rest_pose_errors_deg(skeleton: Skeleton, rig_map: RigMap) -> dict[str, float]:
     """{canonical joint: degrees} between each mapped bone's world frame under the canonical
     T-pose and its rest frame (0 everywhere when the T-pose retargets to the rig's rest pose)."""
-    from fva_blender.retarget.solve import from_canonical
-
     motion = from_canonical(canonical_tpose(), skeleton, rig_map, floor=False)
     _, world = motion.fk()
     _, rest = skeleton.rest_world()
@@ -67,8 +67,6 @@ def segment_offsets_deg(source: Motion, source_map: RigMap, target: Skeleton, ta
     the angle between the two sides' rest directions, each replaced by the canonical direction
     where that side aligns it (e.g. Xbot's shin: its 3.8 deg lean from vertical).
     """
-    from fva_blender.retarget.solve import file_to_world, segment_directions
-
     sk = source.skeleton
     s_found, t_found = source_map.resolve(sk), target_map.resolve(target)
     s_dirs = segment_directions(sk, source_map, s_found, *sk.rest_world())

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fva_blender.core import rotations as rot
-from fva_blender.core.motion import BVH_TO_WORLD, Motion, resample
+from fva_blender.core.motion import Motion, resample
 from fva_blender.core.skeleton import Skeleton, bone_matrix, forward_kinematics, skeleton_from_bones
 from fva_blender.errors import RigError
 from fva_blender.retarget.humanoid import (
@@ -27,7 +27,9 @@ from fva_blender.retarget.humanoid import (
     CanonicalMotion,
 )
 from fva_blender.retarget.bones import read_bones
-from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, detect_map, load_map, read_rig_toml
+from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, load_map, read_rig_toml
+from fva_blender.retarget.rest import file_to_world, leg_length, plausible_unit_scale
 
 DEFAULT_LEG_LENGTH_M = 0.85   # used only when a source's units are unknown
 CONTACT_JOINTS = ("left_foot", "left_toe", "right_foot", "right_toe")
@@ -74,44 +76,6 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
             raise RigError(f"cannot tell which way segment '{c}' ({skeleton.names[j]}) points at rest: every "
                            "candidate bone direction has zero length", path=where or None)
     return dirs
-
-
-# Common mocap units, metres per unit: metre, centimetre, inch, cgspeed MB (inch / 0.45), millimetre.
-KNOWN_UNITS_M = (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001)
-
-
-def plausible_unit_scale(leg_units: float, hint: float | None) -> float | None:
-    """Metres per unit: the map's ``hint`` if it gives a human leg (0.5-1.3 m), else a known unit that does."""
-    for scale in ((hint,) if hint else ()) + KNOWN_UNITS_M:
-        if 0.5 <= leg_units * scale <= 1.3:
-            return scale
-    return None
-
-
-def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) -> float:
-    """Mean thigh + shin length at rest, in the skeleton's units."""
-    total = []
-    for side in ("left", "right"):
-        hip, knee, ankle = (rest_pos[found[f"{side}_{p}"]] for p in ("upleg", "leg", "foot"))
-        total.append(np.linalg.norm(knee - hip) + np.linalg.norm(ankle - knee))
-    return float(np.mean(total))
-
-
-SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
-
-
-def file_to_world(rig_map: RigMap, meta: dict) -> np.ndarray:
-    """3x3 taking a motion's file axes to world axes (Z-up, facing -Y, left +X).
-
-    A map's ``[rig] up`` and ``forward`` (signed file axes such as "+y", "+z", written by
-    ``retarget.automap``) say it; otherwise the file format decides (``RigMap.is_y_up``).
-    """
-    rig = (rig_map.data or {}).get("rig", {})
-    if rig.get("up") in SIGNED_AXES and rig.get("forward") in SIGNED_AXES:
-        up, fwd = (np.array(SIGNED_AXES[rig[k]], float) for k in ("up", "forward"))
-        if abs(up @ fwd) < 0.5:
-            return np.stack([np.cross(up, fwd), -fwd, up])
-    return BVH_TO_WORLD if rig_map.is_y_up(meta) else np.eye(3)
 
 
 def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMotion:
@@ -243,6 +207,7 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
                                                          positions).min())])
         hips, positions = hips + lift, positions + lift
     if feet != "off":
+        # Imported here, not above: footskate brings scipy.ndimage (0.2 s), needed only when feet are cleaned.
         from fva_blender.retarget.footskate import clean_world
         from fva_blender.retarget.soles import sole_from_joints
 

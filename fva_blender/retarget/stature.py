@@ -18,7 +18,7 @@ import numpy as np
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
-from fva_blender.retarget.solve import KNOWN_UNITS_M
+from fva_blender.retarget.rest import KNOWN_UNITS_M
 
 UNIT_NAMES = {1.0: "m", 0.01: "cm", 0.0254: "inch", 0.0254 / 0.45: "cgspeed (inch / 0.45)", 0.001: "mm"}
 TYPICAL_HEIGHT_M = 1.7

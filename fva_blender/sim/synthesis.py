@@ -192,7 +192,8 @@ def agent_motion(timeline, skeleton, rig_map, *, agent: int = 0, fps: float | No
     and resampled.
     """
     from fva_blender.behavior.gaze import HeadGeometry, apply_gaze
-    from fva_blender.retarget.solve import from_canonical, leg_length
+    from fva_blender.retarget.rest import leg_length
+    from fva_blender.retarget.solve import from_canonical
 
     col = timeline.columns[agent]
     sc, cues = timeline.scenario, timeline.cues

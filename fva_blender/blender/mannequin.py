@@ -17,10 +17,8 @@ import numpy as np
 from fva_blender.errors import RigError
 from fva_blender.retarget.bones import BoneDef, read_bones  # noqa: F401  (BoneDef: part of this API)
 from fva_blender.io.checks import quote, toml_table, toml_vec3
-from fva_blender.retarget.maps import RIGS_DIR, read_rig_toml, rig_table
+from fva_blender.retarget.maps import BUILTIN, definition_path, read_rig_toml, rig_table  # noqa: F401 (BUILTIN: part of this API)
 
-BUILTIN = {"default": "model_a", "default-a": "model_a", "model_a": "model_a",
-           "default-b": "model_b", "model_b": "model_b"}
 
 
 @dataclass(frozen=True)
@@ -46,12 +44,6 @@ class CharacterDef:
 
     def heads(self) -> dict[str, np.ndarray]:
         return {b.name: b.head for b in self.bones}
-
-
-def definition_path(rig: str | Path) -> Path | None:
-    """The TOML of a built-in character name (``default``, ``default-b``, ``model_a``...), else None."""
-    key = str(rig)
-    return RIGS_DIR / f"{BUILTIN[key]}.toml" if key in BUILTIN else None
 
 
 def load_definition(name_or_path: str | Path) -> CharacterDef:

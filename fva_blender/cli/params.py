@@ -63,7 +63,6 @@ def rig_file(rig: str | Path) -> Path:
     p = Path(str(rig)).expanduser()
     if p.suffix:
         return p
-    from fva_blender.blender.mannequin import BUILTIN     # pure numpy: no bpy
-    from fva_blender.retarget.maps import RIGS_DIR
+    from fva_blender.retarget.maps import BUILTIN, RIGS_DIR
 
     return RIGS_DIR / f"{BUILTIN.get(str(rig), str(rig))}.toml"

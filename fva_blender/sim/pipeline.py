@@ -17,7 +17,8 @@ from fva_blender.errors import SceneError
 from fva_blender.friendliness.library import load_library
 from fva_blender.sim import synthesis
 from fva_blender.sim.cues import state_cues
-from fva_blender.sim.scenario import Scenario, load_scenario
+from fva_blender.sim.load import load_scenario
+from fva_blender.sim.scenario import Scenario
 from fva_blender.sim.simulate import simulate
 from fva_blender.sim.timeline import Timeline, build_timeline
 
@@ -27,7 +28,7 @@ FALLBACK_EYE_M = 1.6
 
 def rig_skeleton(rig: str | Path):
     """(Skeleton, RigMap) of a built-in character or character TOML, else None (an imported file)."""
-    from fva_blender.blender.mannequin import definition_path   # plain data, no bpy
+    from fva_blender.retarget.maps import definition_path
     from fva_blender.retarget.solve import load_rig_skeleton
 
     path = definition_path(rig) or (Path(rig) if str(rig).lower().endswith(".toml") else None)
@@ -39,7 +40,7 @@ def rig_measures(skeleton, rig_map) -> tuple[float, float]:
     from fva_blender.behavior.gaze import HeadGeometry
     from fva_blender.core import rotations as rot
     from fva_blender.retarget.humanoid import CANONICAL_JOINTS
-    from fva_blender.retarget.solve import leg_length
+    from fva_blender.retarget.rest import leg_length
 
     found = rig_map.resolve(skeleton)
     rest = skeleton.rest_world()[0]

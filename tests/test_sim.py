@@ -17,7 +17,8 @@ from fva_blender.sim.cues import state_cues
 from fva_blender.sim.geometry import free_space, static_clearance, box_arrays
 from fva_blender.sim.navigation import Roadmap
 from fva_blender.sim.pipeline import run_scenario
-from fva_blender.sim.scenario import load_scenario, parse_scenario
+from fva_blender.sim.load import load_scenario
+from fva_blender.sim.scenario import parse_scenario
 from fva_blender.sim.simulate import simulate
 from fva_blender.sim.timeline import to_dict
 
@@ -213,7 +214,7 @@ def test_two_agents_head_on_pass_each_other():
 
 
 def test_variant_jobs_are_data_and_resume_by_hash(tmp_path):
-    from fva_blender.sim.variants import is_done, job_hash, sha256_of, variant_jobs
+    from fva_blender.stimuli.variants import is_done, job_hash, sha256_of, variant_jobs
 
     jobs = variant_jobs(AR_LAB, n_tasks=1, resolution=(320, 240))
     assert [(j["variant"], j["rig"]) for j in jobs] == [("default", "default"), ("default", "default-b"),

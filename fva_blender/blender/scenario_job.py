@@ -28,7 +28,7 @@ from fva_blender.errors import SceneError
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.sim import synthesis
 from fva_blender.sim.pipeline import run_scenario
-from fva_blender.sim.scenario import load_scenario
+from fva_blender.sim.load import load_scenario
 from fva_blender.sim.timeline import to_json
 
 # A wide lens: the agent stands ~1.3 m from the seated viewer and should be seen whole.

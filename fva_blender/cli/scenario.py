@@ -124,7 +124,7 @@ def render(scene, variant, rig, library, n_tasks, out, all_variants, out_dir, re
     if all_variants:
         if out_dir is None:
             raise SceneError("--all-variants writes into a folder: give --out-dir DIR")
-        from fva_blender.sim.variants import run_all_variants
+        from fva_blender.stimuli.variants import run_all_variants
 
         run_all_variants(scene, out_dir, rig=rig, library=library, n_tasks=n_tasks, resolution=res, fps=fps,
                          engine=engine, quality=quality, max_frames=frames, echo=click.echo)

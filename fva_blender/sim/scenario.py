@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.errors import SceneError
-from fva_blender.io.checks import load_toml
+
 
 FORMAT_VERSION = 1
 CONDITION_TYPES = ("timer", "goal_reached", "event", "tasks_done", "all_of", "any_of")
@@ -297,15 +297,6 @@ class _Reader:
         return v
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML; ``SceneError`` naming the file and the key."""
-    from fva_blender.sim.validate import validate
-
-    p = Path(path)
-    data = load_toml(p, error=SceneError, what="scenario file")   # bytes, syntax, huge ints, depth
-    scenario = parse_scenario(data, p)
-    validate(scenario)
-    return scenario
 
 
 def parse_scenario(data: dict, path: Path | None = None) -> Scenario:

@@ -10,6 +10,7 @@ from collections import deque
 import numpy as np
 
 from fva_blender.errors import SceneError
+from fva_blender.sim.geometry import free_space, union_of
 from fva_blender.sim.scenario import Condition, Scenario
 
 
@@ -93,8 +94,6 @@ def check_names(scenario: Scenario) -> None:
 
 def check_positions(scenario: Scenario) -> None:
     """Goals, agent starts and people's waypoints inside the walkable area (the agents' free space)."""
-    from fva_blender.sim.geometry import free_space, union_of
-
     radius = max(a.radius_m for a in scenario.agents)
     free = free_space(scenario, radius)
     points: list[tuple[str, tuple[float, float]]] = [(f"goals.{g.name}.position", (g.x, g.y)) for g in scenario.goals]

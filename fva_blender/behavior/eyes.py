@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fva_blender.behavior.gaze import _descends, swing, yaw_pitch
+from fva_blender.behavior.gaze import descends, swing, yaw_pitch
 from fva_blender.behavior.timing import GestureError, check_positive, smootherstep
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
@@ -49,7 +49,7 @@ def eye_bones(skeleton: Skeleton, rig_map: RigMap) -> list[int]:
     """Indices of the bones below the head whose names contain ``eye`` (empty if none)."""
     head = rig_map.resolve(skeleton)["head"]
     return [j for j in range(skeleton.n_joints) if j != head and "eye" in normalize_name(skeleton.names[j])
-            and _descends(skeleton, j, head)]
+            and descends(skeleton, j, head)]
 
 
 def _ramp(active: np.ndarray, fps: float, ramp_s: float) -> np.ndarray:

@@ -113,7 +113,7 @@ class HeadGeometry:
             offsets[k] = rot.rotate(align[prev], rest_pos[found[chain[k]]] - rest_pos[found[prev]])
         head = found["head"]
         eyes = [j for j in range(skeleton.n_joints) if "eye" in normalize_name(skeleton.names[j])
-                and _descends(skeleton, j, head)]
+                and descends(skeleton, j, head)]
         if eyes:
             eye_m = rot.rotate(align["head"], rest_pos[eyes].mean(axis=0) - rest_pos[head])
         else:   # no eye bones: on Mixamo-style heads the eyes sit ~0.8 neck lengths up and in front
@@ -133,7 +133,7 @@ class HeadGeometry:
         return pos + rot.rotate(world_rotations[:, _I_HEAD], self.eye_m)
 
 
-def _descends(skeleton: Skeleton, j: int, ancestor: int) -> bool:
+def descends(skeleton: Skeleton, j: int, ancestor: int) -> bool:
     while j >= 0:
         if j == ancestor:
             return True

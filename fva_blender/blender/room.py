@@ -12,7 +12,7 @@ from fva_blender.blender import session  # first: the one module that imports bp
 import bpy
 import numpy as np
 
-from fva_blender.blender.scene import _key_object, material
+from fva_blender.blender.scene import key_object, material
 
 COLOURS = {"wall": (0.93, 0.92, 0.88), "door_frame": (0.45, 0.30, 0.18), "furniture": (0.55, 0.42, 0.30),
            "lintel": (0.93, 0.92, 0.88), "person": (0.35, 0.45, 0.55)}
@@ -58,6 +58,6 @@ def add_people(scene, scenario, people_xy: np.ndarray, frame_start: int = 1) -> 
         scene.collection.objects.link(root)
         body.parent = head.parent = root
         xy = np.asarray(people_xy[i], float)
-        _key_object(root, "location", np.c_[xy, np.zeros(len(xy))], frame_start)
+        key_object(root, "location", np.c_[xy, np.zeros(len(xy))], frame_start)
         made.append(root)
     return made

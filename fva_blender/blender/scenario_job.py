@@ -101,8 +101,8 @@ def _add_captions(scene, options: RenderOptions, motion, character, texts: list)
     rig = bpy.data.objects.new("CaptionRig", None)
     scene.collection.objects.link(rig)
     rig.rotation_mode = "QUATERNION"
-    stage._key_object(rig, "location", eye, scene.frame_start)
-    stage._key_object(rig, "rotation_quaternion", stage.look_at_quaternions(eye, target), scene.frame_start)
+    stage.key_object(rig, "location", eye, scene.frame_start)
+    stage.key_object(rig, "rotation_quaternion", stage.look_at_quaternions(eye, target), scene.frame_start)
     spans = cap.caption_spans(texts, scene.frame_start)
     cap.add_captions(scene, rig, spans, stage.tan_half_fov(spec))
     return [{"text": c.text, "first_frame": c.first_frame, "last_frame": c.last_frame} for c in spans]

@@ -210,7 +210,7 @@ def material(name: str, colour, *, emission: float = 0.0, roughness: float = 0.6
     return mat
 
 
-def _key_object(ob: bpy.types.Object, path: str, values: np.ndarray, frame_start: int) -> None:
+def key_object(ob: bpy.types.Object, path: str, values: np.ndarray, frame_start: int) -> None:
     """Key ``ob.<path>`` every frame from ``values (F, n)`` in bulk (linear interpolation)."""
     n_frames, width = values.shape
     if ob.animation_data is None or ob.animation_data.action is None:
@@ -242,8 +242,8 @@ def add_camera(scene: bpy.types.Scene, spec: StageSpec, eye: np.ndarray, target:
     quats = look_at_quaternions(eye, target)
     cam.location, cam.rotation_quaternion = eye[0], quats[0]
     if np.ptp(eye, axis=0).max() > 1e-6 or np.ptp(quats, axis=0).max() > 1e-6:
-        _key_object(cam, "location", eye, frame_start)
-        _key_object(cam, "rotation_quaternion", quats, frame_start)
+        key_object(cam, "location", eye, frame_start)
+        key_object(cam, "rotation_quaternion", quats, frame_start)
     scene.camera = cam
     return cam
 

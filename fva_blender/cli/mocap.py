@@ -37,6 +37,7 @@ def info(files: tuple[Path, ...], as_json: bool, keep_tpose: bool) -> None:
                    f"  joints      {r['joints']} ({r['channels']} channels)\n"
                    f"  frames      {r['frames']} at {r['fps']:g} fps = {r['duration_s']:.2f} s\n"
                    f"  figure      {r['figure_height_units']:.2f} units tall = {height}\n"
+                   f"  rest pose   {r['rest_pose']}\n"
                    f"  T-pose frame 0: {tpose}")
 
 
@@ -85,18 +86,20 @@ def map_(src: Path, output: Path | None, name: str | None) -> None:
 
     Roles come from the topology (legs down, spine up to the head, arms from the upper spine),
     the names (left/right tokens; twist, roll, RIGMESH, face and finger helpers left unmapped)
-    and the rest pose (up, facing, left). Edit the file where it guessed, put it under rigs/,
-    and every file of that convention uses it.
+    and the rest pose (up, facing, left). A file whose zero pose is not a standing figure
+    (Bandai-Namco, Reallusion CC3) is read from its posed frames instead, and the map says so
+    (rest_pose = "posed"). Edit the file where it guessed, put it under rigs/, and every file of
+    that convention uses it.
     """
     from fva_blender.io.atomic import write_text_atomic
     from fva_blender.io.bvh import read_bvh
-    from fva_blender.retarget.automap import infer_map, rig_toml
-
-    from fva_blender.retarget.detect import detect_map
+    from fva_blender.retarget.automap import rig_toml
+    from fva_blender.retarget.detect import source_map
+    from fva_blender.retarget.posed import infer_motion
 
     motion = read_bvh(src)
-    inference = infer_map(motion.skeleton, where=str(src))
-    known = detect_map(motion.skeleton, where=str(src))
+    inference, _ = infer_motion(motion, where=str(src))
+    _, known = source_map(motion, where=str(src))
     if known is not inference.rig_map:
         click.echo(f"note: the map '{known.name}' ({known.path}) already fits this skeleton and is used "
                    "for it; the inferred one follows", err=True)

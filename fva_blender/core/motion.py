@@ -92,6 +92,37 @@ def change_basis(motion: Motion, matrix: np.ndarray) -> Motion:
                    root_positions=motion.root_positions @ m.T, translations=tr)
 
 
+def with_rest_frames(motion: Motion, rest_world: np.ndarray) -> Motion:
+    """The same motion with new rest frames: joint ``j`` at rest has world rotation ``rest_world[j]``.
+
+    Every frame's joint positions (and world rotations relative to the new rest) are unchanged;
+    only what "rest" means moves. Offsets, End Sites and animated translations are turned into
+    the new parent frames (``offset' = rest_world[parent] * offset``) and the local rotations become
+    ``rest_world[parent] * q * rest_world[j]^-1``, so the skeleton keeps identity rest rotations
+    (a BVH). Used for files whose zero pose is not a standing figure (``retarget.posed``).
+
+    rest_world : (J, 4) wxyz. Only skeletons with identity rest rotations (BVH files) are accepted.
+    """
+    sk = motion.skeleton
+    if not sk._identity_rest:
+        raise ValueError("with_rest_frames needs a skeleton with identity rest rotations (a BVH skeleton)")
+    ref = rot.normalize(np.asarray(rest_world, float).reshape(sk.n_joints, 4))
+    par = sk.parents[1:]
+    offsets = sk.offsets.copy()
+    offsets[1:] = rot.rotate(ref[par], sk.offsets[1:])
+    ends = {j: rot.rotate(ref[j], v) for j, v in sk.end_sites.items()}
+    q = motion.rotations
+    local = np.empty(q.shape)
+    local[:, 0] = rot.mul(q[:, 0], rot.conj(ref[0])[None])
+    local[:, 1:] = rot.mul(rot.mul(ref[par][None], q[:, 1:]), rot.conj(ref[1:])[None])
+    tr = None
+    if motion.translations is not None:
+        tr = motion.translations.copy()
+        tr[:, 1:] = rot.rotate(ref[par][None], motion.translations[:, 1:])     # NaN rows stay NaN
+    new_sk = Skeleton(names=sk.names, parents=sk.parents, offsets=offsets, end_sites=ends, channels=sk.channels)
+    return replace(motion, skeleton=new_sk, rotations=rot.make_continuous(local), translations=tr)
+
+
 # BVH is Y-up with characters facing +Z; the project is Z-up with characters facing -Y.
 BVH_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 WORLD_TO_BVH = BVH_TO_WORLD.T

@@ -33,7 +33,7 @@ from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import RigError
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
-from fva_blender.retarget.maps import TIP_END, TIP_PARENT, RigMap, normalize_name
+from fva_blender.retarget.maps import REST_POSED, TIP_END, TIP_PARENT, RigMap, normalize_name
 from fva_blender.retarget.rest import SIGNED_AXES
 from fva_blender.retarget.stature import infer_unit, standing_height, unit_name
 
@@ -94,6 +94,8 @@ class Inference:
     up, forward : signed file axes ("+y", "+z"...) of the figure's up and facing at rest.
     unit_scale_m : metres per file unit; unit_guessed : True when it came from proportions only.
     height_m : standing height; height_method : how it was measured.
+    rest_pose : "" when the zero pose is the rest; else which posed frames gave the rest
+        (``retarget.posed``: the skeleton inferred from is the motion re-expressed on that rest).
     """
 
     rig_map: RigMap
@@ -107,6 +109,7 @@ class Inference:
     height_method: str
     tips: dict[str, str] = field(default_factory=dict)
     zero_length: tuple[str, ...] = ()
+    rest_pose: str = ""
 
 
 @dataclass
@@ -232,6 +235,11 @@ class _Ctx:
     def distinct(self, a: int, b: int) -> bool:
         return float(np.linalg.norm(self.tree.pos[a] - self.tree.pos[b])) > 1e-6 * self.scale
 
+    def has_end(self, joint: int) -> bool:
+        """Whether ``joint`` has an End Site away from it (Bandai's End Sites sit on their joints)."""
+        end = self.sk.end_sites.get(joint)
+        return end is not None and float(np.linalg.norm(end)) > 1e-6 * self.scale
+
     def candidates(self, chain: list[int], minimum: int, allow: tuple[str, ...] = ("helper",)) -> list[int]:
         """Real body joints of ``chain`` that start a segment of non-zero length (helpers skipped;
         when fewer than ``minimum`` remain, helpers of the ``allow`` kinds are taken too)."""
@@ -256,7 +264,7 @@ class _Ctx:
             if n >= self.tree.real:     # an End Site: of this joint, or of a joint at the same place
                 return TIP_END if self.tree.parents[n] == joint else TIP_PARENT
             return self.name(n)
-        return TIP_END if joint in self.sk.end_sites else TIP_PARENT
+        return TIP_END if self.has_end(joint) else TIP_PARENT
 
 
 def _split_limbs(ctx: _Ctx, alive: set[int]) -> tuple[int, int, list[int], list[int], int]:
@@ -288,6 +296,34 @@ def _split_limbs(ctx: _Ctx, alive: set[int]) -> tuple[int, int, list[int], list[
         raise RigError(f"cannot find the arms and the head above '{ctx.name(split)}'")
     head = _pick_head(ctx, split, single)
     return hips, split, legs, [n for n in single if n != head], head
+
+
+@dataclass(frozen=True)
+class LimbEnds:
+    """The five limb ends and the split joints, from the topology alone (no rest geometry).
+
+    Each end is (joint index, offset in that joint's frame): an End Site's offset, or zeros.
+    """
+
+    hips: int
+    chest: int
+    legs: tuple[tuple[int, np.ndarray], ...]
+    arms: tuple[tuple[int, np.ndarray], ...]
+    head: tuple[int, np.ndarray]
+
+
+def limb_ends(skeleton: Skeleton) -> LimbEnds:
+    """Hips, chest and the ends of the legs, arms and head (``RigError`` when the tree is not a
+    humanoid's). Rest lengths only prune helper chains, and lengths do not depend on the pose."""
+    ctx = _Ctx(skeleton)
+    hips, chest, legs, arms, head = _split_limbs(ctx, _prune(ctx.tree, ctx.kinds, ctx.scale))
+
+    def end(n: int) -> tuple[int, np.ndarray]:
+        if n < ctx.tree.real:
+            return n, np.zeros(3)
+        j = ctx.tree.parents[n]
+        return j, np.asarray(skeleton.end_sites[j], float)
+    return LimbEnds(hips, chest, tuple(map(end, legs)), tuple(map(end, arms)), end(head))
 
 
 def _pick_head(ctx: _Ctx, chest: int, tips: list[int]) -> int:
@@ -407,7 +443,7 @@ def _head_roles(ctx: _Ctx, chain: list[int]) -> tuple[int, int, str | int | None
         raise RigError("cannot place the neck and the head on the chain "
                        + " > ".join(ctx.name(n) for n in chain))
     head = cand[-1]
-    if head in ctx.sk.end_sites:
+    if ctx.has_end(head):
         return cand[0], head, TIP_END
     for n in chain[chain.index(head) + 1:]:
         if n < ctx.tree.real and set(ctx.tokens[n]) & TOP_TOKENS and ctx.distinct(n, head):
@@ -453,7 +489,7 @@ def _sides(ctx: _Ctx, legs: list[dict], leg_paths: list[list[int]], arms: list[d
     return li, ai, _unit(np.cross(left_vec, up))
 
 
-def _infer(skeleton: Skeleton) -> Inference:
+def _infer(skeleton: Skeleton, posed: str = "") -> Inference:
     ctx = _Ctx(skeleton)
     tree = ctx.tree
     alive = _prune(tree, ctx.kinds, ctx.scale)
@@ -480,11 +516,11 @@ def _infer(skeleton: Skeleton) -> Inference:
         arm, path = arms[ai if k == 0 else 1 - ai], arm_paths[ai if k == 0 else 1 - ai]
         found.update({f"{side}_{r}": j for r, j in arm.items()})
         tips[f"{side}_hand"] = ctx.tip(arm["hand"], path)
-    return _finish(ctx, found, tips, up, facing, head_top)
+    return _finish(ctx, found, tips, up, facing, head_top, posed)
 
 
 def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarray, facing: np.ndarray,
-            head_top) -> Inference:
+            head_top, posed: str) -> Inference:
     sk = ctx.sk
     up_s, fwd_s = _snap(up, "up direction", ctx), _snap(facing, "facing", ctx)
     if up_s[1] == fwd_s[1]:
@@ -502,20 +538,25 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
     mapped = set(found.values())
     helpers = tuple(sk.names[i] for i in range(sk.n_joints) if ctx.kinds[i] and i not in mapped)
     n = len(ctx.guesses)
-    description = (f"inferred from the skeleton ({len(joints)} roles, {n} guess{'es' * (n != 1)}; "
+    description = (f"inferred from the skeleton{' and its posed frames' if posed else ''} ({len(joints)} roles, {n} guess{'es' * (n != 1)}; "
                    "`fva mocap map FILE` shows them)")
     rig = {"name": INFERRED, "description": description, "up_axis": up_s[1] if up_s[1] in "yz" else "z",
            "up": up_s, "forward": fwd_s, "unit_scale_m": scale}
     # Feet and toes take their rest frames as the canonical ones, as in rigs/cmu_mb.toml: a capture's
     # zero pose stands on flat feet whichever way its ankle -> toe segment points (docs/legs_rest.md).
     rig["rest_frames"] = [c for c in FEET_AND_TOES if c in joints]
+    if posed:
+        # The rest is the mean posture of the posed frames (retarget.posed): its head looks the way
+        # the actor carried it, which stands in for level as a capture's calibration pose does.
+        rig["rest_pose"] = REST_POSED
+        rig["rest_frames"] = ["head"] + rig["rest_frames"]
     rig_map = RigMap(name=INFERRED, joints=joints, tips=dict(tips), up_axis=rig["up_axis"], unit_scale_m=scale,
                      description=description, data={"rig": rig, "joints": joints, "tips": dict(tips)},
-                     rest_frames=frozenset(rig["rest_frames"]))
+                     rest_frames=frozenset(rig["rest_frames"]), posed_rest=bool(posed))
     assert REQUIRED_JOINTS <= set(joints)
     zero = tuple(sk.names[i] for i in sorted(ctx.zero_length - mapped))
     return Inference(rig_map, joints, tuple(ctx.guesses), helpers, up_s, fwd_s, scale,
-                     round(stature.height_units * scale, 4), stature.method, dict(tips), zero)
+                     round(stature.height_units * scale, 4), stature.method, dict(tips), zero, posed)
 
 
 # ----------------------------------------------------------------------------- cache, entry point
@@ -530,15 +571,17 @@ def _key(skeleton: Skeleton) -> tuple:
             skeleton.rest_rotations.tobytes(), ends)
 
 
-def infer_map(skeleton: Skeleton, *, where: str = "") -> Inference:
+def infer_map(skeleton: Skeleton, *, where: str = "", posed: str = "") -> Inference:
     """The canonical roles of ``skeleton`` inferred from topology, names and rest geometry (cached).
 
+    posed : set by ``retarget.posed`` when ``skeleton`` is a motion's skeleton re-expressed on a
+        rest read from its posed frames (which frames); the map then says ``rest_pose = "posed"``.
     Raises ``RigError`` naming what could not be placed.
     """
-    key = _key(skeleton)
+    key = _key(skeleton) + (posed,)
     if key not in _CACHE:
         try:
-            _CACHE[key] = _infer(skeleton)
+            _CACHE[key] = _infer(skeleton, posed)
         except RigError as exc:
             _CACHE[key] = exc.message
         while len(_CACHE) > _CACHE_SIZE:
@@ -562,11 +605,16 @@ def rig_toml(inf: Inference, name: str = INFERRED, source: str = "") -> str:
            f"# Figure: {inf.height_m:.3f} m tall ({inf.height_method}); unit {unit_name(inf.unit_scale_m)} "
            "inferred from proportions.",
            f"# At rest the figure's up is {inf.up} and it faces {inf.forward} (file axes)."]
+    if inf.rest_pose:
+        out += [f"# {inf.rest_pose[:1].upper()}{inf.rest_pose[1:]}.",
+                "# rest_pose = \"posed\": every file this map fits gets its rest from its own posed frames."]
     out += [f"# Guess: {g}" for g in inf.guesses] or ["# No guesses: names, topology and rest geometry agreed."]
     out += ["", "[rig]", f"name = {_q(name)}", f"description = {_q(rig['description'])}",
             f"up_axis = {_q(rig['up_axis'])}", f"up = {_q(rig['up'])}", f"forward = {_q(rig['forward'])}",
-            f"unit_scale_m = {rig['unit_scale_m']!r}",
-            "rest_frames = [" + ", ".join(_q(c) for c in rig.get("rest_frames", [])) + "]", "", "[joints]"]
+            f"unit_scale_m = {rig['unit_scale_m']!r}"]
+    if rig.get("rest_pose"):
+        out.append(f"rest_pose = {_q(rig['rest_pose'])}")
+    out += ["rest_frames = [" + ", ".join(_q(c) for c in rig.get("rest_frames", [])) + "]", "", "[joints]"]
     out += [f"{c} = {_q(n)}" for c, n in inf.roles.items()]
     out += ["", "[tips]", "# Where each segment's direction is measured to: a joint, \"end\" (End Site) or "
             "\"parent\" (continue the parent segment)."]

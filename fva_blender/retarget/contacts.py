@@ -25,7 +25,7 @@ from scipy.ndimage import percentile_filter, uniform_filter1d
 
 from fva_blender.core.motion import Motion, change_basis
 from fva_blender.errors import RigError
-from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.detect import source_map
 from fva_blender.retarget.maps import RigMap
 from fva_blender.retarget.rest import file_to_world, leg_length
 
@@ -58,7 +58,7 @@ class WorldFK:
 def world_fk(motion: Motion, rig_map: RigMap | None = None) -> WorldFK:
     """FK of ``motion`` in metres, Z up (BVH files converted by their map's up axis and unit scale)."""
     where = motion.meta.get("path", "")
-    rig_map = rig_map or detect_map(motion.skeleton, where=where)
+    motion, rig_map = source_map(motion, rig_map, where=where)
     if rig_map.unit_scale_m is None:
         raise RigError(f"rig map '{rig_map.name}' has no unit_scale_m, so distances cannot be given in metres",
                        path=where or None)

@@ -6,7 +6,7 @@ import numpy as np
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
 from fva_blender.errors import RigError
-from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.detect import source_map
 from fva_blender.retarget.maps import TIP_END, RigMap
 from fva_blender.retarget.rest import file_to_world
 from fva_blender.retarget.stature import Stature, infer_unit, standing_height, unit_name
@@ -27,17 +27,19 @@ def figure_stature(motion: Motion, rig_map: RigMap | None) -> Stature:
         up = 1 if motion.meta.get("up_axis", "y") == "y" else 2
         return Stature(figure_height_units(motion, up), "vertical extent of the rest pose (no humanoid roles)",
                        False)
-    found = rig_map.resolve(sk)
+    where = motion.meta.get("path", "")
+    found = rig_map.resolve(sk, where=where)
     tip = rig_map.tip_index("head", sk)
     head = found["head"]
     head_top = tip if isinstance(tip, (int, np.integer)) else TIP_END if head in sk.end_sites else None
-    return standing_height(sk, found, file_to_world(rig_map, motion.meta)[2], head_top)
+    return standing_height(sk, found, file_to_world(rig_map, motion.meta)[2], head_top, where)
 
 
 def motion_info(motion: Motion) -> dict:
-    """Joints, frames, fps, duration, convention, figure height (m), T-pose frame."""
+    """Joints, frames, fps, duration, convention, figure height (m), T-pose frame, and where the rest
+    pose came from (the zero pose, or posed frames when the zero pose is not a standing figure)."""
     try:
-        rig_map = detect_map(motion.skeleton)
+        motion, rig_map = source_map(motion)
         convention, note = rig_map.name, rig_map.description
     except RigError as exc:
         rig_map, convention, note = None, "unknown", str(exc)
@@ -59,6 +61,7 @@ def motion_info(motion: Motion) -> dict:
         "figure_height_units": round(stature.height_units, 3),
         "figure_height_m": round(stature.height_units * scale, 3),
         "figure_height_method": stature.method,
+        "rest_pose": motion.meta.get("rest_pose", "the zero pose (every rotation channel 0)"),
         "tpose_frame_detected": bool(motion.meta.get("tpose_detected", False)),
         "tpose_frame_dropped": bool(motion.meta.get("tpose_dropped", False)),
         "lead_in_frames_dropped": int(motion.meta.get("lead_in_frames_dropped", 0)),

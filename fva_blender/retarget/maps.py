@@ -15,12 +15,14 @@ from pathlib import Path
 from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import FVAError, RigError
 from fva_blender.io.checks import load_toml, quote, toml_number, toml_str, toml_table
-from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
+from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CANONICAL_PARENT, REQUIRED_JOINTS
 
 RIGS_DIR = Path(__file__).resolve().parents[2] / "rigs"
 TIP_END = "end"        # the direction runs to the joint's End Site
 TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
 TIP_REST = "rest"      # no usable tip: the joint's rest frame already is the canonical T-pose's
+REST_ZERO = "zero"     # [rig] rest_pose: the zero pose (every rotation channel 0) is a standing figure
+REST_POSED = "posed"   # ... it is not: the rest is read from the motion's posed frames (retarget.posed)
 MAX_MAP_CHAIN = 8      # `map =` borrowing: a -> b -> ... at most this deep (and never a cycle)
 _RIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
 
@@ -43,6 +45,8 @@ class RigMap:
     unit_scale_m : metres per unit of the rig's files (None when unknown).
     rest_frames : canonical joints whose rest frame is taken as the canonical one (``[rig]
         rest_frames``; like tip "rest", but the tip still says where the segment ends).
+    posed_rest : ``[rig] rest_pose = "posed"``: the files' zero pose is not a standing figure
+        (Bandai-Namco, Reallusion CC3); a standing rest is read from each motion's posed frames.
     """
 
     name: str
@@ -54,6 +58,7 @@ class RigMap:
     path: str = ""
     data: dict = field(default_factory=dict, repr=False, compare=False)
     rest_frames: frozenset[str] = frozenset()
+    posed_rest: bool = False
 
     def uses_rest_frame(self, canonical: str) -> bool:
         """Whether ``canonical``'s rest frame is the canonical one (no direction alignment)."""
@@ -73,7 +78,26 @@ class RigMap:
             names = ", ".join(f"{c} ({self.joints.get(c, 'unmapped')})" for c in missing)
             raise RigError(f"skeleton does not fit rig map '{self.name}': missing required joints {names}",
                            path=where or None)
+        self._check_chain(skeleton, found, where)
         return found
+
+    def _check_chain(self, skeleton: Skeleton, found: dict[str, int], where: str) -> None:
+        """Each mapped joint must lie below the joint of its nearest mapped canonical ancestor
+        (a renamed file can match every name and still put the head under a foot)."""
+        parents = skeleton.parents
+        for c, j in found.items():
+            up = CANONICAL_PARENT[c]
+            while up is not None and up not in found:
+                up = CANONICAL_PARENT[up]
+            if up is None:
+                continue
+            k = int(parents[j])
+            while k >= 0 and k != found[up]:
+                k = int(parents[k])
+            if k < 0:
+                raise RigError(f"skeleton does not fit rig map '{self.name}': its roles do not form a chain "
+                               f"({c} '{skeleton.names[j]}' is not below {up} '{skeleton.names[found[up]]}')",
+                               path=where or None)
 
     def tip_index(self, canonical: str, skeleton: Skeleton) -> int | str | None:
         """Joint index named by ``[tips]``, or "end"/"parent", or None when not set or not found."""
@@ -142,6 +166,9 @@ def rig_table(data: dict, path: Path) -> dict:
             toml_str(rig[key], f"[rig] {key}", error=RigError, path=path, max_chars=limit)
     if "up_axis" in rig and rig["up_axis"] not in ("y", "z"):
         raise RigError(f"[rig] up_axis must be \"y\" or \"z\", found {quote(rig['up_axis'])}", path=path)
+    if rig.get("rest_pose", REST_ZERO) not in (REST_ZERO, REST_POSED):
+        raise RigError(f"[rig] rest_pose must be \"{REST_ZERO}\" (the zero pose stands) or \"{REST_POSED}\" "
+                       f"(read it from posed frames), found {quote(rig['rest_pose'])}", path=path)
     if "unit_scale_m" in rig:
         toml_number(rig["unit_scale_m"], "[rig] unit_scale_m (metres per file unit)", error=RigError, path=path,
                     lo=0.0, hi=1000.0, lo_open=True)
@@ -182,7 +209,8 @@ def load_map(name_or_path: str | Path) -> RigMap:
                   up_axis=rig.get("up_axis", base_rig.get("up_axis", "z")),
                   unit_scale_m=rig.get("unit_scale_m", base_rig.get("unit_scale_m")),
                   description=rig.get("description", base_rig.get("description", "")), path=str(path), data=data,
-                  rest_frames=_rest_frames(base_rig, base_path))
+                  rest_frames=_rest_frames(base_rig, base_path),
+                  posed_rest=base_rig.get("rest_pose", REST_ZERO) == REST_POSED)
 
 
 def _rest_frames(rig: dict, path: Path) -> frozenset[str]:

@@ -27,7 +27,7 @@ from fva_blender.retarget.humanoid import (
     CanonicalMotion,
 )
 from fva_blender.retarget.bones import read_bones
-from fva_blender.retarget.detect import detect_map
+from fva_blender.retarget.detect import detect_map, source_map
 from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, load_map, read_rig_toml
 from fva_blender.retarget.rest import file_to_world, leg_length, plausible_unit_scale
 
@@ -81,7 +81,7 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
 def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMotion:
     """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
     where = motion.meta.get("path", "")
-    rig_map = rig_map or detect_map(motion.skeleton, where=where)
+    motion, rig_map = source_map(motion, rig_map, where=where)
     sk = motion.skeleton
     found = rig_map.resolve(sk, where=where)
     pos, quat = motion.fk()

@@ -18,6 +18,7 @@ import numpy as np
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
+from fva_blender.errors import RigError
 from fva_blender.retarget.rest import KNOWN_UNITS_M
 
 UNIT_NAMES = {1.0: "m", 0.01: "cm", 0.0254: "inch", 0.0254 / 0.45: "cgspeed (inch / 0.45)", 0.001: "mm"}
@@ -35,7 +36,7 @@ class Stature:
     head_top: bool
 
 
-def _path_up(skeleton: Skeleton, top: int, bottom: int) -> list[int]:
+def _path_up(skeleton: Skeleton, top: int, bottom: int, where: str = "") -> list[int]:
     """Joint indices from ``bottom`` up the tree to ``top`` (inclusive), bottom first."""
     path, j = [], top
     while j != -1:
@@ -43,15 +44,19 @@ def _path_up(skeleton: Skeleton, top: int, bottom: int) -> list[int]:
         if j == bottom:
             return path[::-1]
         j = int(skeleton.parents[j])
-    raise ValueError("bottom is not an ancestor of top")
+    raise RigError(f"cannot measure the figure's height: the head joint '{skeleton.names[top]}' is not below the "
+                   f"hips joint '{skeleton.names[bottom]}' (expected a chain hips > spine > neck > head)",
+                   path=where or None)
 
 
 def standing_height(skeleton: Skeleton, found: dict[str, int], up: np.ndarray,
-                    head_top: int | str | None = None) -> Stature:
+                    head_top: int | str | None = None, where: str = "") -> Stature:
     """Standing height (file units) of the figure ``found`` maps; ``up`` in file axes.
 
     head_top : a joint index whose head is the head top, "end" for the head joint's End Site,
-        or None when the skeleton has neither (the crown is then estimated).
+        or None when the skeleton has neither (the crown is then estimated; an End Site on the
+        head joint itself, as Bandai-Namco writes them, is no head top).
+    where : the file, for the error when the head is not below the hips.
     """
     up = np.asarray(up, float) / np.linalg.norm(up)
     pos, quat = skeleton.rest_world()
@@ -66,10 +71,10 @@ def standing_height(skeleton: Skeleton, found: dict[str, int], up: np.ndarray,
         legs.append((float(ankle @ up) - sole) + np.linalg.norm(knee - hip) + np.linalg.norm(ankle - knee)
                     + float((pos[found["hips"]] - hip) @ up))
     head = found["head"]
-    path = _path_up(skeleton, head, found["hips"])
-    pts = [pos[j] for j in path]
-    if head_top == "end" and head in skeleton.end_sites:
-        pts.append(pos[head] + rot.rotate(quat[head], skeleton.end_sites[head]))
+    pts = [pos[j] for j in _path_up(skeleton, head, found["hips"], where)]
+    end = skeleton.end_sites.get(head)
+    if head_top == "end" and end is not None and np.linalg.norm(end) > 1e-9 * (float(np.ptp(pos, axis=0).max()) or 1.0):
+        pts.append(pos[head] + rot.rotate(quat[head], end))
         method = "floor to head top (End Site), along the leg and spine chains"
     elif isinstance(head_top, (int, np.integer)) and head_top != head:
         pts.append(pos[int(head_top)])

@@ -8,6 +8,13 @@ bones) is written as a BVH with the fixture's whole clip. Side by side, interlea
 - ``infer_map`` with its cache cleared (the inference itself; target <= 50 ms);
 - ``infer_map`` cached (what every later call on the same hierarchy costs).
 
+Then real files side by side (issue 17): automatic mapping of a CMU file (its zero pose stands:
+the rest is read as it is) and of the two conventions whose zero pose is not a standing figure
+(Bandai-Namco, Reallusion CC3 from iClone: ``retarget.posed`` reads a standing rest from the posed
+frames and maps the motion on it), each against parsing the same file. ``infer_motion`` with the
+inference cache cleared is what ``fva mocap map`` and the first retarget of a file pay
+(target <= 50 ms).
+
 Run:  .venv/bin/python bench/bench_automap.py [--repeat 20]
 """
 from __future__ import annotations
@@ -27,8 +34,13 @@ sys.path.insert(0, str(REPO / "tests"))
 from bvh_families import Builder, _cc  # noqa: E402
 from fva_blender.io.bvh import read_bvh, write_bvh  # noqa: E402
 from fva_blender.retarget import automap  # noqa: E402
+from fva_blender.retarget.posed import infer_motion  # noqa: E402
 
-FIXTURE = REPO.parent / "shared" / "fixtures" / "cmu" / "02_01_mb.bvh"
+FIXTURES = REPO.parent / "shared" / "fixtures"
+FIXTURE = FIXTURES / "cmu" / "02_01_mb.bvh"
+REAL_FILES = (FIXTURE, FIXTURES / "other" / "bandai2_walk_normal_001.bvh",
+              FIXTURES / "other" / "bandai2_wave-right-hand_normal_001.bvh",
+              FIXTURES / "other" / "iclone_ccbase_cmu_002_01.bvh")
 
 
 def skeleton_file(folder: Path, n_joints: int = 150) -> Path:
@@ -71,6 +83,35 @@ def main() -> None:
         print(f"{label:24s}{1e3 * np.median(ts):10.2f}{1e3 * min(ts):10.2f}")
     print(f"inference / parse (medians): {np.median(infer) / np.median(parse):.2f}; "
           f"target: inference <= 50 ms -> {'met' if np.median(infer) <= 0.05 else 'NOT met'}")
+    real_files(args.repeat)
+
+
+def real_files(repeat: int) -> None:
+    """Automatic mapping of real files, CMU and posed-frame conventions interleaved in one run."""
+    files = [p for p in REAL_FILES if p.is_file()]
+    if len(files) < len(REAL_FILES):
+        print("real files: some fixtures are missing; timing the ones found")
+    motions = {p: read_bvh(p) for p in files}
+    parse = {p: [] for p in files}
+    infer = {p: [] for p in files}
+    for _ in range(repeat):
+        for p in files:
+            t = time.perf_counter()
+            read_bvh(p)
+            parse[p].append(time.perf_counter() - t)
+            automap._CACHE.clear()
+            t = time.perf_counter()
+            inf, _ = infer_motion(motions[p])
+            infer[p].append(time.perf_counter() - t)
+    print(f"\n{'real file (automatic mapping)':42s}{'joints':>7s}{'frames':>7s}{'rest':>7s}"
+          f"{'parse ms':>10s}{'map ms':>9s}{'map/parse':>10s}")
+    for p in files:
+        m, posed = motions[p], "posed" if infer_motion(motions[p])[0].rest_pose else "zero"
+        a, b = np.median(parse[p]), np.median(infer[p])
+        print(f"{p.name:42s}{m.skeleton.n_joints:7d}{m.n_frames:7d}{posed:>7s}{1e3 * a:10.2f}{1e3 * b:9.2f}{b / a:10.2f}")
+    worst = max(np.median(infer[p]) for p in files)
+    print(f"slowest automatic mapping (median): {1e3 * worst:.1f} ms; target <= 50 ms -> "
+          f"{'met' if worst <= 0.05 else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fva_blender.core import rotations as rot
-from fva_blender.core.skeleton import Skeleton, forward_kinematics
+from fva_blender.core.skeleton import Skeleton, forward_kinematics, skeleton_with_rest_frames
 
 
 @dataclass(frozen=True)
@@ -96,21 +96,17 @@ def with_rest_frames(motion: Motion, rest_world: np.ndarray) -> Motion:
     """The same motion with new rest frames: joint ``j`` at rest has world rotation ``rest_world[j]``.
 
     Every frame's joint positions (and world rotations relative to the new rest) are unchanged;
-    only what "rest" means moves. Offsets, End Sites and animated translations are turned into
-    the new parent frames (``offset' = rest_world[parent] * offset``) and the local rotations become
-    ``rest_world[parent] * q * rest_world[j]^-1``, so the skeleton keeps identity rest rotations
-    (a BVH). Used for files whose zero pose is not a standing figure (``retarget.posed``).
+    only what "rest" means moves (``skeleton_with_rest_frames``). The local rotations become
+    ``rest_world[parent] * q * rest_world[j]^-1`` and animated translations are turned into the new
+    parent frames, so the skeleton keeps identity rest rotations (a BVH). Used for files whose zero
+    pose is not a standing figure (``retarget.posed``).
 
     rest_world : (J, 4) wxyz. Only skeletons with identity rest rotations (BVH files) are accepted.
     """
     sk = motion.skeleton
-    if not sk._identity_rest:
-        raise ValueError("with_rest_frames needs a skeleton with identity rest rotations (a BVH skeleton)")
+    new_sk = skeleton_with_rest_frames(sk, rest_world)
     ref = rot.normalize(np.asarray(rest_world, float).reshape(sk.n_joints, 4))
     par = sk.parents[1:]
-    offsets = sk.offsets.copy()
-    offsets[1:] = rot.rotate(ref[par], sk.offsets[1:])
-    ends = {j: rot.rotate(ref[j], v) for j, v in sk.end_sites.items()}
     q = motion.rotations
     local = np.empty(q.shape)
     local[:, 0] = rot.mul(q[:, 0], rot.conj(ref[0])[None])
@@ -119,7 +115,6 @@ def with_rest_frames(motion: Motion, rest_world: np.ndarray) -> Motion:
     if motion.translations is not None:
         tr = motion.translations.copy()
         tr[:, 1:] = rot.rotate(ref[par][None], motion.translations[:, 1:])     # NaN rows stay NaN
-    new_sk = Skeleton(names=sk.names, parents=sk.parents, offsets=offsets, end_sites=ends, channels=sk.channels)
     return replace(motion, skeleton=new_sk, rotations=rot.make_continuous(local), translations=tr)
 
 

@@ -192,6 +192,21 @@ def skeleton_from_bones(names, parents, heads, rest_matrices, end_sites=None) ->
                     end_sites=dict(end_sites or {}))
 
 
+def skeleton_with_rest_frames(skeleton: Skeleton, rest_world: np.ndarray) -> Skeleton:
+    """The skeleton whose rest pose has world rotation ``rest_world[j]`` (J, 4) at joint ``j``: offsets
+    and End Sites turned into the new parent frames (``offset' = rest_world[parent] * offset``), rest
+    rotations identity. Only for skeletons with identity rest rotations (BVH); the motion side is
+    ``core.motion.with_rest_frames``."""
+    if not skeleton._identity_rest:
+        raise ValueError("new rest frames need a skeleton with identity rest rotations (a BVH skeleton)")
+    ref = rot.normalize(np.asarray(rest_world, float).reshape(skeleton.n_joints, 4))
+    offsets = skeleton.offsets.copy()
+    offsets[1:] = rot.rotate(ref[skeleton.parents[1:]], skeleton.offsets[1:])
+    ends = {j: rot.rotate(ref[j], v) for j, v in skeleton.end_sites.items()}
+    return Skeleton(names=skeleton.names, parents=skeleton.parents, offsets=offsets, end_sites=ends,
+                    channels=skeleton.channels)
+
+
 def with_identity_rest(skeleton: Skeleton, rotations: np.ndarray) -> tuple[Skeleton, np.ndarray]:
     """Re-express a posed skeleton with identity rest rotations (as a BVH needs).
 

@@ -22,6 +22,7 @@ cached per hierarchy (names, parents, offsets, End Sites).
 """
 from __future__ import annotations
 
+import functools
 import heapq
 import re
 from collections import OrderedDict
@@ -49,6 +50,7 @@ FINGER_TOKENS = frozenset("thumb index middle mid ring pinky pinkie little finge
 TOP_TOKENS = frozenset("top end nub site".split())
 
 
+@functools.lru_cache(maxsize=8192)
 def name_tokens(name: str) -> tuple[str, ...]:
     """Lower-case words of a joint name, namespace dropped: ``'Character1_LeftArm'`` -> character, 1, left, arm."""
     words = []
@@ -126,11 +128,15 @@ class _Tree:
 def _tree(skeleton: Skeleton) -> _Tree:
     pos, quat = skeleton.rest_world()
     parents = [int(p) for p in skeleton.parents]
-    pts, names = [pos], list(skeleton.names)
-    for j, off in sorted(skeleton.end_sites.items()):
+    names = list(skeleton.names)
+    ends = sorted(skeleton.end_sites)
+    pts = [pos]
+    if ends:
+        offsets = np.array([skeleton.end_sites[j] for j in ends], float)
+        pts.append(pos[ends] + rot.rotate(quat[ends], offsets))
+    for j in ends:
         parents.append(j)
         names.append(skeleton.names[j] + " (End Site)")
-        pts.append((pos[j] + rot.rotate(quat[j], off))[None])
     children = [[] for _ in parents]
     for i, p in enumerate(parents):
         if p >= 0:

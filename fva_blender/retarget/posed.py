@@ -34,7 +34,7 @@ import numpy as np
 
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion, with_rest_frames
-from fva_blender.core.skeleton import forward_kinematics
+from fva_blender.core.skeleton import forward_kinematics, skeleton_with_rest_frames
 from fva_blender.errors import RigError
 from fva_blender.retarget.automap import Inference, infer_map, limb_ends
 from fva_blender.retarget.maps import RigMap
@@ -95,8 +95,8 @@ def _yaw_onto(forward: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.nda
 
 
 def _mean(q: np.ndarray) -> np.ndarray:
-    """Normalised mean of unit quaternions ``(S, 4)``, signs aligned to the first."""
-    q = q * np.where(q @ q[0] < 0, -1.0, 1.0)[:, None]
+    """Normalised mean over the first axis of unit quaternions ``(S, ..., 4)``, signs aligned to the first."""
+    q = q * np.where(np.sum(q * q[:1], axis=-1) < 0, -1.0, 1.0)[..., None]
     return rot.normalize(q.mean(axis=0))
 
 
@@ -158,7 +158,7 @@ def reference(motion: Motion, found: dict[str, int], up_axis: str, forward_axis:
     lateral = sum(frames.pos[:, found[f"left_{p}"]] - frames.pos[:, found[f"right_{p}"]] for p in ("upleg", "arm"))
     lateral = lateral - (lateral @ up)[:, None] * up
     turned = rot.mul(_yaw_onto(_unit(np.cross(lateral, up)), fwd, up)[:, None], frames.quat)   # (S, J, 4)
-    world = np.stack([_mean(turned[standing, j]) for j in range(motion.skeleton.n_joints)])
+    world = _mean(turned[standing])
     leg = _leg_units(frames, found)
     counts = []
     for side in ("left", "right"):
@@ -245,7 +245,7 @@ def _infer_posed(motion: Motion, frames: _Frames, ends, axis: str, reason: str, 
     up = np.array(SIGNED_AXES[axis], float)
     standing = np.flatnonzero(_standing(hips, frames.point(*ends.head), [frames.point(*e) for e in ends.legs], up))
     middle = int(standing[len(standing) // 2])
-    inf = infer_map(with_rest_frames(motion, frames.quat[middle]).skeleton, where=where)
+    inf = infer_map(skeleton_with_rest_frames(motion.skeleton, frames.quat[middle]), where=where)
     up_axis, forward_axis = inf.up, inf.forward
     for _ in range(2):                            # settles at once; a second pass only if the facing moved
         found = inf.rig_map.resolve(motion.skeleton, where=where)

@@ -8,6 +8,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO.parent / "shared" / "fixtures"
 CMU_DIR = FIXTURES / "cmu"
+OTHER_DIR = FIXTURES / "other"
 XBOT = FIXTURES / "rigs" / "Xbot.glb"
 TEST_DATA = Path(__file__).resolve().parent / "data"
 
@@ -21,6 +22,14 @@ def cmu_dir() -> Path:
     if not CMU_DIR.is_dir():
         pytest.skip(f"real mocap fixtures not found at {CMU_DIR} (they sit beside the repo in ../shared)")
     return CMU_DIR
+
+
+@pytest.fixture
+def other_dir() -> Path:
+    """Real BVH files in other conventions (Bandai-Namco, Reallusion CC3 from iClone)."""
+    if not OTHER_DIR.is_dir():
+        pytest.skip(f"real mocap fixtures not found at {OTHER_DIR} (they sit beside the repo in ../shared)")
+    return OTHER_DIR
 
 
 @pytest.fixture

@@ -410,3 +410,43 @@ def test_scene_files_with_huge_integers_are_one_error(command, tmp_path):
     res = run(*command, bad, *extra)
     assert_one_error(res, f"{bad}:4:", "64-bit integer")
     assert sha(bad) == before and not (tmp_path / "out").exists()
+
+
+def _renamed(cmu_dir, tmp_path, old: str, new: str) -> Path:
+    """02_01_mb.bvh with one joint renamed (a fuzz case of issue 19: every name of the map still
+    matches, but the roles no longer form a chain)."""
+    text = (cmu_dir / "02_01_mb.bvh").read_text()
+    assert text.count(f"JOINT {old}\n") == 1
+    path = tmp_path / "renamed.bvh"
+    path.write_text(text.replace(f"JOINT {old}\n", f"JOINT {new}\n"))
+    return path
+
+
+@pytest.mark.parametrize("old, new, why", [
+    ("LeftToeBase", "Hips", "its roles do not form a chain (spine 'LowerBack' is not below hips 'Hips')"),
+    ("RightHand", "Head", "lacks the required joints right_hand"),
+])
+def test_renamed_joints_that_break_the_chain_are_one_clear_error(old, new, why, cmu_dir, tmp_path, out_dir):
+    """Was `ValueError: bottom is not an ancestor of top` from retarget/stature.py (issue 19): a name
+    map matched by names, its head not below its hips. Now the map does not fit; the inference
+    refuses two joints of one name; retarget says both on one line, info reports the file as unknown."""
+    src = _renamed(cmu_dir, tmp_path, old, new)
+    assert_one_error(run("mocap", "retarget", src, "-o", out_dir / "o.bvh"), f"{src}: ", why,
+                     f"joints {new}, {new} have the same name")
+    assert list(out_dir.iterdir()) == []
+    info = run("mocap", "info", src, "--json")          # info still describes the file
+    assert info.exit_code == 0, info.output
+    row = json.loads(info.output)[0]
+    assert row["convention"] == "unknown" and why in row["convention_note"]
+
+
+def test_stature_of_a_head_outside_the_spine_names_the_file(cmu_dir):
+    from fva_blender.errors import RigError
+    from fva_blender.retarget.stature import standing_height
+
+    m = read_bvh(cmu_dir / "02_01_mb.bvh")
+    found = maps.load_map("cmu_mb").resolve(m.skeleton)
+    found["hips"] = m.skeleton.index("LeftUpLeg")
+    with pytest.raises(RigError, match="head joint 'Head' is not below the hips joint 'LeftUpLeg'") as exc:
+        standing_height(m.skeleton, found, np.array([0.0, 1.0, 0.0]), where="walk.bvh")
+    assert exc.value.path == "walk.bvh"

@@ -5,6 +5,10 @@ with six channels), put six channels on every joint, mix rotation orders per joi
 mm, inch, cm), turn Z-up, add twist/roll/RIGMESH/face/finger helper joints (leaves and in-chain
 twist joints that really twist), or give the root a non-zero offset. Every edit keeps the world
 pose of the original joints exactly, so the written file's own FK is the ground truth.
+
+Their zero pose is still CMU's T-pose. The real Bandai-Namco and Reallusion CC3 files, whose zero
+pose is not a standing figure, are tested as they are in tests/test_posed_rest.py (with a CMU walk
+re-expressed on random zero poses as the synthetic ground truth).
 """
 from __future__ import annotations
 

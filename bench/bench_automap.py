@@ -108,7 +108,8 @@ def real_files(repeat: int) -> None:
     for p in files:
         m, posed = motions[p], "posed" if infer_motion(motions[p])[0].rest_pose else "zero"
         a, b = np.median(parse[p]), np.median(infer[p])
-        print(f"{p.name:42s}{m.skeleton.n_joints:7d}{m.n_frames:7d}{posed:>7s}{1e3 * a:10.2f}{1e3 * b:9.2f}{b / a:10.2f}")
+        print(f"{p.name:42s}{m.skeleton.n_joints:7d}{m.n_frames:7d}{posed:>7s}{1e3 * a:10.2f}{1e3 * b:9.2f}"
+              f"{b / a:10.2f}")
     worst = max(np.median(infer[p]) for p in files)
     print(f"slowest automatic mapping (median): {1e3 * worst:.1f} ms; target <= 50 ms -> "
           f"{'met' if worst <= 0.05 else 'NOT met'}")

@@ -49,7 +49,8 @@ ICLONE = "iclone_ccbase_cmu_002_01.bvh"
 POSED = BANDAI + (ICLONE,)
 ARMS = [("left_arm", "left_forearm"), ("left_forearm", "left_hand"), ("right_arm", "right_forearm"),
         ("right_forearm", "right_hand")]
-LEGS = [("left_upleg", "left_leg"), ("left_leg", "left_foot"), ("right_upleg", "right_leg"), ("right_leg", "right_foot")]
+LEGS = [("left_upleg", "left_leg"), ("left_leg", "left_foot"), ("right_upleg", "right_leg"),
+        ("right_leg", "right_foot")]
 EXPECTED = {   # roles a reader checks by eye in the files
     BANDAI[0]: {"hips": "Hips", "left_upleg": "UpperLeg_L", "right_leg": "LowerLeg_R", "left_arm": "UpperArm_L",
                 "right_hand": "Hand_R", "head": "Head", "left_toe": "Toes_L"},
@@ -291,3 +292,16 @@ def test_any_zero_pose_gives_the_same_limbs(seed, cmu_dir, tmp_path, mixamo):
     b = segments(retarget(pieces, target, target_map=tmap, feet="off").fk()[0], found, ARMS + LEGS)
     assert np.percentile(degrees(a, b), 99) < 1.3
     assert np.abs(moved.fk()[0] - cmu.fk()[0]).max() < 1e-4 * np.ptp(cmu.fk()[0])     # 6 digits in the file
+
+
+@pytest.mark.parametrize("rig, fragment", [
+    ('rest_pose = "posed"\nup = "+y"', 'needs [rig] up and forward'),
+    ('rest_pose = "posed"\nup = "+y"\nforward = "-y"', 'needs [rig] up and forward'),
+    ('rest_pose = "lying"', 'rest_pose must be "zero"'),
+])
+def test_a_posed_map_without_its_axes_is_one_clear_error(rig, fragment, tmp_path):
+    path = tmp_path / "bandai.toml"
+    path.write_text(f'[rig]\nname = "bandai"\n{rig}\n\n[joints]\nhips = "Hips"\n')
+    with pytest.raises(RigError, match=fragment.replace("[", r"\[").replace("]", r"\]")) as exc:
+        maps.load_map(path)
+    assert exc.value.path == str(path)

@@ -544,7 +544,8 @@ def _finish(ctx: _Ctx, found: dict[str, int], tips: dict[str, str], up: np.ndarr
     mapped = set(found.values())
     helpers = tuple(sk.names[i] for i in range(sk.n_joints) if ctx.kinds[i] and i not in mapped)
     n = len(ctx.guesses)
-    description = (f"inferred from the skeleton{' and its posed frames' if posed else ''} ({len(joints)} roles, {n} guess{'es' * (n != 1)}; "
+    source = "the skeleton and its posed frames" if posed else "the skeleton"
+    description = (f"inferred from {source} ({len(joints)} roles, {n} guess{'es' * (n != 1)}; "
                    "`fva mocap map FILE` shows them)")
     rig = {"name": INFERRED, "description": description, "up_axis": up_s[1] if up_s[1] in "yz" else "z",
            "up": up_s, "forward": fwd_s, "unit_scale_m": scale}

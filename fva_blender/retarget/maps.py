@@ -23,6 +23,7 @@ TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
 TIP_REST = "rest"      # no usable tip: the joint's rest frame already is the canonical T-pose's
 REST_ZERO = "zero"     # [rig] rest_pose: the zero pose (every rotation channel 0) is a standing figure
 REST_POSED = "posed"   # ... it is not: the rest is read from the motion's posed frames (retarget.posed)
+_SIGNED_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")   # as retarget.rest.SIGNED_AXES (which imports this)
 MAX_MAP_CHAIN = 8      # `map =` borrowing: a -> b -> ... at most this deep (and never a cycle)
 _RIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
 
@@ -169,6 +170,13 @@ def rig_table(data: dict, path: Path) -> dict:
     if rig.get("rest_pose", REST_ZERO) not in (REST_ZERO, REST_POSED):
         raise RigError(f"[rig] rest_pose must be \"{REST_ZERO}\" (the zero pose stands) or \"{REST_POSED}\" "
                        f"(read it from posed frames), found {quote(rig['rest_pose'])}", path=path)
+    if rig.get("rest_pose") == REST_POSED:
+        # The rest is then turned to face [rig] forward with [rig] up up: both must be there.
+        axes = [rig.get(k) for k in ("up", "forward")]
+        if not all(a in _SIGNED_AXES for a in axes) or axes[0][1] == axes[1][1]:
+            raise RigError(f"[rig] rest_pose = \"{REST_POSED}\" needs [rig] up and forward, two different signed "
+                           f"file axes such as \"+y\" and \"+z\"; found up = {quote(axes[0])}, forward = "
+                           f"{quote(axes[1])}", path=path)
     if "unit_scale_m" in rig:
         toml_number(rig["unit_scale_m"], "[rig] unit_scale_m (metres per file unit)", error=RigError, path=path,
                     lo=0.0, hi=1000.0, lo_open=True)

@@ -36,7 +36,7 @@ from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion, with_rest_frames
 from fva_blender.core.skeleton import forward_kinematics, skeleton_with_rest_frames
 from fva_blender.errors import RigError
-from fva_blender.retarget.automap import Inference, infer_map, limb_ends
+from fva_blender.retarget.automap import Inference, LimbEnds, infer_map, limb_ends
 from fva_blender.retarget.maps import RigMap
 from fva_blender.retarget.rest import SIGNED_AXES
 
@@ -110,9 +110,10 @@ def _stance(frames: _Frames, foot: int, up: np.ndarray, standing: np.ndarray, fp
     """(S,) standing frames where ``foot`` is low and slow (flat on the floor)."""
     p = frames.pos[:, foot]
     h = p @ up
-    flat = p - h[:, None] * up
-    dt = np.gradient(frames.index.astype(float)) / fps if len(p) > 1 else np.ones(1)
-    speed = np.linalg.norm(np.gradient(flat, axis=0), axis=1) / dt if len(p) > 1 else np.zeros(1)
+    speed = np.zeros(len(p))
+    if len(p) > 1:
+        flat = p - h[:, None] * up
+        speed = np.linalg.norm(np.gradient(flat, axis=0), axis=1) / (np.gradient(frames.index.astype(float)) / fps)
     low = h <= h[standing].min() + STANCE_HEIGHT_LEGS * leg
     stance = standing & low & (speed <= STANCE_SPEED_LEGS_S * leg)
     if stance.sum() < 3:          # no clear stance (a short or a jumping clip): the lowest fifth
@@ -232,7 +233,7 @@ def infer_motion(motion: Motion, *, where: str = "") -> tuple[Inference, Motion]
     return _infer_posed(motion, frames, ends, axis, reason, where)
 
 
-def _limbs_or_raise(skeleton, rest_error: RigError):
+def _limbs_or_raise(skeleton, rest_error: RigError) -> LimbEnds:
     """The limb ends, or the zero pose's error when the topology is not a humanoid's either."""
     try:
         return limb_ends(skeleton)
@@ -240,7 +241,8 @@ def _limbs_or_raise(skeleton, rest_error: RigError):
         raise rest_error from None
 
 
-def _infer_posed(motion: Motion, frames: _Frames, ends, axis: str, reason: str, where: str):
+def _infer_posed(motion: Motion, frames: _Frames, ends: LimbEnds, axis: str, reason: str,
+                 where: str) -> tuple[Inference, Motion]:
     hips = frames.pos[:, ends.hips]
     up = np.array(SIGNED_AXES[axis], float)
     standing = np.flatnonzero(_standing(hips, frames.point(*ends.head), [frames.point(*e) for e in ends.legs], up))

@@ -70,7 +70,8 @@ def _render_and_measure(other_dir, tmp_path, name: str) -> dict:
             "left": qm.left_stays_left(heads, quats[:, found["hips"]], ch.skeleton, found),
             "right_hand_over_top": heads[:, found["right_hand"], 2] - top[:, 2],
             "left_hand_over_top": heads[:, found["left_hand"], 2] - top[:, 2],
-            "height_m": _heights_m(ch, frames[::10]), "travel_m": heads[-1, found["hips"], :2] - heads[0, found["hips"], :2]}
+            "height_m": _heights_m(ch, frames[::10]),
+            "travel_m": heads[-1, found["hips"], :2] - heads[0, found["hips"], :2]}
 
 
 def test_bandai_walk_stands_upright_on_model_a(other_dir, tmp_path):

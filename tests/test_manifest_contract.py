@@ -249,3 +249,30 @@ def test_csv_errors_name_the_line(tmp_path, column, value, message):
     with pytest.raises(ManifestError) as exc:
         read_stimulus_set(csv_path)
     assert str(exc.value).startswith(f"{csv_path}:") and message in str(exc.value), str(exc.value)
+
+
+def test_the_ar_variants_manifest_is_the_same_contract(tmp_path):
+    """`fva scenario render --all-variants` writes its manifest with the same module (entries as its
+    ``_entry`` makes them; stand-in files)."""
+    from fva_blender.stimuli.variants import write_manifest as write_variants
+
+    scene = tmp_path / "ar_lab.toml"
+    scene.write_text("# stand-in\n")
+    entries = []
+    for rig in ("default", "default-b"):
+        for variant, f in (("default", 0.52), ("fva", 0.9)):
+            sid = f"ar_lab_{variant}_{rig.replace('-', '_')}"
+            for name in (f"{sid}.mp4", f"{sid}.json", f"{sid}.sheet.png"):
+                (tmp_path / name).write_text(json.dumps({"blender_version": "5.0.1"}))
+            entries.append({"id": sid, "group": f"ar_lab_{rig}", "file": f"{sid}.mp4",
+                            "sha256": batch.sha256_file(tmp_path / f"{sid}.mp4"), "sidecar": f"{sid}.json",
+                            "contact_sheet": f"{sid}.sheet.png", "frames": 300, "fps": 30.0, "resolution": [640, 480],
+                            "duration_s": 10.0, "description": variant, "seed": 1,
+                            "agents": [{"rating_id": sid, "side": "center", "f_pred": f, "description": variant,
+                                        "rig": rig, "cues": {"f": f, "gait": "brisk", "hand": "open", "head": "present",
+                                                             "xi": 1}}],
+                            "inputs": {}, "timeline": f"{sid}.timeline.json", "trajectory_plot": f"{sid}.png"})
+    path = write_variants(tmp_path, scene, entries)
+    s = read_stimulus_set(path)
+    assert len(s.stimuli) == 4 and s.agents()["ar_lab_fva_default"].f_pred == (0.9, 0.9)
+    assert read_stimulus_set(tmp_path / "manifest.csv").agents()["ar_lab_default_default_b"].f_pred == (0.52, 0.52)

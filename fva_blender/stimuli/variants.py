@@ -9,21 +9,18 @@ is rewritten after every job, atomically.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
 import platform
 from pathlib import Path
 
 from fva_blender import __version__
+from fva_blender.io import manifest
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.io.digest import sha256_file as sha256_of
+from fva_blender.io.manifest import FORMAT
 
-FORMAT = "fva-stimuli-manifest/1"
 BUILTIN_RIGS = ("default", "default-b")
-CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,f_pred_hi,"
-              "gait,hand,head,xi,rig,description").split(",")
 
 
 def job_hash(job: dict) -> str:
@@ -111,28 +108,18 @@ def is_done(job: dict, out_dir: str | Path) -> dict | None:
 
 
 def write_manifest(out_dir: str | Path, scene: str | Path, entries: list[dict]) -> Path:
-    """``manifest.json`` and ``manifest.csv`` in ``out_dir`` (atomic), entries sorted by id."""
+    """``manifest.json`` and ``manifest.csv`` in ``out_dir`` (``io.manifest``: atomic, checked),
+    entries sorted by id."""
     out_dir = Path(out_dir)
     entries = sorted(entries, key=lambda e: e["id"])
     blender = None
-    if entries:     # the version that rendered them, from a sidecar (sim/ never imports bpy)
+    if entries:     # the version that rendered them, from a sidecar (this module never imports bpy)
         blender = json.loads((out_dir / entries[0]["sidecar"]).read_text()).get("blender_version")
     doc = {"format": FORMAT,
            "set": {"name": Path(scene).stem, "file": str(scene), "sha256": sha256_of(scene)},
            "versions": {"fva_blender": __version__, "blender": blender, "python": platform.python_version()},
            "stimuli": entries}
-    write_text_atomic(out_dir / "manifest.json", json.dumps(doc, indent=1))
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(CSV_HEADER)
-    for e in entries:
-        for a in e["agents"]:
-            c = a["cues"]
-            w.writerow([e["id"], e["group"], e["file"], e["sha256"], e["frames"], e["fps"], e["resolution"][0],
-                        e["resolution"][1], e["duration_s"], e["seed"], a["rating_id"], a["side"], a["f_pred"],
-                        a["f_pred"], c["gait"], c["hand"], c["head"], c["xi"], a["rig"], a["description"]])
-    write_text_atomic(out_dir / "manifest.csv", buf.getvalue())
-    return out_dir / "manifest.json"
+    return manifest.write_manifest(out_dir, doc)[0]
 
 
 def run_all_variants(scene: str | Path, out_dir: str | Path, *, echo=print, **options) -> list[dict]:

@@ -7,7 +7,7 @@ Runs, in one go, the real CLI in fresh processes (timed from outside):
    wall time, the speed-up over ``--jobs 1``, whether the three runs are byte-identical, and the
    per-stimulus breakdown (frames, agents, Blender's render seconds, the whole job's seconds);
 2. ``fva stimuli skeletons`` over 49 BVH files (the CMU fixtures repeated under 49 names) with
-   ``--engine fast --jobs 2``.
+   ``--engine fast`` and the default ``--jobs`` (the cores this process may use).
 
 Batch overhead = everything but Blender's own rendering (``render_s`` in each job record: the
 ``render(animation=True)`` call, or the fast path's drawing + encoding), as a share of the time the
@@ -144,11 +144,14 @@ def bench_skeletons(tmp: Path) -> None:
         src = files[i % len(files)]
         (gaits / f"g{i:02d}_{src.stem}.bvh").symlink_to(src)
     out = tmp / "skeletons"
-    wall = run(["stimuli", "skeletons", str(gaits), "-o", str(out), "--engine", "fast", "--jobs", "2"])
+    from fva_blender.stimuli.executors import default_workers
+
+    workers = default_workers()
+    wall = run(["stimuli", "skeletons", str(gaits), "-o", str(out), "--engine", "fast"])     # default --jobs
     recs = records(out)
     render = sum(r["timings_s"]["render_s"] for r in recs)
-    print(f"\n49-gait skeleton set, fast engine, 4 s each, --jobs 2: {wall:.1f} s wall "
-          f"({len(recs)} videos, drawing+encoding {render:.1f} s, overhead {overhead(recs, wall, 2):.1%})")
+    print(f"\n49-gait skeleton set, fast engine, 4 s each, default --jobs ({workers}): {wall:.1f} s wall "
+          f"({len(recs)} videos, drawing+encoding {render:.1f} s, overhead {overhead(recs, wall, workers):.1%})")
 
 
 def main() -> None:

@@ -160,3 +160,30 @@ def test_texts_and_consent_override(manifest, tmp_path):
     (tmp_path / "texts.json").write_text(json.dumps({"replayy": "x"}))
     res = _run("study", "bundle", str(manifest), "-o", str(out), "--texts", str(tmp_path / "texts.json"))
     assert res.exit_code == 2 and "replayy: not a text key" in res.output and res.output.count("\n") == 1
+
+
+@needs_npm
+def test_a_skeleton_study_bundle(tmp_path):
+    """A gait study's manifest (f_pred null, every video its own group, kind "skeletons"): the
+    bundle speaks of the walking figure, has no pair note, and warns about hosting without an endpoint."""
+    from study_helpers import agent, moving_square, stimulus, write_mp4
+    from fva_blender.io.manifest import FORMAT, write_manifest
+
+    stims = []
+    for g in ("02_01_mb", "05_20_mb", "xia_old_13_000"):
+        write_mp4(tmp_path / f"{g}.mp4", moving_square())
+        stims.append(stimulus(tmp_path, g, g, f"{g}.mp4", [agent(g, "center", None)]))
+    write_manifest(tmp_path, {"format": FORMAT, "set": {"name": "cmu", "kind": "skeletons"}, "versions": {},
+                              "stimuli": stims})
+    out = tmp_path / "study"
+    res = _run("study", "bundle", str(tmp_path), "-o", str(out), "--per-participant", "3", "--min-responses", "2",
+               "--attention-checks", "2", "--randomize-items")
+    assert res.exit_code == 0, res.output
+    assert "warning: no --endpoint or --jatos: hosted online, the answers stay in each participant's Downloads" \
+        in res.output and "warning: no --consent" in res.output
+    cfg = _config(out)
+    assert cfg["title"] == "How do these walkers come across?" and cfg["text"]["subject_single"] == "the walking figure"
+    assert "two agents" not in cfg["instructions_pages"][0] and "walking figure" in cfg["consent_html"]
+    assert cfg["attention_positions"] == [0, 1] and cfg["randomize_items"] is True
+    assert cfg["assignment"]["named"] == 2                       # 3 gaits x 2 responses / 3 each
+    assert "<title>How do these walkers come across?</title>" in (out / "index.html").read_text()

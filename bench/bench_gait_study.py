@@ -22,7 +22,6 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,31 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-FIXTURES = REPO.parent / "shared" / "fixtures" / "cmu"
-FVA = [sys.executable, "-m", "fva_blender.cli"]
-
-
-def run(args: list[str]) -> float:
-    env = dict(os.environ, FVA_NO_PROGRESS="1")
-    t0 = time.perf_counter()
-    res = subprocess.run(FVA + args, cwd=REPO, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        sys.exit(f"failed: fva {' '.join(args)}\n{res.stderr[-3000:]}")
-    return wall
-
-
-def gait_folder(tmp: Path) -> Path:
-    files = sorted(FIXTURES.glob("*.bvh"))
-    if not files:
-        sys.exit(f"no fixtures at {FIXTURES}")
-    gaits = tmp / "gaits49"
-    gaits.mkdir()
-    for i in range(49):
-        src = files[i % len(files)]
-        (gaits / f"g{i:02d}_{src.stem}.bvh").symlink_to(src)
-    return gaits
+from bench_stimuli import FIXTURES, gait_folder, run     # the same CLI runner and 49-gait folder
 
 
 def energy_cost() -> float:
@@ -84,6 +59,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_gait.") as d:
         tmp = Path(d)
         gaits = gait_folder(tmp)
+        if gaits is None:
+            sys.exit(f"no fixtures at {FIXTURES}")
         skel = tmp / "skeletons"
         wall_skel = run(["stimuli", "skeletons", str(gaits), "-o", str(skel)])
         wall_pld = run(["stimuli", "skeletons", str(gaits), "-o", str(tmp / "pld"), "--style", "points",

@@ -133,16 +133,24 @@ def bench_validation(tmp: Path, frames: int | None) -> None:
         print(f"{'':<24} {e['id']:<12} {e['frames']:>6} {len(e['agents']):>6} {t['render_s']:9.2f} {t['job_s']:7.2f}")
 
 
-def bench_skeletons(tmp: Path) -> None:
+def gait_folder(tmp: Path) -> Path | None:
+    """49 BVH files (the CMU fixtures repeated under 49 names, as links) in ``tmp/gaits49``."""
     files = sorted(FIXTURES.glob("*.bvh"))
     if not files:
-        print(f"skeleton set skipped: no fixtures at {FIXTURES}")
-        return
+        return None
     gaits = tmp / "gaits49"
     gaits.mkdir()
     for i in range(49):
         src = files[i % len(files)]
         (gaits / f"g{i:02d}_{src.stem}.bvh").symlink_to(src)
+    return gaits
+
+
+def bench_skeletons(tmp: Path) -> None:
+    gaits = gait_folder(tmp)
+    if gaits is None:
+        print(f"skeleton set skipped: no fixtures at {FIXTURES}")
+        return
     out = tmp / "skeletons"
     from fva_blender.stimuli.executors import default_workers
 

@@ -220,9 +220,7 @@ def test_hosted_preloads_posts_and_redirects(rendered_set, tmp_path):
             preload = driver.execute_script(
                 "return window.fvaStudy.jsPsych.data.get().filter({fva_role: 'preload'}).values()[0]")
             assert preload["success"] and preload["failed_video"] == []
-            end = time.monotonic() + 15
-            while "README.txt" not in driver.current_url and time.monotonic() < end:
-                time.sleep(0.1)
+            _wait_for(lambda: "README.txt" in driver.current_url)
             assert driver.current_url.endswith("/README.txt?cc=FVA-OK&who=p002")
         finally:
             driver.quit()
@@ -310,9 +308,7 @@ def test_a_failed_post_never_redirects(rendered_set, tmp_path):
             assert wait_download(dl).is_file()                   # --download fallback: the file, at once
             server.status = 200                                  # the server is back: "Try again"
             driver.find_element("id", "fva-retry").click()
-            end = time.monotonic() + 15
-            while "README.txt" not in driver.current_url and time.monotonic() < end:
-                time.sleep(0.1)
+            _wait_for(lambda: "README.txt" in driver.current_url)
             assert driver.current_url.endswith("/README.txt?cc=FVA-OK")
         finally:
             driver.quit()

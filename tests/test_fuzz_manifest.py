@@ -86,7 +86,7 @@ def _check_valid(s, folder: Path) -> None:
 
 
 @settings(derandomize=True, max_examples=EXAMPLES, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.function_scoped_fixture])
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutation=manifest_edits())
 def test_manifest_reader(folder, mutation):
     path = folder / "manifest.json"

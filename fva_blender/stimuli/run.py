@@ -19,9 +19,9 @@ from pathlib import Path
 
 from fva_blender.errors import RenderError
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.stimuli import confounds
 from fva_blender.io import video
 from fva_blender.io.digest import sha256_file
+from fva_blender.stimuli import confounds
 from fva_blender.stimuli.job import Job
 
 STATE_DIR = ".fva"
@@ -121,10 +121,12 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
             "resolution": list(r.resolution), "duration_s": round(n / fps, 4), "description": job.description,
             "seed": job.seed, "agents": agents, "inputs": job.inputs,
             "render": {"style": r.style, "engine": r.engine, "quality": r.quality, "camera": r.camera,
-                       "framing": r.framing, **_pointlight_entry(r)}, "confounds": {"duration_s": round(n / fps, 4), **conf}}
+                       "framing": r.framing, **_pointlight_entry(r)},
+            "confounds": {"duration_s": round(n / fps, 4), **conf}}
 
 
 def _pointlight_entry(r) -> dict:
+    """A point-light display's control and dots, for the manifest's ``render`` block."""
     if r.style != "points":
         return {}
     out = {"control": r.control, "dots": r.dots}

@@ -43,8 +43,8 @@ RUNTIME = (
 EMBEDDED = ("auto-bind", "random-words", "seedrandom")
 # Copyright lines of MIT packages whose npm package ships no licence file: jsPsych's own (its
 # repository's license.txt covers the core and the plugins), seedrandom's (its README).
-COPYRIGHT = {"jspsych": "Copyright (c) 2014-2018 Joshua R. de Leeuw", "@jspsych/": "Copyright (c) 2014-2018 Joshua R. de Leeuw",
-             "seedrandom": "Copyright 2019 David Bau"}
+JSPSYCH_COPYRIGHT = "Copyright (c) 2014-2018 Joshua R. de Leeuw"
+COPYRIGHT = {"jspsych": JSPSYCH_COPYRIGHT, "@jspsych/": JSPSYCH_COPYRIGHT, "seedrandom": "Copyright 2019 David Bau"}
 # jspsych.css embeds the Open Sans fonts (@fontsource/open-sans) under the SIL Open Font Licence.
 FONT_LICENCE = "licenses/OFL-1.1-open-sans.txt"
 MIT_TEXT = """Permission is hereby granted, free of charge, to any person obtaining a copy of this software and

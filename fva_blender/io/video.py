@@ -165,14 +165,11 @@ def frame_differences(frames: np.ndarray) -> np.ndarray:
     return np.abs(np.diff(f, axis=0)).mean(axis=(1, 2, 3))
 
 
-LUMA_BGR = np.array([[0.0722, 0.7152, 0.2126]])      # Rec. 709 luma weights, in OpenCV's BGR order
-LUMA_RGB = LUMA_BGR[:, ::-1].copy()
-
-
 class MotionEnergy:
-    """Motion energy of a clip: the mean absolute difference of consecutive frames' luma
-    (Rec. 709, 0-255), over every pixel and every pair of frames; frames are fed one by one
-    (``add``), so a renderer measures what it draws without keeping the clip."""
+    """Motion energy of a clip: the mean absolute difference of consecutive frames' luma (0-255;
+    Y' = 0.299 R + 0.587 G + 0.114 B, the weights of OpenCV's grey and of the video's own Y'
+    plane), over every pixel and every pair of frames. Frames are fed one by one (``add``), so a
+    renderer measures what it draws without keeping the clip (~0.3 ms a 640x480 frame)."""
 
     def __init__(self):
         self._prev = None
@@ -183,9 +180,9 @@ class MotionEnergy:
         """One ``(H, W, 3) uint8`` frame, RGB (or ``order="bgr"``)."""
         import cv2
 
-        y = cv2.transform(np.ascontiguousarray(frame), LUMA_RGB if order == "rgb" else LUMA_BGR)
+        y = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2GRAY if order == "rgb" else cv2.COLOR_BGR2GRAY)
         if self._prev is not None:
-            self._total += cv2.mean(cv2.absdiff(y, self._prev))[0]
+            self._total += cv2.norm(y, self._prev, cv2.NORM_L1) / y.size
             self.pairs += 1
         self._prev = y
 

@@ -265,3 +265,17 @@ def test_default_jobs_are_the_cores_this_process_may_use_within_memory(monkeypat
     assert executors.default_workers() == 2                      # memory for two workers only
     monkeypatch.setattr(executors, "_available_memory", lambda: 1 << 20)
     assert executors.default_workers() == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--control", "inverted"], "--control inverted needs --style points and --engine fast"),
+    (["--style", "points", "--dots", "13", "--engine", "workbench"], "--dots 13 needs --style points and --engine fast"),
+])
+def test_point_light_controls_need_points_on_the_fast_engine(tmp_path, args, message):
+    (tmp_path / "walks").mkdir()
+    (tmp_path / "walks" / "a.bvh").write_bytes((REPO / "mocap" / "default_walk.bvh").read_bytes())
+    from fva_blender.cli import main
+
+    res = CliRunner().invoke(main, ["stimuli", "skeletons", str(tmp_path / "walks"), "-o", str(tmp_path / "out"), *args])
+    assert res.exit_code == 2 and message in res.output and res.output.count("\n") == 1
+    assert not (tmp_path / "out").exists()

@@ -77,8 +77,8 @@ class RenderOptions:
         styles.check_style(self.style)
         spec = PointLight(self.control, self.dots, self.lifetime_frames).check(RenderError)
         if not spec.plain and (self.style != "points" or self.engine != FAST_ENGINE):
-            raise RenderError(f"a point-light control ({self.control}) or {self.dots} dots needs --style points "
-                              f"and --engine fast (Workbench draws the plain 15-dot display)")
+            raise RenderError(f"{spec.describe()} needs --style points and --engine fast (Workbench draws the "
+                              f"plain 15-dot display)")
         if self.engine == FAST_ENGINE:
             if self.style == "character":
                 raise RenderError("engine 'fast' (OpenCV drawing) renders the skeleton and points styles only")

@@ -71,8 +71,7 @@ def skeleton_jobs(folder: str | Path, out_dir: str | Path, *, style: str = "skel
 
     pointlight.check(SceneError)
     if not pointlight.plain and (style != "points" or engine != "fast"):
-        raise SceneError(f"--control {pointlight.control} / --dots {pointlight.dots} need --style points and "
-                         f"--engine fast")
+        raise SceneError(f"{pointlight.describe()} needs --style points and --engine fast")
     files = gait_files(folder)
     ids: dict[str, Path] = {}
     for f in files:

@@ -62,6 +62,12 @@ class PointLight:
     def plain(self) -> bool:
         return self.control == "none" and self.dots == 15
 
+    def describe(self) -> str:
+        """What makes this display more than the plain 15 dots, in option words (for errors)."""
+        parts = ([f"--control {self.control}"] if self.control != "none" else []) + (
+            [f"--dots {self.dots}"] if self.dots != 15 else [])
+        return " and ".join(parts) or "the plain display"
+
 
 @dataclass(frozen=True)
 class Display:

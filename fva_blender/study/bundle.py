@@ -151,24 +151,34 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _copy_one(stimuli: StimulusSet, s, root: Path) -> dict:
+    """One video into videos/ (after its sha256 check) and its poster PNG into posters/."""
+    src = stimuli.video(s)
+    if s.sha256 and _sha256(src) != s.sha256:
+        raise StudyError(f"video {src.name} does not match the sha256 in the manifest (was it re-rendered "
+                         f"after the manifest was written?)", path=stimuli.path)
+    video = f"videos/{s.id}{src.suffix.lower()}"
+    shutil.copyfile(src, root / video)
+    poster = f"posters/{s.id}.png"
+    write_poster(src, root / poster)
+    return {"id": s.id, "group": s.group, "video": video, "poster": poster, "pair": s.is_pair,
+            "description": s.description, "agents": [{"rating_id": a.rating_id, "side": a.side} for a in s.agents]}
+
+
 def _copy_media(stimuli: StimulusSet, root: Path) -> dict:
-    """Videos into videos/, a poster PNG per video into posters/; what the page needs per stimulus."""
+    """Videos into videos/, a poster PNG per video into posters/; what the page needs per stimulus.
+
+    A thread per usable core: a poster decodes from the keyframe to the middle of the clip
+    (~50 ms a 4 s video), and OpenCV and hashlib release the GIL while they work.
+    """
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
     (root / "videos").mkdir()
     (root / "posters").mkdir()
-    pages = {}
-    for s in stimuli.stimuli:
-        src = stimuli.video(s)
-        if s.sha256 and _sha256(src) != s.sha256:
-            raise StudyError(f"video {src.name} does not match the sha256 in the manifest (was it re-rendered "
-                             f"after the manifest was written?)", path=stimuli.path)
-        video = f"videos/{s.id}{src.suffix.lower()}"
-        shutil.copyfile(src, root / video)
-        poster = f"posters/{s.id}.png"
-        write_poster(src, root / poster)
-        pages[s.id] = {"id": s.id, "group": s.group, "video": video, "poster": poster, "pair": s.is_pair,
-                       "description": s.description,
-                       "agents": [{"rating_id": a.rating_id, "side": a.side} for a in s.agents]}
-    return pages
+    with ThreadPoolExecutor(max_workers=max(1, min(8, len(os.sched_getaffinity(0))))) as pool:
+        pages = list(pool.map(lambda s: _copy_one(stimuli, s, root), stimuli.stimuli))
+    return {p["id"]: p for p in pages}
 
 
 def _check_assignment(stimuli: StimulusSet, assignment: Assignment) -> None:

@@ -33,6 +33,8 @@ _FLOAT = re.compile(r"[+-]?(?:[0-9]{1,400}\.?[0-9]{0,400}|\.[0-9]{1,400})(?:[eE]
 INT64_MAX = 2 ** 63 - 1
 MAX_NAME_CHARS = 200         # names (joints, bones, rigs, keys) longer than this are not names
 MAX_TOML_BYTES = 10_000_000  # a rig or library TOML is a few kB
+MAX_PATH_CHARS = 4096        # Linux's PATH_MAX
+MAX_FILE_NAME_BYTES = 255    # one path component, on every common file system
 
 
 def quote(value: object, limit: int = 60) -> str:
@@ -54,6 +56,12 @@ def parse_count(text: str, what: str, *, hi: int, error: Error, path=None, line=
     if not lo <= value <= hi:
         raise error(f"{what} is {value}; expected {lo}..{hi}", path=path, line=line)
     return value
+
+
+def is_decimal(text: str) -> bool:
+    """True for a number ``parse_float`` reads (ASCII digits, one ``.``, an ``e`` exponent), before
+    its range check: the one number rule, for readers that check many cells at once."""
+    return _FLOAT.fullmatch(text) is not None
 
 
 def parse_float(text: str, what: str, *, error: Error, path=None, line=None, limit: float = 1e300) -> float:
@@ -82,6 +90,59 @@ def read_bytes(path: str | Path, *, error: Error, what: str = "file") -> bytes:
         raise error(f"is a folder; expected a {what}", path=path) from None
     except OSError as exc:
         raise error(f"cannot read {what}: {exc.strerror or exc}", path=path) from None
+
+
+def path_text(value: object, key: str, *, error: Error, path=None) -> str:
+    """A path written in a file: a non-empty string without NUL bytes that the operating system can
+    take (at most ``MAX_PATH_CHARS`` characters, each part at most ``MAX_FILE_NAME_BYTES`` bytes),
+    so that no ``OSError``/``ValueError`` from ``pathlib`` can reach the caller."""
+    if not isinstance(value, str) or not value:
+        raise error(f"{key}: expected a path (a non-empty string), found {_found(value)}", path=path)
+    if "\x00" in value:
+        raise error(f"{key}: {quote(value)} holds a NUL byte; expected a path", path=path)
+    if len(value) > MAX_PATH_CHARS:
+        raise error(f"{key}: a path of {len(value)} characters {quote(value)}; expected at most "
+                    f"{MAX_PATH_CHARS}", path=path)
+    longest = max(value.split("/"), key=lambda part: len(part.encode("utf-8", "surrogatepass")))
+    if len(longest.encode("utf-8", "surrogatepass")) > MAX_FILE_NAME_BYTES:
+        raise error(f"{key}: the file name {quote(longest)} is too long for a file system (at most "
+                    f"{MAX_FILE_NAME_BYTES} bytes)", path=path)
+    return value
+
+
+def input_file(value: object, key: str, *, base: str | Path, error: Error, path=None, what: str = "file",
+               suffixes: tuple[str, ...] | None = None) -> Path:
+    """The existing regular file that ``value`` (a path written in the file ``path``, relative to
+    ``base``) names, resolved; ``error`` naming ``key`` for a bad name, a missing file, a folder, a
+    device or FIFO (reading ``/dev/zero`` would never end) or a suffix not in ``suffixes``."""
+    text = path_text(value, key, error=error, path=path)
+    p = Path(base) / text
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise error(f"{key}: {quote(text)} is not a {what} (expected a name ending in "
+                    f"{', '.join(suffixes)})", path=path)
+    try:
+        st = os.stat(p)
+        p = p.resolve()
+    except FileNotFoundError:
+        raise error(f"{key}: no such {what} {quote(str(p), 300)}", path=path) from None
+    except (OSError, ValueError, RuntimeError) as exc:      # a part is a file, a link loop, no permission
+        raise error(f"{key}: cannot use {quote(str(p), 300)}: {getattr(exc, 'strerror', None) or exc}",
+                    path=path) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{key}: {quote(str(p), 300)} is a folder; expected a {what}", path=path)
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{key}: {quote(str(p), 300)} is not a regular file (a device or pipe); expected a {what}",
+                    path=path)
+    return p
+
+
+def read_head(p: Path, n: int, *, key: str, error: Error, path=None) -> bytes:
+    """The first ``n`` bytes of ``p`` (for a content check); ``error`` naming ``key`` if unreadable."""
+    try:
+        with open(p, "rb") as f:
+            return f.read(n)
+    except OSError as exc:
+        raise error(f"{key}: cannot read {quote(str(p), 300)}: {exc.strerror or exc}", path=path) from None
 
 
 def decode_utf8(raw: bytes, *, error: Error, path=None) -> str:

@@ -14,7 +14,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from fva_blender.behavior.agents import AgentSpec
-from fva_blender.errors import SceneError
+from fva_blender.errors import FVAError, SceneError
+from fva_blender.io import sniff
+from fva_blender.io.checks import input_file, read_head
 from fva_blender.io.digest import sha256_file
 from fva_blender.friendliness.library import GaitLibrary, load_library
 from fva_blender.friendliness.model import CueDecision, HandGesture, HeadGesture, decide
@@ -105,7 +107,7 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
                   "n_raters": entry.n_raters, "method": entry.provenance.get("method", "")}
     bvh = None
     if action == "walk":
-        bvh = a.bvh or str(lib.resolve(entry))
+        bvh = a.bvh or _gait_file(lib, d.gait, where, s.path)
         inputs[f"motion:{a.rating_id}" if len(st.agents) > 1 else "motion"] = bvh
     rig = a.rig or st.rig or s.rig
     if rig not in ("default", "default-b"):
@@ -124,6 +126,35 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
                     override=a.override)
 
 
+def _gait_file(lib: GaitLibrary, gait: str, where: str, path: Path) -> str:
+    """The library gait's BVH (its path is written in the library): an existing BVH file, checked
+    like a set's own ``bvh`` key, the error naming the agent and the library's key."""
+    entry = lib.get(gait)
+    key = f"key '{where}.action': the model's gait '{gait}' ({lib.path}: key 'gaits.{gait}.file')"
+    p = input_file(entry.file, key, base=lib.path.parent, error=SceneError, path=path, what="BVH file")
+    problem = sniff.bvh_problem(read_head(p, sniff.HEAD_BYTES, key=key, error=SceneError, path=path))
+    if problem is not None:
+        raise SceneError(f"{key}: {p}: {problem}", path=path)
+    return str(p)
+
+
+def _check_start(st: StimulusDecl, i: int, duration_s: float | None, path: Path) -> None:
+    """--duration shorter than an agent's ``start_s``: the gesture would never be seen."""
+    if duration_s is None:
+        return
+    for j, a in enumerate(st.agents):
+        if a.start_s >= duration_s:
+            raise SceneError(f"key '{_where(i, j)}.start_s': {a.start_s:g} s is not within --duration "
+                             f"{duration_s:g} s", path=path)
+
+
+def _library(s: SetDecl) -> GaitLibrary:
+    try:
+        return load_library(s.library)
+    except FVAError as exc:
+        raise SceneError(f"key 'set.library': {exc}", path=s.path) from None
+
+
 def _render_spec(s: SetDecl, st: StimulusDecl, quality: str | None, max_frames: int | None,
                  duration_s: float | None) -> RenderSpec:
     q = quality or s.quality
@@ -140,9 +171,10 @@ def hashed_inputs(paths: dict[str, str]) -> dict:
 def expand_set(s: SetDecl, out_dir: str | Path, *, quality: str | None = None, max_frames: int | None = None,
                duration_s: float | None = None) -> list[Job]:
     """Every job of set ``s`` (counterbalanced pairs give two), sorted by id."""
-    lib = load_library(s.library)
+    lib = _library(s)
     jobs = []
     for i, st in enumerate(s.stimuli):
+        _check_start(st, i, duration_s, s.path)
         xs = _slots(st, s.spacing_m)
         orders = [("", xs)]
         if st.counterbalance:

@@ -15,8 +15,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from fva_blender.errors import SceneError
-from fva_blender.io.checks import load_toml
+from fva_blender.errors import FVAError, SceneError
+from fva_blender.io import sniff
+from fva_blender.io.checks import input_file, load_toml, path_text, quote, read_head
 
 FORMAT_VERSION = 1
 ACTIONS = ("walk", "idle", "wave", "nod", "shake", "folded-arms", "gaze", "answer")
@@ -29,7 +30,17 @@ QUALITIES = ("preview", "final")
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
 DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"   # as `fva model pick`
-_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+BUILTIN_RIGS = ("default", "default-b")
+RIG_SUFFIXES = (".glb", ".gltf", ".fbx", ".toml")
+# An id becomes file names (<id>.mp4, <id>.sheet.png, <id>_lr...): no separator, no leading dot.
+_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
+# Limits no real study reaches; beyond them a value is a typo (or a fuzzer), named in the error.
+MAX_RESOLUTION = 8192          # pixels per side (8K is 7680)
+MAX_REPEATS = 100              # gesture strokes
+MAX_DURATION_S = 600.0         # one stimulus video
+MAX_SEED = 2 ** 31 - 1         # Cycles' seed range; derived seeds are 31-bit too
+MAX_TEXT_CHARS = 2000          # descriptions, names
+MAX_POSITION_M = 1e4
 
 
 @dataclass(frozen=True)
@@ -120,6 +131,23 @@ class _Table:
             ok = v in choices
         if not ok:
             raise self.bad(k, expected or (" | ".join(map(repr, choices)) if choices else kind.__name__))
+        if isinstance(v, str) and len(v) > MAX_TEXT_CHARS:
+            raise SceneError(f"key '{self.key(k)}': a string of {len(v)} characters; expected at most "
+                             f"{MAX_TEXT_CHARS}", path=self.path)
+        return v
+
+    def integer(self, k, default=None, *, lo: int, hi: int, what: str = "") -> int | None:
+        v = self.get(k, int, default, expected=f"a whole number in {lo}..{hi}{what}")
+        if v is not None and not lo <= v <= hi:
+            raise self.bad(k, f"a whole number in {lo}..{hi}{what}")
+        return v
+
+    def ident(self, k, what: str) -> str:
+        """A required id (letters, digits, ``_ . -``; at most 100; not starting with ``.``, ``_`` or ``-``)."""
+        v = self.get(k, str, required=True)
+        if not _ID.fullmatch(v):
+            raise SceneError(f"key '{self.key(k)}': expected letters, digits, '_', '.' or '-' (at most 100, "
+                             f"starting with a letter or digit){what}, got {quote(v)}", path=self.path)
         return v
 
     def number(self, k, default=None, *, lo=-math.inf, hi=math.inf, required=False) -> float | None:
@@ -128,14 +156,19 @@ class _Table:
             raise self.bad(k, f"a number in [{lo:g}, {hi:g}]")
         return None if v is None else float(v)
 
-    def vector(self, k, n: int):
+    def vector(self, k, n: int, *, limit: float = MAX_POSITION_M, what: str = ""):
         v = self.data.get(k)
         if v is None:
             return None
         if not (isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                           and math.isfinite(x) for x in v)):
-            raise self.bad(k, f"a list of {n} numbers")
+                                                           and math.isfinite(x) and abs(x) <= limit for x in v)):
+            raise self.bad(k, f"a list of {n} numbers of magnitude at most {limit:g}{what}")
         return tuple(float(x) for x in v)
+
+    def file(self, k, base: Path, what: str, suffixes: tuple[str, ...] | None = None) -> Path:
+        """The existing regular file key ``k`` names (relative to ``base``), resolved."""
+        return input_file(self.data[k], f"key '{self.key(k)}'", base=base, error=SceneError, path=self.path,
+                          what=what, suffixes=suffixes)
 
     def check_keys(self, allowed: tuple[str, ...]) -> None:
         for k in self.data:
@@ -160,32 +193,82 @@ _AGENT_KEYS = ("rating_id", "action", "f_pred", "f", "description", "side", "rig
                "look_at_m", "heading_deg", "repeats", "start_s", "in_place", "override")
 
 
-def _agent(t: _Table, base: Path) -> AgentDecl:
+class _Inputs:
+    """The files a set names, each checked once at load: an existing regular file (relative to the
+    set's folder) whose first bytes are of the kind the key asks for (:mod:`fva_blender.io.sniff`),
+    so ``bvh = "/etc/passwd"`` or ``rig = "default-c"`` is an error naming the key, not a late
+    failure in a render worker."""
+
+    def __init__(self, base: Path):
+        self.base = base
+        self.seen: dict[Path, str | None] = {}
+
+    def bvh(self, t: _Table) -> str | None:
+        if t.data.get("bvh") is None:
+            return None
+        p = t.file("bvh", self.base, "BVH file")
+        self._content(t, "bvh", p, sniff.bvh_problem)
+        return str(p)
+
+    def rig(self, t: _Table, default: str | None = None) -> str | None:
+        v = t.data.get("rig", default)
+        if v is None or v in BUILTIN_RIGS:
+            return v
+        key = f"key '{t.key('rig')}'"
+        text = path_text(v, key, error=SceneError, path=t.path)
+        if Path(text).suffix.lower() not in RIG_SUFFIXES:
+            raise SceneError(f"{key}: {quote(text)} is neither a built-in character ({', '.join(BUILTIN_RIGS)}) "
+                             f"nor a path to a {' / '.join(RIG_SUFFIXES)} file", path=t.path)
+        p = input_file(text, key, base=self.base, error=SceneError, path=t.path, what="character file")
+        if p.suffix.lower() == ".toml":
+            self._content(t, "rig", p, _character_toml_problem, head=False)
+        else:
+            self._content(t, "rig", p, lambda head: sniff.character_problem(head, p.suffix))
+        return str(p)
+
+    def _content(self, t: _Table, k: str, p: Path, problem, head: bool = True) -> None:
+        if p not in self.seen:
+            data = read_head(p, sniff.HEAD_BYTES, key=f"key '{t.key(k)}'", error=SceneError, path=t.path) \
+                if head else p
+            self.seen[p] = problem(data)
+        if self.seen[p] is not None:
+            raise SceneError(f"key '{t.key(k)}': {p}: {self.seen[p]}", path=t.path)
+
+
+def _character_toml_problem(p: Path) -> str | None:
+    """A character TOML is checked by reading it as the render will (bones, body, colours)."""
+    from fva_blender.blender.mannequin import load_definition     # plain data, no bpy
+
+    try:
+        load_definition(p)
+    except FVAError as exc:
+        return f"not a character definition: {exc.message}"
+    return None
+
+
+def _start_s(t: _Table, duration_s: float | None) -> float:
+    start = t.number("start_s", 0.5, lo=0.0, hi=MAX_DURATION_S)
+    if duration_s is not None and start >= duration_s:
+        raise SceneError(f"key '{t.key('start_s')}': {start:g} s is not within the stimulus's duration_s = "
+                         f"{duration_s:g} s", path=t.path)
+    return start
+
+
+def _agent(t: _Table, inputs: _Inputs, duration_s: float | None) -> AgentDecl:
     t.check_keys(_AGENT_KEYS)
-    rating_id = t.get("rating_id", str, required=True)
-    if not _ID.match(rating_id):
-        raise t.bad("rating_id", "letters, digits, '_', '.' or '-'")
+    rating_id = t.ident("rating_id", " (the ratings CSV's stimulus column)")
     lo, hi = _f_pred(t)
     f = t.number("f", (lo + hi) / 2.0, lo=0.0, hi=1.0)
     if not (lo <= f <= hi):
         raise SceneError(f"key '{t.key('f')}': {f:g} is outside f_pred [{lo:g}, {hi:g}]", path=t.path)
-    bvh = t.get("bvh", str)
-    if bvh is not None:
-        bvh = str((base / bvh).resolve()) if not Path(bvh).is_absolute() else bvh
-        if not Path(bvh).is_file():
-            raise SceneError(f"key '{t.key('bvh')}': no such file {bvh}", path=t.path)
-    rig = t.get("rig", str)
-    if rig is not None and rig not in ("default", "default-b"):
-        rig = str((base / rig).resolve()) if not Path(rig).is_absolute() else rig
-    repeats = t.get("repeats", int)
-    if repeats is not None and repeats < 1:
-        raise t.bad("repeats", "an integer >= 1")
     return AgentDecl(
         rating_id=rating_id, action=t.get("action", str, required=True, choices=ACTIONS), f_pred=(lo, hi), f=f,
-        description=t.get("description", str, ""), side=t.get("side", str, choices=SIDES), rig=rig, bvh=bvh,
-        openness=t.get("openness", str, choices=OPENNESS), contact=t.get("contact", bool),
-        look_at_m=t.vector("look_at_m", 3), heading_deg=t.number("heading_deg", 0.0, lo=-360, hi=360),
-        repeats=repeats, start_s=t.number("start_s", 0.5, lo=0.0), in_place=t.get("in_place", bool, False),
+        description=t.get("description", str, ""), side=t.get("side", str, choices=SIDES), rig=inputs.rig(t),
+        bvh=inputs.bvh(t), openness=t.get("openness", str, choices=OPENNESS), contact=t.get("contact", bool),
+        look_at_m=t.vector("look_at_m", 3, what=" (metres)"),
+        heading_deg=t.number("heading_deg", 0.0, lo=-360, hi=360),
+        repeats=t.integer("repeats", lo=1, hi=MAX_REPEATS, what=" (gesture strokes)"),
+        start_s=_start_s(t, duration_s), in_place=t.get("in_place", bool, False),
         override=t.get("override", bool, False))
 
 
@@ -193,15 +276,14 @@ _STIM_KEYS = ("id", "group", "description", "camera", "framing", "duration_s", "
               "rig", "agent")
 
 
-def _stimulus(t: _Table, base: Path) -> StimulusDecl:
+def _stimulus(t: _Table, inputs: _Inputs) -> StimulusDecl:
     t.check_keys(_STIM_KEYS)
-    sid = t.get("id", str, required=True)
-    if not _ID.match(sid):
-        raise t.bad("id", "letters, digits, '_', '.' or '-' (it becomes a file name)")
+    sid = t.ident("id", " (it becomes a file name)")
+    duration = t.number("duration_s", None, lo=0.1, hi=MAX_DURATION_S)
     raw = t.get("agent", list, required=True, expected="one or more [[stimulus.agent]] tables")
     if not raw or not all(isinstance(a, dict) for a in raw):
         raise t.bad("agent", "one or more [[stimulus.agent]] tables")
-    agents = tuple(_agent(_Table(a, f"{t.where}.agent[{i}]", t.path), base) for i, a in enumerate(raw))
+    agents = tuple(_agent(_Table(a, f"{t.where}.agent[{i}]", t.path), inputs, duration) for i, a in enumerate(raw))
     counter = t.get("counterbalance", bool, False)
     if counter and len(agents) != 2:
         raise t.bad("counterbalance", "false unless the stimulus has exactly two agents")
@@ -210,19 +292,27 @@ def _stimulus(t: _Table, base: Path) -> StimulusDecl:
         raise SceneError(f"key '{t.key('agent')}': give every agent a side, or none", path=t.path)
     if len(sides) != len(set(sides)):
         raise SceneError(f"key '{t.key('agent')}': two agents on the same side", path=t.path)
-    rig = t.get("rig", str)
-    if rig is not None and rig not in ("default", "default-b"):
-        rig = str((base / rig).resolve()) if not Path(rig).is_absolute() else rig
-    duration = t.number("duration_s", None, lo=0.1, hi=600.0)
+    group = t.get("group", str, sid)
+    if not group.isprintable() or len(group) > 200:
+        raise t.bad("group", "a printable name of at most 200 characters")
     return StimulusDecl(
-        id=sid, group=t.get("group", str, sid), description=t.get("description", str, ""), agents=agents,
+        id=sid, group=group, description=t.get("description", str, ""), agents=agents,
         camera=t.get("camera", str, "front", choices=CAMERAS), framing=t.get("framing", str, "full", choices=FRAMINGS),
         duration_s=duration, answer=t.get("answer", str, choices=ANSWERS), counterbalance=counter,
-        seed=t.get("seed", int), rig=rig)
+        seed=t.integer("seed", lo=0, hi=MAX_SEED), rig=inputs.rig(t))
 
 
 _SET_KEYS = ("name", "description", "library", "seed", "rig", "style", "engine", "quality", "resolution", "fps",
              "spacing_m")
+
+
+def _resolution(s: _Table) -> tuple[int, int]:
+    v = s.data.get("resolution", [640, 480])
+    if not (isinstance(v, list) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x == int(x)
+            and 16 <= x <= MAX_RESOLUTION and int(x) % 2 == 0 for x in v)):
+        raise s.bad("resolution", f"[width, height]: two even whole numbers in 16..{MAX_RESOLUTION} (pixels)")
+    return int(v[0]), int(v[1])
 
 
 def load_set(path: str | Path) -> SetDecl:
@@ -236,27 +326,22 @@ def load_set(path: str | Path) -> SetDecl:
     s = _Table(top.get("set", dict, required=True, expected="a [set] table"), "set", p)
     s.check_keys(_SET_KEYS)
     base = p.resolve().parent
+    inputs = _Inputs(base)
     name = s.get("name", str, p.stem)
-    library = (base / s.get("library", str, str(DEFAULT_LIBRARY))).resolve()
-    if not library.is_file():
-        raise SceneError(f"key 'set.library': no gait library at {library}", path=p)
-    resolution = s.vector("resolution", 2) or (640.0, 480.0)
-    if any(x < 16 or x % 2 for x in resolution):
-        raise s.bad("resolution", "two even numbers >= 16")
+    library = s.file("library", base, "gait library", (".toml",)) if "library" in s.data else DEFAULT_LIBRARY
+    resolution = _resolution(s)
     raw = top.get("stimulus", list, required=True, expected="one or more [[stimulus]] tables")
     if not raw or not all(isinstance(x, dict) for x in raw):
         raise top.bad("stimulus", "one or more [[stimulus]] tables")
-    stimuli = tuple(_stimulus(_Table(x, f"stimulus[{i}]", p), base) for i, x in enumerate(raw))
+    stimuli = tuple(_stimulus(_Table(x, f"stimulus[{i}]", p), inputs) for i, x in enumerate(raw))
     _check_unique(stimuli, p)
-    rig = s.get("rig", str, "default")
-    if rig not in ("default", "default-b"):
-        rig = str((base / rig).resolve()) if not Path(rig).is_absolute() else rig
     return SetDecl(
         name=name, description=s.get("description", str, ""), path=p.resolve(),
-        library=library, seed=s.get("seed", int, 0), rig=rig, style=s.get("style", str, "character", choices=STYLES),
+        library=library, seed=s.integer("seed", 0, lo=0, hi=MAX_SEED), rig=inputs.rig(s, "default"),
+        style=s.get("style", str, "character", choices=STYLES),
         engine=s.get("engine", str, "workbench", choices=ENGINES),
         quality=s.get("quality", str, "preview", choices=QUALITIES),
-        resolution=(int(resolution[0]), int(resolution[1])), fps=s.number("fps", 30.0, lo=1.0, hi=240.0),
+        resolution=resolution, fps=s.number("fps", 30.0, lo=1.0, hi=240.0),
         spacing_m=s.number("spacing_m", 1.0, lo=0.3, hi=10.0), stimuli=stimuli)
 
 

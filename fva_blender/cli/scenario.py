@@ -88,7 +88,9 @@ def _print_summary(s: dict) -> None:
         else:
             click.echo(f"  {t['id']:<3} not done")
     c = s["min_clearance_m"]
-    click.echo(f"minimum clearance: {c['static']:.3f} m to obstacles, {c['people']:.3f} m to people")
+    metres = (lambda v, none: none if v is None else f"{v:.3f} m")
+    click.echo(f"minimum clearance: {metres(c['static'], 'none (no obstacles)')} to obstacles, "
+               f"{metres(c['people'], 'none (nobody)')} to people")
 
 
 @scenario.command()

@@ -27,6 +27,19 @@ GESTURES = ("none", "nod", "shake", "wave")
 SAYINGS = ("introduction", "acceptance", "completion", "bye")
 FACINGS = ("participant", "away")
 OBSTACLE_KINDS = ("wall", "door_frame", "furniture")
+# Limits no real scenario reaches (the paper's lab: one agent, a few people, 400 s); beyond them a
+# value is a typo, named in the error. The simulation's cost grows with time x agents, so these
+# bound what one `fva scenario simulate` can be asked to do.
+MAX_COORD_M = 1e4
+MAX_RADIUS_M = 5.0
+MAX_HEIGHT_M = 100.0
+MAX_SPEED_M_S = 10.0
+MAX_DEGREES = 3600.0
+MAX_TIME_S = 3600.0           # max_time_s, command times, timers
+MAX_JITTER_M_S = 1.0          # symmetry-breaking noise on a ~1.3 m/s walk
+MAX_AGENTS = 50
+MAX_PEOPLE = 200
+MAX_ITEMS = 10_000            # floor boxes, obstacles, doors, waypoints, states, tasks, goals
 
 
 @dataclass(frozen=True)
@@ -255,17 +268,20 @@ class _Reader:
         v = self.table.get(k, default)
         ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
         if not ok or (positive and v <= 0):
-            rng = "a number > 0" if positive else "a number" + ("" if lo == -math.inf else f" in [{lo}, {hi}]")
+            if positive:
+                rng = "a number > 0" + ("" if hi == math.inf else f" and <= {hi:g}")
+            else:
+                rng = "a number" + ("" if lo == -math.inf and hi == math.inf else f" in [{lo:g}, {hi:g}]")
             raise self.error(k, rng, v)
-        return float(v)
+        return float(v) + 0.0          # -0.0 is 0 (numpy's normal() refuses a negative-signed scale)
 
     def opt_num(self, k: str, **kw) -> float | None:
         return None if self.table.get(k) is None else self.num(k, **kw)
 
-    def int(self, k: str, default: int, lo: int = 0) -> int:
+    def int(self, k: str, default: int, lo: int = 0, hi: int = 2 ** 63 - 1) -> int:
         v = self.table.get(k, default)
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise self.error(k, f"an integer >= {lo}", v)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise self.error(k, f"an integer in {lo}..{hi}", v)
         return v
 
     def text(self, k: str, default: str | None = None, choices: tuple[str, ...] | None = None) -> str:
@@ -286,15 +302,26 @@ class _Reader:
     def point(self, k: str) -> tuple[float, float]:
         v = self.table.get(k)
         if (not isinstance(v, list) or len(v) != 2
-                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)):
-            raise self.error(k, "a point [x, y] in metres", v)
-        return (float(v[0]), float(v[1]))
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                           and abs(c) <= MAX_COORD_M for c in v)):
+            raise self.error(k, f"a point [x, y] in metres (each of magnitude at most {MAX_COORD_M:g})", v)
+        return (float(v[0]) + 0.0, float(v[1]) + 0.0)
 
-    def list(self, k: str, required: bool = False) -> list:
+    def list(self, k: str, required: bool = False, most: int = MAX_ITEMS) -> list:
         v = self.table.get(k, None if required else [])
         if not isinstance(v, list):
             raise self.error(k, "an array (e.g. [[" + self.where(k) + "]] tables)", v)
+        if len(v) > most:
+            raise SceneError(f"key '{self.where(k)}': {len(v)} entries; expected at most {most}", path=self.path)
         return v
+
+    def items(self, k: str) -> list[tuple[str, object]]:
+        """The (name, value) pairs of the table at ``k`` (goals, variants, states), at most MAX_ITEMS."""
+        table = self.sub(k).table
+        if len(table) > MAX_ITEMS:
+            raise SceneError(f"key '{self.where(k)}': {len(table)} entries; expected at most {MAX_ITEMS}",
+                             path=self.path)
+        return list(table.items())
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -324,15 +351,17 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     if "participant" in data:
         r = root.sub("participant")
         x, y = r.point("position")
-        part = Participant(x, y, r.num("facing_deg", 180.0), r.num("radius_m", 0.35, positive=True),
-                           r.num("eye_height_m", 1.2, positive=True))
-    agents = tuple(_agent(_Reader(a, f"agents[{i}]", path)) for i, a in enumerate(root.list("agents")))
+        part = Participant(x, y, r.num("facing_deg", 180.0, lo=-MAX_DEGREES, hi=MAX_DEGREES),
+                           r.num("radius_m", 0.35, positive=True, hi=MAX_RADIUS_M),
+                           r.num("eye_height_m", 1.2, positive=True, hi=3.0))
+    agents = tuple(_agent(_Reader(a, f"agents[{i}]", path))
+                   for i, a in enumerate(root.list("agents", most=MAX_AGENTS)))
     if not agents:
         raise root.error("agents", "at least one [[agents]] table", None)
-    people = tuple(_person(_Reader(a, f"people[{i}]", path)) for i, a in enumerate(root.list("people")))
-    goals = tuple(_goal(name, _Reader(g, f"goals.{name}", path)) for name, g in root.sub("goals").table.items())
-    variants = tuple(_variant(name, _Reader(v, f"variants.{name}", path))
-                     for name, v in root.sub("variants").table.items())
+    people = tuple(_person(_Reader(a, f"people[{i}]", path))
+                   for i, a in enumerate(root.list("people", most=MAX_PEOPLE)))
+    goals = tuple(_goal(name, _Reader(g, f"goals.{name}", path)) for name, g in root.items("goals"))
+    variants = tuple(_variant(name, _Reader(v, f"variants.{name}", path)) for name, v in root.items("variants"))
     script = _script(root.sub("script"), path) if "script" in data else None
     return Scenario(path=path, name=root.text("name", p.stem if (p := path) else "scenario"),
                     description=str(data.get("description", "")), simulation=_simulation(root.sub("simulation")),
@@ -345,19 +374,19 @@ def _box(r: _Reader, kind: str | None = None) -> Box:
     if not (x0 < x1 and y0 < y1):
         raise r.error("max", f"a corner above and right of min {[x0, y0]}", [x1, y1])
     k = kind or r.text("kind", choices=OBSTACLE_KINDS)
-    return Box(r.text("name", r.key), k, x0, y0, x1, y1, r.num("height_m", 2.5, positive=True))
+    return Box(r.text("name", r.key), k, x0, y0, x1, y1, r.num("height_m", 2.5, positive=True, hi=MAX_HEIGHT_M))
 
 
 def _goal(name: str, r: _Reader) -> Goal:
     x, y = r.point("position")
-    return Goal(name, x, y, r.opt_text("face", FACINGS), r.opt_num("face_deg"))
+    return Goal(name, x, y, r.opt_text("face", FACINGS), r.opt_num("face_deg", lo=-MAX_DEGREES, hi=MAX_DEGREES))
 
 
 def _agent(r: _Reader) -> AgentSpec:
     x, y = r.point("start")
-    goals = tuple(_goal(n, _Reader(g, r.where(f"goals.{n}"), r.path)) for n, g in r.sub("goals").table.items())
-    return AgentSpec(r.text("name", r.key), x, y, r.num("heading_deg", 0.0), r.num("radius_m", 0.25, positive=True),
-                     goals)
+    goals = tuple(_goal(n, _Reader(g, r.where(f"goals.{n}"), r.path)) for n, g in r.items("goals"))
+    return AgentSpec(r.text("name", r.key), x, y, r.num("heading_deg", 0.0, lo=-MAX_DEGREES, hi=MAX_DEGREES),
+                     r.num("radius_m", 0.25, positive=True, hi=MAX_RADIUS_M), goals)
 
 
 def _person(r: _Reader) -> Person:
@@ -365,8 +394,9 @@ def _person(r: _Reader) -> Person:
     way = tuple(_Reader({"p": p}, r.where(f"waypoints[{i}]"), r.path).point("p") for i, p in enumerate(pts))
     if len(way) < 2:
         raise r.error("waypoints", "at least two points", pts)
-    return Person(r.text("name", r.key), way, r.num("speed_m_s", 1.0, positive=True),
-                  r.num("radius_m", 0.25, positive=True), r.num("height_m", 1.75, positive=True))
+    return Person(r.text("name", r.key), way, r.num("speed_m_s", 1.0, positive=True, hi=MAX_SPEED_M_S),
+                  r.num("radius_m", 0.25, positive=True, hi=MAX_RADIUS_M),
+                  r.num("height_m", 1.75, positive=True, hi=3.0))
 
 
 def _variant(name: str, r: _Reader) -> Variant:
@@ -376,16 +406,18 @@ def _variant(name: str, r: _Reader) -> Variant:
 
 def _simulation(r: _Reader) -> Simulation:
     d = Simulation()
-    return Simulation(fps=r.num("fps", d.fps, lo=1.0, hi=240.0), max_time_s=r.num("max_time_s", d.max_time_s, positive=True),
-                      seed=r.int("seed", d.seed), jitter_m_s=r.num("jitter_m_s", d.jitter_m_s, lo=0.0),
-                      neighbor_dist_m=r.num("neighbor_dist_m", d.neighbor_dist_m, positive=True),
-                      max_neighbors=r.int("max_neighbors", d.max_neighbors, lo=1),
-                      time_horizon_s=r.num("time_horizon_s", d.time_horizon_s, positive=True),
-                      time_horizon_obst_s=r.num("time_horizon_obst_s", d.time_horizon_obst_s, positive=True),
-                      accel_m_s2=r.num("accel_m_s2", d.accel_m_s2, positive=True),
-                      turn_rate_deg_s=r.num("turn_rate_deg_s", d.turn_rate_deg_s, positive=True),
-                      default_speed_m_s=r.num("default_speed_m_s", d.default_speed_m_s, positive=True),
-                      clearance_margin_m=r.num("clearance_margin_m", d.clearance_margin_m, lo=0.0))
+    return Simulation(fps=r.num("fps", d.fps, lo=1.0, hi=240.0),
+                      max_time_s=r.num("max_time_s", d.max_time_s, positive=True, hi=MAX_TIME_S),
+                      seed=r.int("seed", d.seed), jitter_m_s=r.num("jitter_m_s", d.jitter_m_s, lo=0.0, hi=MAX_JITTER_M_S),
+                      neighbor_dist_m=r.num("neighbor_dist_m", d.neighbor_dist_m, positive=True, hi=100.0),
+                      max_neighbors=r.int("max_neighbors", d.max_neighbors, lo=1, hi=1000),
+                      time_horizon_s=r.num("time_horizon_s", d.time_horizon_s, positive=True, hi=60.0),
+                      time_horizon_obst_s=r.num("time_horizon_obst_s", d.time_horizon_obst_s, positive=True, hi=60.0),
+                      accel_m_s2=r.num("accel_m_s2", d.accel_m_s2, positive=True, hi=100.0),
+                      turn_rate_deg_s=r.num("turn_rate_deg_s", d.turn_rate_deg_s, positive=True, hi=MAX_DEGREES),
+                      default_speed_m_s=r.num("default_speed_m_s", d.default_speed_m_s, positive=True,
+                                              hi=MAX_SPEED_M_S),
+                      clearance_margin_m=r.num("clearance_margin_m", d.clearance_margin_m, lo=0.0, hi=MAX_RADIUS_M))
 
 
 def _script(r: _Reader, path: Path | None) -> Script:
@@ -393,7 +425,7 @@ def _script(r: _Reader, path: Path | None) -> Script:
     for i, t in enumerate(r.list("tasks")):
         tr = _Reader(t, f"script.tasks[{i}]", path)
         tasks.append(Task(tr.text("id"), tr.text("description", ""), tr.text("command"), tr.text("acceptance"),
-                          tr.text("completion"), tr.num("command_at_s", lo=0.0)))
+                          tr.text("completion"), tr.num("command_at_s", lo=0.0, hi=MAX_TIME_S)))
     times = [t.command_at_s for t in tasks]
     if times != sorted(times):
         raise r.error("tasks", "commands in time order (command_at_s non-decreasing)", times)
@@ -409,9 +441,9 @@ def _condition(r: _Reader) -> Condition:
         return Condition(kind, children=tuple(_condition(_Reader(c, r.where(f"of[{i}]"), r.path))
                                               for i, c in enumerate(items)))
     if kind == "timer":
-        return Condition(kind, duration_s=r.num("duration_s", lo=0.0))
+        return Condition(kind, duration_s=r.num("duration_s", lo=0.0, hi=MAX_TIME_S))
     if kind == "goal_reached":
-        return Condition(kind, distance_m=r.num("distance_m", 0.1, positive=True),
+        return Condition(kind, distance_m=r.num("distance_m", 0.1, positive=True, hi=MAX_COORD_M),
                          facing_tol_deg=r.opt_num("facing_tol_deg", lo=0.0, hi=180.0))
     if kind == "event":
         return Condition(kind, event=r.text("event", choices=EVENTS))
@@ -431,4 +463,4 @@ def _bfsm(r: _Reader, path: Path | None) -> Bfsm:
     states = r.sub("states")
     if not states.table:
         raise r.error("states", "at least one [bfsm.states.NAME] table", None)
-    return Bfsm(r.text("initial"), tuple(_state(n, states.sub(n)) for n in states.table))
+    return Bfsm(r.text("initial"), tuple(_state(n, states.sub(n)) for n, _ in r.items("states")))

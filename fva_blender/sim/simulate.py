@@ -29,6 +29,7 @@ ORCA_PADDING_M = 0.05
 REPLAN_S = 1.0
 ALIGN_COS = math.cos(math.radians(70.0))   # no forward speed while facing further off the path
 TAIL_S = 0.5              # steps kept after every agent is in a final state
+RECORD_CHUNK = 4096       # steps the record starts with (about 2 min at 30 fps)
 
 
 def heading_of(v: np.ndarray) -> np.ndarray:
@@ -63,6 +64,16 @@ class Record:
 
     def trim(self, steps: int) -> "Record":
         return Record(**{k: (v[..., :steps] if k in ("t_s",) else v[:, :steps]) for k, v in self.__dict__.items()})
+
+    def grown(self, steps: int) -> "Record":
+        """The same record with room for ``steps`` steps (the recorded ones copied)."""
+        n, p, old = self.xy.shape[0], self.people_xy.shape[0], len(self.t_s)
+        out = Record.empty(n, p, steps)
+        out.t_s[:old] = self.t_s
+        for k, v in self.__dict__.items():
+            if k != "t_s":
+                getattr(out, k)[:, :old] = v
+        return out
 
 
 @dataclass
@@ -205,7 +216,10 @@ class Simulator:
         self.others_xy = np.vstack(others)
         self.clearance = clearance
         self.min_static, self.min_dynamic = np.inf, np.inf
-        self.record = Record.empty(n, self.n_people, record_steps) if record_steps else None
+        # The record grows as the run goes (doubling): max_time_s x fps is a limit, not a size to
+        # allocate up front (most runs end long before it).
+        self.record_steps = record_steps
+        self.record = Record.empty(n, self.n_people, min(record_steps, RECORD_CHUNK)) if record_steps else None
         self.k = 0
         self.setup_s = time.perf_counter() - t0
         self.walking = np.array([s.locomotion == "walk" for s in scenario.bfsm.states], bool)
@@ -262,7 +276,9 @@ class Simulator:
             due = np.flatnonzero(self.walking[self.state])
             if len(due):
                 self._plan(due)
-        if self.record is not None and self.k < len(self.record.t_s):
+        if self.record is not None and self.k < self.record_steps:
+            if self.k >= len(self.record.t_s):
+                self.record = self.record.grown(min(2 * len(self.record.t_s), self.record_steps))
             self._write(t)
         self._move()
         self.k += 1

@@ -119,9 +119,27 @@ def summarise(scenario: Scenario, rec: Record, result: SimResult, columns: list[
     return {"steps": int(rec.t_s.shape[0]), "duration_s": round(float(rec.t_s.shape[0] * dt), 3),
             "finished": result.finished, "states_visited": [v["state"] for v in visits], "visits": visits,
             "tasks": tasks,
-            "min_clearance_m": {"static": round(float(result.min_static_clearance_m), 4),
-                                "people": round(float(result.min_dynamic_clearance_m), 4)},
-            "overlap": bool(min(result.min_static_clearance_m, result.min_dynamic_clearance_m) < 0.0)}
+            "min_clearance_m": {"static": _r(result.min_static_clearance_m),
+                                "people": _r(result.min_dynamic_clearance_m)},
+            "overlap": bool(min(result.min_static_clearance_m, result.min_dynamic_clearance_m) < 0.0),
+            "notes": _notes(scenario, result)}
+
+
+def _notes(scenario: Scenario, result: SimResult) -> list[str]:
+    """Why a value of the JSON is null (JSON has no Infinity or NaN: a missing value is null and said why)."""
+    notes = []
+    no_static, no_people = (not math.isfinite(result.min_static_clearance_m),
+                            not math.isfinite(result.min_dynamic_clearance_m))
+    if no_static:
+        notes.append("min_clearance_m.static is null: the scenario has no obstacles")
+    if no_people:
+        notes.append("min_clearance_m.people is null: no participant, no people and no other agent to keep "
+                     "clear of")
+    if no_static and no_people:
+        notes.append("each step's clearance_m is null: there is nothing to keep clear of")
+    if scenario.participant is None:
+        notes.append("theta_f_deg and theta_r_deg are null: the scenario has no participant to look at")
+    return notes
 
 
 def _tasks(scenario: Scenario, rec: Record, col: dict, dt: float) -> list[dict]:
@@ -197,4 +215,5 @@ def to_dict(tl: Timeline) -> dict:
 
 
 def to_json(tl: Timeline) -> str:
-    return json.dumps(to_dict(tl), indent=1)
+    """Strict JSON: a non-finite number anywhere is a bug (``allow_nan=False`` raises), never ``Infinity``."""
+    return json.dumps(to_dict(tl), indent=1, allow_nan=False)

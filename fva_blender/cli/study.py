@@ -229,7 +229,7 @@ def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_
     in percent, and the Friedman test (tie-corrected; works for two conditions) over blocks.
     """
     from fva_blender.study.analysis import analyze
-    from fva_blender.study.report import analysis_table
+    from fva_blender.study.report import analysis_json, analysis_table
     from fva_blender.study.responses import read_responses
 
     if not scale_max > scale_min:
@@ -238,8 +238,7 @@ def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_
     results = analyze(read_responses(responses, scale), block=tuple(b.strip() for b in block.split(",") if b.strip()),
                       baseline=baseline, treatment=treatment, scale=scale)
     if as_json:
-        click.echo(json.dumps({"file": str(responses), "scale": list(scale), "block": block,
-                               "measures": [m.to_dict() for m in results]}, indent=2))
+        click.echo(analysis_json(str(responses), scale, block, results))
     else:
         click.echo(analysis_table(results, scale))
     if plots:

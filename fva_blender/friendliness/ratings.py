@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fva_blender.errors import RatingsError
-from fva_blender.io.checks import decode_utf8, quote, read_bytes
+from fva_blender.io.checks import quote, read_csv_text, universal_newlines
 
 # The seven items of the friendliness scale (paper Section 3.2, after Bergmann et al. 2012).
 ITEMS: tuple[str, ...] = ("pleasant", "sensitive", "friendly", "helpful", "likable", "approachable",
@@ -84,18 +84,13 @@ class Ratings:
 def read_ratings(path: str | Path) -> Ratings:
     """Read and check a ratings CSV; ``RatingsError`` naming file, line and column on any problem."""
     p = Path(path)
-    raw = read_bytes(p, error=RatingsError, what="ratings file")
-    if b"\x00" in raw:
-        at = raw.index(b"\x00")
-        raise RatingsError("the file contains NUL bytes (UTF-16 text?); save it as UTF-8 CSV", path=p,
-                           line=raw.count(b"\n", 0, at) + 1)
-    # decode_utf8 drops a BOM: spreadsheets often prepend one.
-    return parse_ratings(decode_utf8(raw, error=RatingsError, path=p), str(p))
+    return parse_ratings(read_csv_text(p, error=RatingsError, what="ratings file"), str(p))
 
 
 def parse_ratings(text: str, path: str = "<ratings>") -> Ratings:
-    """Parse CSV text (see the module docstring) into checked :class:`Ratings`."""
-    rows = _read_rows(text, path)
+    """Parse CSV text (see the module docstring) into checked :class:`Ratings`; LF, CRLF and CR-only
+    line ends read alike (``io.checks.universal_newlines``)."""
+    rows = _read_rows(universal_newlines(text), path)
     cells = _collect_cells(rows, path)
     return _assemble(cells, path)
 

@@ -155,6 +155,23 @@ def decode_utf8(raw: bytes, *, error: Error, path=None) -> str:
                     "(save the file as UTF-8)", path=path, line=line) from None
 
 
+def universal_newlines(text: str) -> str:
+    """LF, CRLF and CR-only (old Mac) line ends all become LF: the one line-end rule of every text
+    reader (BVH, CSV), as Python's own text mode reads them. A CR-only file is well-formed."""
+    return text.replace("\r\n", "\n").replace("\r", "\n") if "\r" in text else text
+
+
+def read_csv_text(path: str | Path, *, error: Error, what: str = "CSV file") -> str:
+    """The text of a CSV file, read by the one rule every CSV reader uses: the file checked
+    (``read_bytes``), no NUL bytes (a UTF-16 export), UTF-8 with a BOM dropped, universal line ends."""
+    raw = read_bytes(path, error=error, what=what)
+    if b"\x00" in raw:
+        at = raw.index(b"\x00")
+        raise error("the file contains NUL bytes (UTF-16 text?); save it as UTF-8 CSV", path=path,
+                    line=raw.count(b"\n", 0, at) + 1)
+    return universal_newlines(decode_utf8(raw, error=error, path=path))
+
+
 def load_toml(path: str | Path, *, error: Error, what: str = "TOML file") -> dict:
     """Parse a TOML file; every failure (bytes, syntax, huge or deep values) is ``error``."""
     raw = read_bytes(path, error=error, what=what)

@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fva_blender.errors import StudyError
+from fva_blender.study.columns import combine, paused_gc
 from fva_blender.study.responses import Responses
 
 BLOCK_COLUMNS = ("participant", "model")
@@ -37,22 +39,32 @@ class Friedman:
     k: int
 
 
+def grouped_ranks(group: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """Ranks 1..size of each value within its group (``group`` (N,) int, ``value`` (N,) float), ties
+    given their average rank: ``scipy.stats.rankdata`` per group, for all groups in one sort."""
+    n = group.size
+    order = np.lexsort((value, group))
+    g, v = group[order], value[order]
+    idx = np.arange(n)
+    new_group = np.ones(n, bool)
+    new_group[1:] = g[1:] != g[:-1]
+    pos = idx - np.maximum.accumulate(np.where(new_group, idx, 0))        # 0-based place in its group
+    run_start = new_group.copy()
+    run_start[1:] |= v[1:] != v[:-1]
+    run_end = np.ones(n, bool)
+    run_end[:-1] = run_start[1:]
+    first = pos[np.maximum.accumulate(np.where(run_start, idx, 0))]
+    last = pos[np.minimum.accumulate(np.where(run_end, idx, n - 1)[::-1])[::-1]] if n else pos
+    ranks = np.empty(n)
+    ranks[order] = (first + last) / 2.0 + 1.0
+    return ranks
+
+
 def rank_rows(x: np.ndarray) -> np.ndarray:
     """Ranks 1..k within each row of ``x`` ``(n, k)``, ties given their average rank
     (``scipy.stats.rankdata(x, axis=1)``)."""
     n, k = x.shape
-    order = np.argsort(x, axis=1, kind="stable")
-    xs = np.take_along_axis(x, order, axis=1)
-    pos = np.broadcast_to(np.arange(k), (n, k))
-    starts = np.ones((n, k), bool)
-    starts[:, 1:] = xs[:, 1:] != xs[:, :-1]
-    ends = np.ones((n, k), bool)
-    ends[:, :-1] = starts[:, 1:]
-    first = np.maximum.accumulate(np.where(starts, pos, 0), axis=1)
-    last = np.minimum.accumulate(np.where(ends, pos, k - 1)[:, ::-1], axis=1)[:, ::-1]
-    ranks = np.empty((n, k))
-    np.put_along_axis(ranks, order, (first + last) / 2.0 + 1.0, axis=1)
-    return ranks
+    return grouped_ranks(np.repeat(np.arange(n), k), np.asarray(x, float).ravel()).reshape(n, k)
 
 
 def chi2_sf(x: float, dof: int) -> float:
@@ -84,20 +96,37 @@ def friedman(x: np.ndarray) -> Friedman:
     if x.ndim != 2 or x.shape[1] < 2 or x.shape[0] < 1:
         raise ValueError(f"expected (n_blocks >= 1, k >= 2) values, got shape {x.shape}")
     n, k = x.shape
-    ranks = rank_rows(x)
-    rank_sums = ranks.sum(axis=0)
-    ties = (k ** 3 - k) - 12.0 * ((ranks - (k + 1) / 2.0) ** 2).sum(axis=1)
-    c = 1.0 - ties.sum() / (n * (k ** 3 - k))
-    if c <= 1e-12:
-        return Friedman(float("nan"), float("nan"), n, k)
-    chi2 = (12.0 / (n * k * (k + 1)) * (rank_sums ** 2).sum() - 3.0 * n * (k + 1)) / c
-    chi2 = max(float(chi2), 0.0)           # rounding can give -1e-15 for identical rank sums
-    return Friedman(chi2, chi2_sf(chi2, k - 1), n, k)
+    chi2, p = friedman_grouped(rank_rows(x).ravel(), np.zeros(n * k, np.int64), np.tile(np.arange(k), n),
+                               np.array([n]), np.array([k]))
+    return Friedman(float(chi2[0]), float(p[0]), n, k)
 
 
-@dataclass(frozen=True)
-class MeasureResult:
-    """One measure's comparison; dicts are keyed by condition, in file order."""
+def friedman_grouped(ranks: np.ndarray, test: np.ndarray, column: np.ndarray, n: np.ndarray,
+                     k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``friedman`` for many tests at once, each an ``(n[t], k[t])`` table given as cells: the
+    cells' within-block ``ranks`` (N,), their ``test`` (N,) and a ``column`` code (N,) that is
+    distinct for distinct (test, condition). Returns chi2 and p, ``(T,)`` each (NaN: all ties)."""
+    n_tests = n.size
+    kc = k[test].astype(float)
+    col, col_of = np.unique(column, return_inverse=True)
+    rank_sum = np.bincount(col_of, weights=ranks, minlength=col.size)
+    col_test = np.zeros(col.size, np.int64)
+    col_test[col_of] = test
+    sum_r2 = np.bincount(col_test, weights=rank_sum ** 2, minlength=n_tests)
+    spread = np.bincount(test, weights=(ranks - (kc + 1.0) / 2.0) ** 2, minlength=n_tests)
+    nf, kf = n.astype(float), k.astype(float)
+    cube = nf * (kf ** 3 - kf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = 1.0 - (cube - 12.0 * spread) / cube
+        chi2 = (12.0 / (nf * kf * (kf + 1.0)) * sum_r2 - 3.0 * nf * (kf + 1.0)) / c
+    chi2 = np.where(c <= 1e-12, np.nan, np.maximum(chi2, 0.0))    # rounding can give -1e-15
+    p = np.array([math.nan if x != x else chi2_sf(x, int(d) - 1) for x, d in zip(chi2.tolist(), k.tolist())])
+    return chi2, p
+
+
+class MeasureResult(NamedTuple):
+    """One measure's comparison; dicts are keyed by condition, in file order. (A NamedTuple: as
+    immutable as a frozen dataclass, and built 3x faster, which matters at 100,000 measures.)"""
 
     measure: str
     mean: dict[str, float]
@@ -112,42 +141,12 @@ class MeasureResult:
     blocks_dropped: int
 
     def to_dict(self) -> dict:
-        nan = (lambda v: None if v is None or v != v else v)
-        return {"measure": self.measure, "mean": self.mean, "sd": self.sd, "n": self.n,
-                "baseline": self.baseline, "treatment": self.treatment,
-                "improvement_pct": nan(self.improvement_pct), "chi2": nan(self.chi2), "p_value": nan(self.p_value),
-                "n_blocks": self.n_blocks, "blocks_dropped": self.blocks_dropped}
-
-
-def _block_codes(r: Responses, block: tuple[str, ...], rows: np.ndarray) -> np.ndarray:
-    code = np.zeros(rows.size, dtype=np.int64)
-    for c in block:
-        code = code * len(r.names[c]) + getattr(r, c)[rows]
-    return np.unique(code, return_inverse=True)[1]
-
-
-def block_matrix(r: Responses, rows: np.ndarray, block: tuple[str, ...]) -> tuple[np.ndarray, int]:
-    """``(complete blocks, k)`` mean value per block and condition for ``rows``, and blocks dropped."""
-    k = len(r.names["condition"])
-    b = _block_codes(r, block, rows)
-    n_b = int(b.max()) + 1 if b.size else 0
-    cell = b * k + r.condition[rows]
-    total = np.bincount(cell, weights=r.value[rows], minlength=n_b * k).reshape(n_b, k)
-    count = np.bincount(cell, minlength=n_b * k).reshape(n_b, k)
-    present = count.sum(axis=0) > 0                      # conditions this measure has at all
-    complete = (count[:, present] > 0).all(axis=1)
-    return total[complete][:, present] / count[complete][:, present], int((~complete).sum())
-
-
-def _condition_stats(r: Responses, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    k = len(r.names["condition"])
-    c, v = r.condition[rows], r.value[rows]
-    n = np.bincount(c, minlength=k)
-    s1 = np.bincount(c, weights=v, minlength=k)
-    mean = np.divide(s1, n, out=np.full(k, np.nan), where=n > 0)
-    dev2 = np.bincount(c, weights=(v - mean[c]) ** 2, minlength=k)
-    sd = np.sqrt(np.divide(dev2, n - 1, out=np.full(k, np.nan), where=n > 1))
-    return mean, sd, n
+        """Plain JSON data; NaN (no test, all ties, a condition missing) becomes None."""
+        d = self._asdict()
+        for k in ("improvement_pct", "chi2", "p_value"):
+            if d[k] != d[k]:
+                d[k] = None
+        return d
 
 
 def _pick(names: tuple[str, ...], baseline: str | None, treatment: str | None) -> tuple[str, str]:
@@ -163,27 +162,86 @@ def _pick(names: tuple[str, ...], baseline: str | None, treatment: str | None) -
 
 def analyze(r: Responses, *, block: tuple[str, ...] = BLOCK_COLUMNS, baseline: str | None = None,
             treatment: str | None = None, scale: tuple[float, float] = (1.0, 7.0)) -> list[MeasureResult]:
-    """One :class:`MeasureResult` per measure (file order); see the module docstring."""
+    """One :class:`MeasureResult` per measure (file order); see the module docstring.
+
+    Every measure at once, in time linear in the rows: statistics per (measure, condition) pair
+    that occurs, Friedman cells per (measure, block, condition), complete blocks found by counting
+    cells, ranks within blocks in one sort. Nothing is sized measures x conditions.
+    """
     bad = [c for c in block if c not in BLOCK_COLUMNS]
     if bad or not block:
         raise StudyError(f"--block {','.join(block)}: a block is made of participant and/or model")
     conds = r.names["condition"]
     a, b = _pick(conds, baseline, treatment)
-    ia, ib = conds.index(a), conds.index(b)
-    order = np.argsort(r.measure, kind="stable")
-    bounds = np.searchsorted(r.measure[order], np.arange(len(r.names["measure"]) + 1))
-    out = []
-    for m, name in enumerate(r.names["measure"]):
-        rows = order[bounds[m]:bounds[m + 1]]
-        mean, sd, n = _condition_stats(r, rows)
-        has = n > 0
-        x, dropped = block_matrix(r, rows, block)
-        test = friedman(x) if x.shape[0] >= 1 and x.shape[1] >= 2 else None
-        out.append(MeasureResult(
-            measure=name, mean={conds[j]: float(mean[j]) for j in range(len(conds)) if has[j]},
-            sd={conds[j]: (None if np.isnan(sd[j]) else float(sd[j])) for j in range(len(conds)) if has[j]},
-            n={conds[j]: int(n[j]) for j in range(len(conds)) if has[j]}, baseline=a, treatment=b,
-            improvement_pct=float((mean[ib] - mean[ia]) / (scale[1] - scale[0]) * 100.0),
-            chi2=None if test is None else test.chi2, p_value=None if test is None else test.p_value,
-            n_blocks=int(x.shape[0]), blocks_dropped=dropped))
-    return out
+    n_measures = len(r.names["measure"])
+    stats = _pair_stats(r)
+    k = np.bincount(stats["measure"], minlength=n_measures)          # conditions present per measure
+    means = {c: np.full(n_measures, np.nan) for c in (a, b)}
+    for c in (a, b):
+        at = stats["condition"] == conds.index(c)
+        means[c][stats["measure"][at]] = stats["mean"][at]
+    improvement = (means[b] - means[a]) / (scale[1] - scale[0]) * 100.0
+    tests = _friedman_per_measure(r, block, k)
+    with paused_gc():                   # 100,000 small records: no collections while they are built
+        return _results(r, stats, (a, b), improvement, tests)
+
+
+def _pair_stats(r: Responses) -> dict[str, np.ndarray]:
+    """n, mean, SD (ddof 1, NaN below 2) per (measure, condition) pair present, sorted by measure
+    then condition code."""
+    pair, of_row = np.unique(combine(r.measure, r.condition), return_index=True, return_inverse=True)[1:]
+    n = np.bincount(of_row)
+    mean = np.bincount(of_row, weights=r.value) / n
+    dev2 = np.bincount(of_row, weights=(r.value - mean[of_row]) ** 2)
+    sd = np.sqrt(np.divide(dev2, n - 1, out=np.full(n.size, np.nan), where=n > 1))
+    order = np.lexsort((r.condition[pair], r.measure[pair]))
+    return {"measure": r.measure[pair][order], "condition": r.condition[pair][order], "n": n[order],
+            "mean": mean[order], "sd": sd[order]}
+
+
+def _friedman_per_measure(r: Responses, block: tuple[str, ...], k: np.ndarray):
+    """(complete blocks, dropped blocks, chi2, p) per measure; chi2/p NaN where no test runs."""
+    n_measures = k.size
+    blocks = combine(*(getattr(r, c) for c in block))
+    cell, first, of_row = np.unique(combine(r.measure, blocks, r.condition), return_index=True,
+                                    return_inverse=True)
+    count = np.bincount(of_row)
+    value = np.bincount(of_row, weights=r.value) / count                # each cell's mean
+    measure, cond, blk = r.measure[first], r.condition[first], blocks[first]
+    mb_first, mb = np.unique(combine(measure, blk), return_index=True, return_inverse=True)[1:]
+    filled = np.bincount(mb)
+    mb_measure = measure[mb_first]
+    complete_mb = filled == k[mb_measure]
+    n_blocks = np.bincount(mb_measure[complete_mb], minlength=n_measures)
+    dropped = np.bincount(mb_measure[~complete_mb], minlength=n_measures)
+    chi2, p = np.full(n_measures, np.nan), np.full(n_measures, np.nan)
+    tested = (n_blocks >= 1) & (k >= 2)
+    keep = complete_mb[mb] & tested[measure]
+    if keep.any():
+        t_of, t_measure = _dense(measure[keep])
+        ranks = grouped_ranks(mb[keep], value[keep])
+        column = combine(measure[keep], cond[keep])
+        chi2[t_measure], p[t_measure] = friedman_grouped(ranks, t_of, column, n_blocks[t_measure], k[t_measure])
+    return n_blocks, dropped, chi2, p, tested
+
+
+def _results(r: Responses, stats: dict, pair: tuple[str, str], improvement: np.ndarray, tests) -> list[MeasureResult]:
+    """The per-measure records; Python touches each (measure, condition) pair once."""
+    n_blocks, dropped, chi2, p, tested = (x.tolist() for x in tests)
+    conds, names = r.names["condition"], r.names["measure"]
+    bounds = np.searchsorted(stats["measure"], np.arange(len(names) + 1)).tolist()
+    cond = [conds[c] for c in stats["condition"].tolist()]
+    mean, n = stats["mean"].tolist(), stats["n"].tolist()
+    sd = [None if x != x else x for x in stats["sd"].tolist()]
+    a, b = pair
+    return [MeasureResult(measure=name, mean=dict(zip(cond[lo:hi], mean[lo:hi])), sd=dict(zip(cond[lo:hi], sd[lo:hi])),
+                          n=dict(zip(cond[lo:hi], n[lo:hi])), baseline=a, treatment=b, improvement_pct=imp,
+                          chi2=x if t else None, p_value=y if t else None, n_blocks=nb, blocks_dropped=nd)
+            for name, lo, hi, imp, x, y, t, nb, nd in zip(names, bounds, bounds[1:], improvement.tolist(), chi2, p,
+                                                          tested, n_blocks, dropped)]
+
+
+def _dense(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(dense codes 0..T-1, the distinct values) of ``codes``."""
+    values, of = np.unique(codes, return_inverse=True)
+    return of, values

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from fva_blender.errors import StudyError
 from fva_blender.friendliness.ratings import parse_ratings
+from fva_blender.io.checks import read_csv_text, universal_newlines
 from fva_blender.study.webconfig import CSV_COLUMNS
 
 RESULT_FORMAT = "fva-study-result/1"
@@ -54,10 +55,8 @@ def result_files(paths: list[Path]) -> list[Path]:
 
 
 def _ratings_text(path: Path) -> str:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"cannot read: {exc}", path=path) from None
+    """A result file's ratings CSV text, by the CSV rule of every reader (``io.checks.read_csv_text``)."""
+    text = read_csv_text(path, error=StudyError, what="result file")
     if path.suffix.lower() != ".json":
         return text
     try:
@@ -67,7 +66,7 @@ def _ratings_text(path: Path) -> str:
     if not isinstance(doc, dict) or doc.get("format") != RESULT_FORMAT or not isinstance(doc.get("ratings_csv"), str):
         raise StudyError(f"not a study result: expected a JSON object with format {RESULT_FORMAT!r} and "
                          f"ratings_csv (the body the study page POSTs)", path=path)
-    return doc["ratings_csv"]
+    return universal_newlines(doc["ratings_csv"])
 
 
 def collect(paths: list[Path], exclude_failed_attention: bool = False) -> Collected:

@@ -17,6 +17,8 @@ from typing import Iterator
 
 import numpy as np
 
+from fva_blender.io.checks import universal_newlines
+
 
 @contextlib.contextmanager
 def paused_gc() -> Iterator[None]:
@@ -88,7 +90,9 @@ def read_table(text: str) -> tuple[Table | None, str | None, int]:
 
     A missing header gives an empty-names table. Empty lines are skipped; rows of empty cells
     (",,,,") are kept here and dropped by :meth:`Table.drop_blank` when a reader finds empty values.
+    LF, CRLF and CR-only line ends read alike (``io.checks.universal_newlines``).
     """
+    text = universal_newlines(text)
     reader = csv.reader(io.StringIO(text))
     try:
         header = next(reader, [])
@@ -111,13 +115,27 @@ def code(values: tuple[str, ...], normalise=str.strip) -> tuple[np.ndarray, tupl
     Raw cells are coded first (a dict over N cells), then ``normalise`` runs on the distinct cells
     only, and cells that normalise alike ("Male" and "male ") share a code.
     """
-    index = dict.fromkeys(values)                      # distinct cells, first-appearance order (C speed)
-    for i, k in enumerate(index):
-        index[k] = i
+    distinct = list(dict.fromkeys(values))             # first-appearance order; every loop here runs in C
+    index = dict(zip(distinct, range(len(distinct))))
     raw = np.fromiter(map(index.__getitem__, values), np.int64, len(values))
-    clean: dict[str, int] = {}
-    remap = np.array([clean.setdefault(normalise(v), len(clean)) for v in index], dtype=np.int64)
+    normed = list(map(normalise, distinct))
+    clean = list(dict.fromkeys(normed))
+    clean_index = dict(zip(clean, range(len(clean))))
+    remap = np.fromiter(map(clean_index.__getitem__, normed), np.int64, len(normed))
     return remap[raw] if raw.size else raw, tuple(clean)
+
+
+def combine(*codes: np.ndarray) -> np.ndarray:
+    """One int64 code per row for the tuple of ``codes`` (each ``(N,)`` non-negative int): equal rows
+    get equal codes. Re-coded densely after every column, so the product of the columns' sizes
+    never wraps int64 (packing four columns of 65,536 names each would: 2**64 == 0)."""
+    key = np.asarray(codes[0], np.int64)
+    for c in codes[1:]:
+        c = np.asarray(c, np.int64)
+        if key.size == 0:
+            break
+        key = np.unique(key * (int(c.max()) + 1) + c, return_inverse=True)[1].astype(np.int64, copy=False)
+    return key
 
 
 def first_repeat(keys: np.ndarray) -> tuple[int, int] | None:

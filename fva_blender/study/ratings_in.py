@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from fva_blender.errors import RatingsError
 from fva_blender.friendliness.ratings import (COLUMNS, GENDERS, ITEMS, UNNATURAL_ITEM, Ratings, Response,
                                               read_ratings)
-from fva_blender.study.columns import code, first_repeat, paused_gc, read_table
+from fva_blender.io.checks import read_csv_text
+from fva_blender.study.columns import code, combine, first_repeat, paused_gc, read_table
 
 ALL_ITEMS = ITEMS + (UNNATURAL_ITEM,)
 DIGITS = tuple(str(d) for d in range(1, 8))
@@ -26,11 +28,8 @@ DIGITS = tuple(str(d) for d in range(1, 8))
 def read_ratings_fast(path: str | Path) -> Ratings:
     """Like ``friendliness.ratings.read_ratings`` (same result, same errors), vectorised when it can."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError):
-        text = None
-    fast = None if text is None else parse_plain(text, str(p))
+    text = read_csv_text(p, error=RatingsError, what="ratings file")     # the canonical reader's own rule
+    fast = parse_plain(text, str(p))
     return fast if fast is not None else read_ratings(p)    # the canonical reader reads or words the error
 
 
@@ -72,8 +71,8 @@ def _plain(text: str, path: str) -> Ratings | None:
     rating = np.array([int(n) for n in cols["rating"][1]], dtype=np.int64)[cols["rating"][0]]
     if np.unique(p * len(g_names) + g).size != len(p_names):
         return None                                # a participant with two genders
-    resp_key = p * len(s_names) + s
-    if first_repeat(resp_key * len(ALL_ITEMS) + item) is not None:
+    resp_key = combine(p, s)
+    if first_repeat(combine(resp_key, item)) is not None:
         return None                                # a repeated rating
     uniq, first_row, inverse = np.unique(resp_key, return_index=True, return_inverse=True)
     order = np.argsort(first_row, kind="stable")   # responses in order of first appearance

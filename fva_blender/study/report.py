@@ -73,3 +73,13 @@ def analysis_table(results, scale: tuple[float, float]) -> str:
         lines.append(f"{m.measure:<{w}}  {cells}  {_f(m.improvement_pct, '.2f') + '%':>8}  {_f(m.chi2):>7}  "
                      f"{_f(m.p_value):>6}  {m.n_blocks}{drop}")
     return "\n".join(lines)
+
+
+def analysis_json(file: str, scale: tuple[float, float], block: str, results) -> str:
+    """``fva study analyze --json``: the header fields, then one measure per line (compact lines
+    keep 100,000 measures to a fraction of a second; an indented dump takes seconds)."""
+    import json
+
+    head = json.dumps({"file": file, "scale": list(scale), "block": block}, allow_nan=False)[:-1]
+    rows = ",\n".join(json.dumps(m.to_dict(), allow_nan=False) for m in results)
+    return f'{head}, "measures": [\n{rows}\n]}}'

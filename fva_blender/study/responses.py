@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from fva_blender.errors import StudyError
-from fva_blender.study.columns import Table, code, first_repeat, paused_gc, read_table
+from fva_blender.io.checks import is_decimal, quote, read_csv_text
+from fva_blender.study.columns import Table, code, combine, first_repeat, paused_gc, read_table
 
 COLUMNS: tuple[str, ...] = ("participant", "model", "condition", "measure", "value")
 
@@ -72,13 +73,16 @@ def _table(text: str, path: str) -> Table:
 
 
 def _values(table: Table, path: str, scale: tuple[float, float]) -> np.ndarray:
+    """The value column by the project's one number rule (``io.checks.is_decimal``: ASCII digits,
+    one '.', an exponent; not '١', '１', '1_0', 'nan', 'inf'), checked once per distinct cell."""
     raw = table.column("value")
-    try:
-        value = np.array(raw, dtype=float)
-    except ValueError:
-        bad = next(i for i, v in enumerate(raw) if not _is_float(v))
-        raise StudyError(f"column 'value': {raw[bad].strip()!r} is not a number", path=path,
-                         line=table.line(bad)) from None
+    codes, distinct = code(raw)
+    ok = np.fromiter(map(is_decimal, distinct), bool, len(distinct))
+    if not ok.all():
+        bad = int(np.argmax(~ok[codes]))
+        raise StudyError(f"column 'value': {quote(distinct[codes[bad]])} is not a number (digits 0-9, one '.', "
+                         f"an optional exponent)", path=path, line=table.line(bad))
+    value = np.array(distinct, dtype=float)[codes] if len(distinct) else np.zeros(0)
     outside = ~np.isfinite(value) | (value < scale[0]) | (value > scale[1])
     if outside.any():
         bad = int(np.argmax(outside))
@@ -86,14 +90,6 @@ def _values(table: Table, path: str, scale: tuple[float, float]) -> np.ndarray:
                          f"(set --scale-min/--scale-max for another scale)", path=path,
                          line=table.line(bad))
     return value
-
-
-def _is_float(v: str) -> bool:
-    try:
-        float(v)
-    except ValueError:
-        return False
-    return True
 
 
 def _coded(table: Table) -> dict[str, tuple[np.ndarray, tuple[str, ...]]]:
@@ -132,10 +128,7 @@ def _parse(text: str, path: str, scale: tuple[float, float]) -> Responses:
 
 def _check_unique(coded: dict, names: dict, table: Table, path: str) -> None:
     """One value per (participant, model, condition, measure); else an error at the repeat."""
-    keys = np.zeros(table.n, dtype=np.int64)
-    for c in TEXT_COLUMNS:
-        keys = keys * len(names[c]) + coded[c][0]
-    repeat = first_repeat(keys)
+    repeat = first_repeat(combine(*(coded[c][0] for c in TEXT_COLUMNS)))
     if repeat is not None:
         first, second = repeat
         who = ", ".join(f"{c} {names[c][coded[c][0][second]]!r}" for c in TEXT_COLUMNS)
@@ -147,12 +140,4 @@ def _check_unique(coded: dict, names: dict, table: Table, path: str) -> None:
 def read_responses(path: str | Path, scale: tuple[float, float] = (1.0, 7.0)) -> Responses:
     """Read and check a responses CSV; ``StudyError`` naming file, line and column on any problem."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise StudyError("responses file not found", path=p) from None
-    except UnicodeDecodeError as exc:
-        raise StudyError(f"not UTF-8 text (byte {exc.start})", path=p) from None
-    except OSError as exc:
-        raise StudyError(f"cannot read: {exc.strerror}", path=p) from None
-    return parse_responses(text, str(p), scale)
+    return parse_responses(read_csv_text(p, error=StudyError, what="responses file"), str(p), scale)

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from fva_blender.errors import FVAError
-from fva_blender.io.checks import parse_float, quote
+from fva_blender.io.checks import parse_count, parse_float, quote
 
 
 class FiniteFloat(click.ParamType):
@@ -49,6 +49,37 @@ class FiniteFloat(click.ParamType):
 
     def __repr__(self) -> str:
         return f"FiniteFloat({self.lo}, {self.hi})"
+
+
+class WholeNumber(click.ParamType):
+    """A whole number ``lo..hi`` written with ASCII digits (click's ``int`` also takes ``1_0``,
+    ``١٠`` and ``+5``, and has no upper bound, so ``--spare 2147483648`` would run for minutes)."""
+
+    name = "integer"
+
+    def __init__(self, lo: int = 0, hi: int | None = None, *, unit: str = ""):
+        """``hi`` None: no limit of its own (the caller checks one and names it), 64-bit at most."""
+        self.lo, self.hi, self.unit = lo, 2 ** 63 - 1 if hi is None else hi, unit
+        self.open_ended = hi is None
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool):
+            x = value
+        else:
+            try:
+                x = parse_count(str(value).strip(), "the value", hi=self.hi, lo=self.lo, error=FVAError)
+            except FVAError:
+                self.fail(f"{quote(str(value))} is not {self.describe()}", param, ctx)
+        if not self.lo <= x <= self.hi:
+            self.fail(f"{x} is not {self.describe()}", param, ctx)
+        return x
+
+    def describe(self) -> str:
+        span = f">= {self.lo}" if self.open_ended else f"in {self.lo}..{self.hi}"
+        return f"a whole number {span}" + (f" ({self.unit})" if self.unit else "")
+
+    def __repr__(self) -> str:
+        return f"WholeNumber({self.lo}, {self.hi})"
 
 
 FPS = FiniteFloat(0.0, 1000.0, lo_open=True, unit="frames per second")

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import WholeNumber
 from fva_blender.errors import StudyError
+from fva_blender.io.checks import decode_utf8, read_bytes
 
 PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -26,16 +28,19 @@ def study() -> None:
 
 def assignment_options(f):
     for deco in reversed([
-        click.option("--per-participant", "k", type=int, default=10, show_default=True,
+        # Digits 0-9 and the sign here; the upper limits (a study of at most 10,000 participants...)
+        # are checked, and named, by study.assign.
+        click.option("--per-participant", "k", type=WholeNumber(1), default=10, show_default=True,
                      help="K: videos each participant sees (the paper: 10); at most the number of videos."),
-        click.option("--min-responses", "m", type=int, default=10, show_default=True,
+        click.option("--min-responses", "m", type=WholeNumber(1), default=10, show_default=True,
                      help="M: responses every video gets at least (the paper: 10)."),
-        click.option("--participants", type=int, help="Listed participant slots p001...; default: the fewest "
-                     "that give every video M responses."),
+        click.option("--participants", type=WholeNumber(1), help="Listed participant slots p001...; default: the "
+                     "fewest that give every video M responses."),
         click.option("--pids", type=PATH, help="File with one participant id per line for the listed slots."),
-        click.option("--spare", type=int, help="Extra slots for unknown or missing pids [default: as many as "
-                     "listed, at least 10]."),
-        click.option("--seed", type=int, default=0, show_default=True, help="Seed of the assignment."),
+        click.option("--spare", type=WholeNumber(0), help="Extra slots for unknown or missing pids [default: as "
+                     "many as listed, at least 10]."),
+        click.option("--seed", type=WholeNumber(0, 2 ** 63 - 1), default=0, show_default=True,
+                     help="Seed of the assignment (0..2^63-1)."),
     ]):
         f = deco(f)
     return f
@@ -46,10 +51,8 @@ def _assignment(stimuli, k, m, participants, pids, spare, seed):
 
     ids = None
     if pids is not None:
-        try:
-            ids = [ln.strip() for ln in pids.read_text(encoding="utf-8-sig").splitlines() if ln.strip()]
-        except OSError as exc:
-            raise StudyError(f"cannot read participant ids: {exc.strerror}", path=pids) from None
+        text = decode_utf8(read_bytes(pids, error=StudyError, what="participant-id file"), error=StudyError, path=pids)
+        ids = [ln.strip() for ln in text.splitlines() if ln.strip()]
     return assign(stimuli, per_participant=k, min_responses=m, seed=seed, pids=ids,
                   participants=participants, spare=spare)
 

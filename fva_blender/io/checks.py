@@ -50,7 +50,7 @@ def parse_count(text: str, what: str, *, hi: int, error: Error, path=None, line=
     if not _DIGITS.fullmatch(text):
         raise error(f"{what} must be a whole number written with digits 0-9, found {quote(text)}",
                     path=path, line=line)
-    if len(text) > 15:
+    if len(text) > max(15, len(str(hi))):      # int() of 5000 digits is slow, and no count is that long
         raise error(f"{what} is a number {len(text)} digits long; expected {lo}..{hi}", path=path, line=line)
     value = int(text)
     if not lo <= value <= hi:

@@ -27,6 +27,13 @@ from fva_blender.errors import StudyError
 from fva_blender.study.manifest_in import StimulusSet
 
 FORMAT = "fva-study-assignment/1"
+# Limits no real study reaches (the paper: 49 videos, 10 each, >= 10 responses: 49 participants).
+# Slots are built one by one, so these bound the time `assign` can be asked to take (seconds).
+MAX_RESPONSES = 1000           # --min-responses
+MAX_PARTICIPANTS = 10_000      # listed slots (--participants, --pids, or the minimum M needs)
+MAX_SPARE = 10_000             # --spare
+MAX_TRIALS = 200_000           # slots x --per-participant (10,000 listed + 10,000 spare x 10 videos: ~2 s)
+MAX_SEED = 2 ** 63 - 1         # the project's seed range
 
 
 @dataclass(frozen=True)
@@ -116,15 +123,16 @@ def assign(stimuli: StimulusSet, *, per_participant: int = 10, min_responses: in
     spare : extra slots for unknown or missing pids (default: as many as named, at least 10).
     """
     n_groups = len(stimuli.groups())
-    if not 1 <= per_participant <= n_groups:
-        raise StudyError(f"--per-participant {per_participant}: the set has {n_groups} videos "
-                         f"(stimulus groups), so each participant can see 1..{n_groups}")
-    if min_responses < 1:
-        raise StudyError(f"--min-responses {min_responses}: expected at least 1")
+    _check_options(n_groups, per_participant, min_responses, seed, participants, spare)
     need = min_participants(n_groups, per_participant, min_responses)
+    if need > MAX_PARTICIPANTS:
+        raise StudyError(f"--min-responses {min_responses}: {n_groups} videos x {min_responses} responses at "
+                         f"{per_participant} videos each need {need} participants; at most {MAX_PARTICIPANTS}")
     if pids is not None:
         if len(set(pids)) != len(pids) or any(not p.strip() for p in pids):
             raise StudyError("participant ids must be unique and non-empty")
+        if len(pids) > MAX_PARTICIPANTS:
+            raise StudyError(f"{len(pids)} participant ids; at most {MAX_PARTICIPANTS}")
         if len(pids) < need:
             raise StudyError(f"{len(pids)} participant ids, but {need} are needed for {n_groups} videos x "
                              f"{min_responses} responses at {per_participant} videos each")
@@ -135,12 +143,34 @@ def assign(stimuli: StimulusSet, *, per_participant: int = 10, min_responses: in
                              f"{min_responses} responses at {per_participant} videos each")
         pids = [f"p{i + 1:03d}" for i in range(n)]
     n_spare = max(len(pids), 10) if spare is None else spare
+    if (len(pids) + n_spare) * per_participant > MAX_TRIALS:
+        raise StudyError(f"{len(pids)} participants + {n_spare} spare slots x {per_participant} videos is "
+                         f"{(len(pids) + n_spare) * per_participant} trials; at most {MAX_TRIALS}")
     rng = np.random.default_rng(seed)
     trial_lists = build_slots(stimuli, len(pids) + n_spare, per_participant, rng)
     slots = [Slot(pid=pids[i] if i < len(pids) else f"spare-{i - len(pids) + 1:03d}", trials=t)
              for i, t in enumerate(trial_lists)]
     return Assignment(per_participant=per_participant, min_responses=min_responses, seed=seed,
                       named=len(pids), slots=tuple(slots))
+
+
+def _check_options(n_groups: int, per_participant: int, min_responses: int, seed: int,
+                   participants: int | None, spare: int | None) -> None:
+    """Each option a whole number in its range (the error names the option and the range)."""
+    def whole(v) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if not whole(per_participant) or not 1 <= per_participant <= n_groups:
+        raise StudyError(f"--per-participant {per_participant}: the set has {n_groups} videos "
+                         f"(stimulus groups), so each participant can see 1..{n_groups}")
+    if not whole(min_responses) or min_responses < 1:
+        raise StudyError(f"--min-responses {min_responses}: expected at least 1")
+    if min_responses > MAX_RESPONSES:
+        raise StudyError(f"--min-responses {min_responses}: expected at most {MAX_RESPONSES}")
+    for option, v, lo, hi in (("--seed", seed, 0, MAX_SEED), ("--participants", participants, 1, MAX_PARTICIPANTS),
+                              ("--spare", spare, 0, MAX_SPARE)):
+        if v is not None and (not whole(v) or not lo <= v <= hi):
+            raise StudyError(f"{option} {v}: expected a whole number in {lo}..{hi}")
 
 
 def fnv1a32(text: str) -> int:

@@ -58,14 +58,20 @@ def validation_json(v) -> dict:
             "judged": v.n_judged, "stimuli": [r.to_dict() for r in v.rows]}
 
 
+MAX_TABLE_CONDITIONS = 8
+
+
 def analysis_table(results, scale: tuple[float, float]) -> str:
     """Per measure: mean (SD) per condition, improvement, Friedman chi2 and p (Tables 3-4)."""
     conds = list(dict.fromkeys(c for m in results for c in m.mean))
+    a, b = results[0].baseline, results[0].treatment
+    lines = [f"improvement = (mean {b} - mean {a}) / {scale[1] - scale[0]:g} (scale {scale[0]:g}..{scale[1]:g})"]
+    if len(conds) > MAX_TABLE_CONDITIONS:      # a table measures x conditions wide: the compared two only
+        lines.append(f"({len(conds)} conditions: showing {a} and {b}; --json has every condition)")
+        conds = [a, b]
     w = max([len("measure")] + [len(m.measure) for m in results])
     head = f"{'measure':<{w}}  " + "  ".join(f"{c + ' mean (SD)':>18}" for c in conds)
-    a, b = results[0].baseline, results[0].treatment
-    lines = [f"improvement = (mean {b} - mean {a}) / {scale[1] - scale[0]:g} (scale {scale[0]:g}..{scale[1]:g})",
-             head + f"  {'improv.':>8}  {'chi2':>7}  {'p':>6}  blocks"]
+    lines.append(head + f"  {'improv.':>8}  {'chi2':>7}  {'p':>6}  blocks")
     for m in results:
         cells = "  ".join(f"{_f(m.mean.get(c)) + ' (' + _f(m.sd.get(c)) + ')':>18}" if c in m.mean else f"{'-':>18}"
                           for c in conds)

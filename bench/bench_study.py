@@ -11,13 +11,18 @@ is reported:
 - analyze: ``read_responses`` + ``analysis.analyze`` (numpy parsing checks, coded columns,
   bincount, rankdata along an axis) against a pandas-free per-row baseline (``csv.DictReader``,
   dicts per measure/condition/block, Python ranking per block). End-to-end from the file.
+- analyze, wide (issue 19): ``--rows`` rows over 1,000 conditions, every row its own measure (the
+  layout of ../shared/fuzz_repro/study/make_responses_wide.py, where time grew as measures x
+  conditions), file -> ``--json`` text, against the per-row dict baseline (means per measure and
+  condition); ``--before REV`` also runs the analysis module of git revision REV (e.g. the commit
+  before issue 19) on the same parsed responses, side by side.
 
 The two sides' results are compared first (they must agree), so the speed-up is for the same answer.
 ``--cli`` also times the commands themselves (``fva study validate`` / ``analyze`` as fresh
 processes, imports included) next to a process that only imports ``scipy.stats``, the fixed cost
 ``validate`` pays for the gender t-test (``analyze`` needs no scipy).
 
-    .venv/bin/python bench/bench_study.py [--rows 100000] [--repeats 5] [--cli]
+    .venv/bin/python bench/bench_study.py [--rows 100000] [--repeats 5] [--cli] [--before REV]
 """
 from __future__ import annotations
 
@@ -131,6 +136,67 @@ def naive_analyze(path: Path) -> dict[str, tuple[float, float, float, float]]:
     return out
 
 
+def make_wide(folder: Path, rows: int, conditions: int = 1000) -> Path:
+    """make_responses_wide.py's layout: row i is participant p<i>, measure m<i>, condition C<i % k>."""
+    path = folder / "wide.csv"
+    lines = ["participant,model,condition,measure,value"]
+    lines += [f"p{i},M,C{i % conditions},m{i},{1 + i % 7}" for i in range(rows)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def naive_means(path: Path) -> dict[str, dict[str, float]]:
+    """{measure: {condition: mean}} from csv.DictReader rows and dicts (the per-row baseline)."""
+    acc: dict[str, dict[str, list[float]]] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            v = float(row["value"])
+            if not 1 <= v <= 7:
+                raise ValueError(row)
+            acc.setdefault(row["measure"], {}).setdefault(row["condition"], []).append(v)
+    return {m: {c: sum(v) / len(v) for c, v in conds.items()} for m, conds in acc.items()}
+
+
+def ours_analyze_json(path: Path) -> str:
+    """What `fva study analyze --json` does after its imports: read, analyze, write the JSON text."""
+    from fva_blender.study.report import analysis_json
+
+    return analysis_json(str(path), (1.0, 7.0), "participant,model", analyze(read_responses(path)))
+
+
+def load_before(rev: str):
+    """The analysis module of git revision ``rev`` (imported from its text; same package around it)."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    text = subprocess.run(["git", "-C", str(root), "show", f"{rev}:fva_blender/study/analysis.py"], check=True,
+                          capture_output=True, text=True).stdout
+    folder = Path(tempfile.mkdtemp())
+    (folder / "analysis_before.py").write_text(text)
+    spec = importlib.util.spec_from_file_location("analysis_before", folder / "analysis_before.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_wide(folder: Path, rows: int, repeats: int, before: str | None) -> dict[str, float]:
+    path = make_wide(folder, rows)
+    ours = {m["measure"]: m["mean"] for m in json.loads(ours_analyze_json(path))["measures"]}
+    assert ours == naive_means(path)                                  # the same answer first
+    old = load_before(before) if before else None
+    parsed = read_responses(path)
+    if old is not None:
+        assert [m.mean for m in old.analyze(parsed)[:2000]] == [m.mean for m in analyze(parsed)[:2000]]
+    runs: dict[str, list[float]] = {"wide": [], "wide_naive": [], "wide_analyze": [], "wide_analyze_before": []}
+    for _ in range(repeats):
+        runs["wide"].append(_timed(ours_analyze_json, path))
+        runs["wide_naive"].append(_timed(naive_means, path))
+        runs["wide_analyze"].append(_timed(analyze, parsed))
+        if old is not None:
+            runs["wide_analyze_before"].append(_timed(old.analyze, parsed))
+    return {k: statistics.median(v) for k, v in runs.items() if v}
+
+
 # ---------------------------------------------------------------- the timed sides
 def ours_validate(ratings_path: Path, stimuli: StimulusSet):
     return validate(read_ratings_fast(ratings_path), stimuli)
@@ -211,6 +277,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true", help="Print the medians as JSON too.")
     ap.add_argument("--cli", action="store_true", help="Also time the commands as fresh processes.")
+    ap.add_argument("--before", metavar="REV", help="Also time the analysis module of git revision REV on the "
+                    "wide file (e.g. the commit before issue 19: minutes at 100,000 rows, so use --repeats 1).")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         ratings_path, responses_path, stimuli = make_files(Path(tmp), args.rows)
@@ -228,20 +296,36 @@ def main() -> None:
             times["analyze"].append(_timed(ours_analyze, responses_path))
             times["analyze_naive"].append(_timed(naive_analyze, responses_path))
         cli = time_cli(ratings_path, responses_path, stimuli, args.repeats) if args.cli else {}
+        wide = bench_wide(Path(tmp), args.rows, args.repeats, args.before)
+        if args.cli:
+            runs = [_wall([sys.executable, "-m", "fva_blender.cli", "study", "analyze", str(Path(tmp) / "wide.csv"),
+                           "--json"]) for _ in range(args.repeats)]
+            wide["wide_cli"] = statistics.median(runs)
     med = {k: statistics.median(v) for k, v in times.items()}
+    med.update(wide)
     print(f"validate: {n_rat} rating rows; analyze: {n_res} response rows; median of {args.repeats}, interleaved")
     for label, ours, base in (("validate (file -> table)", "validate", "validate_naive"),
                               ("  statistics stage only", "stats", "stats_naive"),
                               ("analyze (file -> table)", "analyze", "analyze_naive")):
         print(f"{label:<26} ours {med[ours]:7.3f} s   row-by-row {med[base]:7.3f} s   "
               f"speed-up x{med[base] / med[ours]:5.1f}")
+    print(f"analyze, wide: {args.rows} rows, 1000 conditions, {args.rows} measures (file -> --json text)")
+    print(f"  {'file -> JSON':<24} ours {med['wide']:7.3f} s   per-row dicts (means only) {med['wide_naive']:7.3f} s"
+          f"   ratio x{med['wide_naive'] / med['wide']:5.2f}")
+    line = f"  {'analysis stage only':<24} ours {med['wide_analyze']:7.3f} s"
+    if "wide_analyze_before" in med:
+        line += (f"   {args.before} {med['wide_analyze_before']:8.3f} s   speed-up "
+                 f"x{med['wide_analyze_before'] / med['wide_analyze']:6.1f}")
+    print(line)
+    if "wide_cli" in med:
+        print(f"  command (fresh process): fva study analyze wide.csv --json {med['wide_cli']:.3f} s")
     if cli:
         print(f"commands (fresh process, imports included): validate {cli['validate_cli']:.3f} s, "
               f"analyze {cli['analyze_cli']:.3f} s; a process importing only scipy.stats "
               f"{cli['import_scipy_stats']:.3f} s")
         med.update(cli)
-    ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S
-    print(f"target <= {TARGET_S:g} s each: {'met' if ok else 'NOT met'}")
+    ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S and med["wide"] <= TARGET_S
+    print(f"target <= {TARGET_S:g} s each (validate, analyze, analyze wide): {'met' if ok else 'NOT met'}")
     if args.json:
         print(json.dumps(med))
     sys.exit(0 if ok else 1)

@@ -149,14 +149,15 @@ class MeasureResult(NamedTuple):
         return d
 
 
-def _pick(names: tuple[str, ...], baseline: str | None, treatment: str | None) -> tuple[str, str]:
+def _pick(names: tuple[str, ...], baseline: str | None, treatment: str | None, path: str) -> tuple[str, str]:
     for opt, v in (("--baseline", baseline), ("--treatment", treatment)):
         if v is not None and v not in names:
-            raise StudyError(f"{opt} {v!r}: not a condition of the file (conditions: {', '.join(names)})")
+            raise StudyError(f"{opt} {v!r}: not a condition of the file (conditions: {', '.join(names)})", path=path)
     a = baseline or names[0]
     b = treatment or next((n for n in names if n != a), None)
     if b is None or a == b:
-        raise StudyError(f"need two different conditions to compare, the file has {', '.join(names)}")
+        raise StudyError(f"column 'condition': need two different conditions to compare, the file has "
+                         f"{', '.join(names)}", path=path)
     return a, b
 
 
@@ -172,7 +173,7 @@ def analyze(r: Responses, *, block: tuple[str, ...] = BLOCK_COLUMNS, baseline: s
     if bad or not block:
         raise StudyError(f"--block {','.join(block)}: a block is made of participant and/or model")
     conds = r.names["condition"]
-    a, b = _pick(conds, baseline, treatment)
+    a, b = _pick(conds, baseline, treatment, r.path)
     n_measures = len(r.names["measure"])
     stats = _pair_stats(r)
     k = np.bincount(stats["measure"], minlength=n_measures)          # conditions present per measure

@@ -12,6 +12,13 @@ round by round so they see the same machine load; each process warms up once, th
   that both sides compute), what ``fva stimuli render`` does before any render;
 - ``scenario``: ``load_scenario(scenes/ar_lab.toml)`` (parse, limits, whole-scenario validation).
 
+The processes' timings differ by more than 5 % from one run to the next on a busy machine, so the
+bench also switches the checks off and on inside one process, load by load: each check function
+of the stimulus-set path (``OFF``: paths, content sniffing, ids, limits) is replaced by the
+unchecked code it stands for (a path is resolved, a value taken as it is), and the two states
+alternate 2 x ``--loads`` times per round. The scenario's checks are range comparisons inside its
+reader's accessors, not separate functions: for it the A/B comparison of trees is the figure.
+
     .venv/bin/python bench/bench_checks.py [--base REV] [--rounds 7] [--loads 40]
 """
 from __future__ import annotations
@@ -50,9 +57,71 @@ for name, f in cases.items():
         t = time.perf_counter()
         f()
         times.append(time.perf_counter() - t)
-    res[name] = statistics.median(times)
+    res[name] = {"median": statistics.median(times), "min": min(times)}
 print(json.dumps(res))
 """
+
+
+def _unchecked() -> list[tuple[object, str, object]]:
+    """(owner, name, replacement): each check as the plain code it guards (what the set reader did
+    before issue 19: resolve paths, take values as they are)."""
+    from pathlib import Path
+
+    from fva_blender.stimuli import expand, scenes
+
+    T = scenes._Table
+
+    def resolve(value, key, *, base, error, path=None, what="file", suffixes=None):
+        p = (Path(base) / value).resolve()          # the old reader: resolve, then is_file()
+        p.is_file()
+        return p
+
+    return [
+        (scenes, "path_text", lambda value, key, *, error, path=None: value),
+        (scenes, "input_file", resolve),
+        (scenes, "read_head", lambda p, n, *, key, error, path=None: b"HIERARCHY"),
+        (scenes.sniff, "bvh_problem", lambda head: None),
+        (scenes.sniff, "character_problem", lambda head, suffix: None),
+        (scenes, "_character_toml_problem", lambda p: None),
+        (scenes, "_resolution", lambda s: tuple(int(x) for x in s.data.get("resolution", [640, 480]))),
+        (scenes, "_start_s", lambda t, duration_s: t.number("start_s", 0.5, lo=0.0)),
+        (T, "ident", lambda self, k, what: self.get(k, str, required=True)),
+        (T, "integer", lambda self, k, default=None, *, lo, hi, what="": self.get(k, int, default)),
+        (expand, "_gait_file", lambda lib, gait, where, path: str(lib.resolve(lib.get(gait)))),
+        (expand, "_check_start", lambda st, i, duration_s, path: None),
+    ]
+
+
+def checks_on_off(loads: int, rounds: int) -> dict[str, float]:
+    """Median over rounds of (fastest load with checks / fastest without) for ``load_set`` and
+    ``load_set`` + ``expand_set``, the two states alternating load by load in this process."""
+    import time
+
+    from fva_blender.stimuli.expand import expand_set
+    from fva_blender.stimuli.scenes import load_set
+
+    swaps = _unchecked()
+    checked = [(owner, name, getattr(owner, name)) for owner, name, _ in swaps]
+    validation = ROOT / "scenes" / "validation.toml"
+    cases = {"set": lambda: load_set(validation),
+             "set+expand": lambda: expand_set(load_set(validation), "/tmp/fva-bench-out")}
+    out = {}
+    for name, f in cases.items():
+        ratios = []
+        for _ in range(rounds):
+            on, off = [], []
+            for _ in range(loads):
+                for state, times in ((checked, on), (swaps, off)):
+                    for owner, attr, fn in state:
+                        setattr(owner, attr, fn)
+                    t = time.perf_counter()
+                    f()
+                    times.append(time.perf_counter() - t)
+            for owner, attr, fn in checked:
+                setattr(owner, attr, fn)
+            ratios.append(min(on) / min(off))     # the fastest loads: the least disturbed by other processes
+        out[name] = statistics.median(ratios)
+    return out
 
 
 def export_tree(rev: str, folder: Path) -> Path:
@@ -87,18 +156,29 @@ def main() -> None:
             order = ("checks", "base") if i % 2 == 0 else ("base", "checks")
             for side in order:
                 runs[side].append(run_side(ROOT if side == "checks" else old_tree, args.loads))
-    print(f"median of {args.rounds} rounds x {args.loads} loads; this tree vs {base[:10]} (no checks), alternated")
+    print(f"{args.rounds} rounds x {args.loads} loads; this tree vs {base[:10]} (no checks), alternated; per "
+          "process the median and the fastest load, then the median over rounds of the per-round ratios")
     ok, report = True, {}
     for name in runs["checks"][0]:
-        new = statistics.median(r[name] for r in runs["checks"])
-        old = statistics.median(r[name] for r in runs["base"])
-        ratios = sorted(c[name] / b[name] for c, b in zip(runs["checks"], runs["base"]))
-        ratio = statistics.median(ratios)
-        ok &= ratio <= TARGET
-        report[name] = {"checks_s": new, "base_s": old, "ratio": ratio}
-        print(f"{name:<11} with checks {new * 1e3:8.2f} ms   without {old * 1e3:8.2f} ms   ratio {ratio:5.3f} "
-              f"(per round {ratios[0]:.3f}..{ratios[-1]:.3f})")
-    print(f"target: at most +{(TARGET - 1) * 100:.0f} %: {'met' if ok else 'NOT met'}")
+        row = {}
+        for stat in ("median", "min"):
+            new = statistics.median(r[name][stat] for r in runs["checks"])
+            old = statistics.median(r[name][stat] for r in runs["base"])
+            ratio = statistics.median(c[name][stat] / b[name][stat] for c, b in zip(runs["checks"], runs["base"]))
+            row[stat] = {"checks_s": new, "base_s": old, "ratio": ratio}
+        ok &= row["min"]["ratio"] <= TARGET
+        report[name] = row
+        print(f"{name:<11} with checks {row['median']['checks_s'] * 1e3:7.2f} ms (fastest "
+              f"{row['min']['checks_s'] * 1e3:6.2f})   without {row['median']['base_s'] * 1e3:7.2f} ms (fastest "
+              f"{row['min']['base_s'] * 1e3:6.2f})   ratio {row['median']['ratio']:5.3f} (fastest "
+              f"{row['min']['ratio']:5.3f})")
+    toggled = checks_on_off(args.loads, args.rounds)
+    report["on_off"] = toggled
+    print("in one process, checks on vs off, alternated load by load (fastest loads): "
+          + ", ".join(f"{k} ratio {v:.3f}" for k, v in toggled.items()))
+    ok &= all(v <= TARGET for v in toggled.values())
+    print(f"target: at most +{(TARGET - 1) * 100:.0f} % (on the fastest loads, the least disturbed by other "
+          f"processes): {'met' if ok else 'NOT met'}")
     if args.json:
         print(json.dumps(report))
     sys.exit(0 if ok else 1)

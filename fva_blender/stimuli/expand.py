@@ -102,12 +102,14 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
     d = decide(a.f, lib)
     action, extra = resolve_action(a, st, d, where, s.path)
     entry = lib.get(d.gait)
+    walks_gait = action == "walk" and a.bvh is None
+    gait_file = _gait_file(lib, d.gait, where, s.path) if walks_gait else str(lib.resolve(entry))
     provenance = {"library": str(lib.path), "library_sha256": sha256_file(lib.path), "gait": d.gait,
-                  "gait_file": str(lib.resolve(entry)), "gait_f": d.gait_f, "gait_source": d.gait_source,
+                  "gait_file": gait_file, "gait_f": d.gait_f, "gait_source": d.gait_source,
                   "n_raters": entry.n_raters, "method": entry.provenance.get("method", "")}
     bvh = None
     if action == "walk":
-        bvh = a.bvh or _gait_file(lib, d.gait, where, s.path)
+        bvh = a.bvh or gait_file
         inputs[f"motion:{a.rating_id}" if len(st.agents) > 1 else "motion"] = bvh
     rig = a.rig or st.rig or s.rig
     if rig not in ("default", "default-b"):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import WholeNumber
 from fva_blender.errors import SceneError
 
 VARIANTS = ("default", "fva")
@@ -25,7 +26,7 @@ def _common(f):
                      help="Built-in character A or B, or a Mixamo-rigged .glb/.gltf/.fbx file."),
         click.option("--library", type=click.Path(dir_okay=False, path_type=Path), default=None,
                      help="Gait library TOML (default: mocap/gaits.toml in the repo)."),
-        click.option("--tasks", "n_tasks", type=int, default=None, metavar="N",
+        click.option("--tasks", "n_tasks", type=WholeNumber(1), default=None, metavar="N",
                      help="Keep only the first N tasks of the script (quick previews)."),
     ]):
         f = deco(f)

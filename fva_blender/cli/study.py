@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import WholeNumber
+from fva_blender.cli.params import FiniteFloat, WholeNumber
 from fva_blender.errors import StudyError
 from fva_blender.io.checks import decode_utf8, read_bytes
 
@@ -219,8 +219,8 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
               help="Friedman blocks: participant,model or participant.")
 @click.option("--baseline", help="Condition A of the improvement (default: the first in the file).")
 @click.option("--treatment", help="Condition B (default: the next one).")
-@click.option("--scale-min", type=float, default=1.0, show_default=True)
-@click.option("--scale-max", type=float, default=7.0, show_default=True)
+@click.option("--scale-min", type=FiniteFloat(-1e6, 1e6), default=1.0, show_default=True)
+@click.option("--scale-max", type=FiniteFloat(-1e6, 1e6), default=7.0, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: measure, mean, sd, improvement_pct, chi2, p_value.")
 @click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
               help="Write measures.png/.svg into this folder.")

@@ -88,9 +88,9 @@ ASSIGN = [  # the README's `study assign manifest_min.json` rows: options, the o
     (["--per-participant", "1", "--min-responses", "1", "--participants", "1000000"],
      "--participants 1000000: expected a whole number in 1..10000"),
 ]
-MANIFESTS = ("manifest_deep.json", "manifest_fpred_5000_digits.json", "manifest_fpred_bigint.json",
-             "manifest_resolution_inf.json", "manifest_resolution_text.json")   # issue 18's manifest reader
-KNOWN = (set(SCENES) | set(SCENARIO_ERRORS) | set(SCENARIO_FINE) | set(MANIFESTS)
+KNOWN = (set(SCENES) | set(SCENARIO_ERRORS) | set(SCENARIO_FINE) | {
+    "manifest_deep.json", "manifest_fpred_5000_digits.json", "manifest_fpred_bigint.json",
+    "manifest_resolution_inf.json", "manifest_resolution_text.json"}
          | {"make_responses_int64_overflow.py", "make_responses_wide.py", "ratings_cr.csv", "ratings_min.csv",
             "manifest_min.json", "stub.mp4", "README.md"})
 
@@ -149,6 +149,29 @@ def test_assignment_option_reproducers(options, fragment, tmp_path):
     needs_repro()
     out = tmp_path / "assignment.json"
     assert_one_error(run("study", "assign", STUDY / "manifest_min.json", *options, "-o", out), fragment)
+    assert not out.exists()
+
+
+MANIFEST_COMMANDS = {  # the README's commands; the reader is issue 18's (one manifest module, io/manifest.py)
+    "manifest_deep.json": ["study", "validate", "ratings_min.csv", "--manifest", "{f}", "--json"],
+    "manifest_fpred_5000_digits.json": ["study", "assign", "{f}", "--per-participant", "1", "--min-responses", "1"],
+    "manifest_fpred_bigint.json": ["study", "assign", "{f}", "--per-participant", "1", "--min-responses", "1"],
+    "manifest_resolution_inf.json": ["study", "validate", "ratings_min.csv", "--manifest", "{f}", "--json"],
+    "manifest_resolution_text.json": ["study", "validate", "ratings_min.csv", "--manifest", "{f}", "--json"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(MANIFEST_COMMANDS))
+def test_manifest_reproducers(name, tmp_path):
+    needs_repro()
+    import importlib.util
+
+    if importlib.util.find_spec("fva_blender.io.manifest") is None:
+        pytest.skip("the manifest reader of issue 18 (fva_blender/io/manifest.py) is not on this branch yet")
+    out = tmp_path / "assignment.json"
+    args = [a.replace("{f}", name) for a in MANIFEST_COMMANDS[name]]
+    res = run(*args, *(["-o", out] if args[1] == "assign" else []), cwd=STUDY)
+    assert_one_error(res, name)
     assert not out.exists()
 
 

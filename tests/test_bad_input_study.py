@@ -334,7 +334,7 @@ def test_a_valid_set_with_own_files_reads(tmp_path):
     assert s.stimuli[0].agents[0].bvh == str(tmp_path / "walk.bvh")
     xbot = REPO.parent / "shared" / "fixtures" / "rigs" / "Xbot.glb"
     if xbot.is_file():
-        assert load_set(write_set(tmp_path, f'rig = "{xbot}"')).rig == str(xbot)
+        assert load_set(write_set(tmp_path, f'rig = "{xbot}"')).rig == str(xbot.resolve())   # ../shared may be a link
 
 
 SCENARIO_LIMITS = [

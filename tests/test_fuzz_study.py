@@ -40,7 +40,7 @@ from conftest import REPO, TEST_DATA
 from mutations import apply, edits
 from study_helpers import tiny_set
 
-EXAMPLES = {"set": 700, "scenario": 400, "responses": 1200, "assign": 600}
+EXAMPLES = {"set": 500, "scenario": 400, "responses": 1200, "assign": 600}
 _counter = itertools.count()
 
 

@@ -11,7 +11,6 @@ Derandomized; budgets in ``EXAMPLES`` (a few thousand in all, ~20 s).
 """
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -24,7 +23,6 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from fva_blender.cli import main
-from fva_blender.errors import FVAError
 from fva_blender.friendliness.library import load_library
 from fva_blender.sim.cues import state_cues
 from fva_blender.sim.load import load_scenario
@@ -38,10 +36,10 @@ from fva_blender.study.responses import read_responses
 
 from conftest import REPO, TEST_DATA
 from mutations import apply, edits
+from test_fuzz_readers import _fresh, attempt     # one clean error line naming the file; a folder per example
 from study_helpers import tiny_set
 
 EXAMPLES = {"set": 500, "scenario": 400, "responses": 1200, "assign": 600}
-_counter = itertools.count()
 
 
 def fuzz_settings(name: str):
@@ -57,34 +55,11 @@ def strict_json(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-def _clean(exc: FVAError) -> None:
-    text = str(exc)
-    assert text.isprintable() and len(text) <= 600, text
-    assert exc.path is not None, text
-
-
-def attempt(fn, *args, **kwargs):
-    try:
-        result = fn(*args, **kwargs)
-    except FVAError as exc:
-        _clean(exc)
-        event(f"{fn.__name__}: {type(exc).__name__}")
-        return None
-    event(f"{fn.__name__}: valid")
-    return result
-
-
 @pytest.fixture(scope="module")
 def work(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("fuzz_study")
     (d / "a_folder.glb").mkdir()
     os.symlink("/dev/zero", d / "zero.bvh")
-    return d
-
-
-def _fresh(work: Path, name: str) -> Path:
-    d = work / f"{name}{next(_counter)}"
-    d.mkdir()
     return d
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fva_blender.core import rotations as rot
-from fva_blender.core.skeleton import Skeleton, forward_kinematics
+from fva_blender.core.skeleton import Skeleton, forward_kinematics, skeleton_with_rest_frames
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,32 @@ def change_basis(motion: Motion, matrix: np.ndarray) -> Motion:
     tr = None if motion.translations is None else motion.translations @ m.T
     return replace(motion, skeleton=new_sk, rotations=conj_by(motion.rotations),
                    root_positions=motion.root_positions @ m.T, translations=tr)
+
+
+def with_rest_frames(motion: Motion, rest_world: np.ndarray) -> Motion:
+    """The same motion with new rest frames: joint ``j`` at rest has world rotation ``rest_world[j]``.
+
+    Every frame's joint positions (and world rotations relative to the new rest) are unchanged;
+    only what "rest" means moves (``skeleton_with_rest_frames``). The local rotations become
+    ``rest_world[parent] * q * rest_world[j]^-1`` and animated translations are turned into the new
+    parent frames, so the skeleton keeps identity rest rotations (a BVH). Used for files whose zero
+    pose is not a standing figure (``retarget.posed``).
+
+    rest_world : (J, 4) wxyz. Only skeletons with identity rest rotations (BVH files) are accepted.
+    """
+    sk = motion.skeleton
+    new_sk = skeleton_with_rest_frames(sk, rest_world)
+    ref = rot.normalize(np.asarray(rest_world, float).reshape(sk.n_joints, 4))
+    par = sk.parents[1:]
+    q = motion.rotations
+    local = np.empty(q.shape)
+    local[:, 0] = rot.mul(q[:, 0], rot.conj(ref[0])[None])
+    local[:, 1:] = rot.mul(rot.mul(ref[par][None], q[:, 1:]), rot.conj(ref[1:])[None])
+    tr = None
+    if motion.translations is not None:
+        tr = motion.translations.copy()
+        tr[:, 1:] = rot.rotate(ref[par][None], motion.translations[:, 1:])     # NaN rows stay NaN
+    return replace(motion, skeleton=new_sk, rotations=rot.make_continuous(local), translations=tr)
 
 
 # BVH is Y-up with characters facing +Z; the project is Z-up with characters facing -Y.

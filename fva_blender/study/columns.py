@@ -127,14 +127,21 @@ def code(values: tuple[str, ...], normalise=str.strip) -> tuple[np.ndarray, tupl
 
 def combine(*codes: np.ndarray) -> np.ndarray:
     """One int64 code per row for the tuple of ``codes`` (each ``(N,)`` non-negative int): equal rows
-    get equal codes. Re-coded densely after every column, so the product of the columns' sizes
-    never wraps int64 (packing four columns of 65,536 names each would: 2**64 == 0)."""
+    get equal codes. Columns are packed as mixed-radix digits while the product of their sizes fits
+    in int64, and re-coded densely (a sort) only when it would not: four columns of 65,536 names
+    each packed blindly would wrap (2**64 == 0) and make different rows equal."""
     key = np.asarray(codes[0], np.int64)
+    if key.size == 0:
+        return key
+    bound = int(key.max()) + 1                         # every key is < bound
     for c in codes[1:]:
         c = np.asarray(c, np.int64)
-        if key.size == 0:
-            break
-        key = np.unique(key * (int(c.max()) + 1) + c, return_inverse=True)[1].astype(np.int64, copy=False)
+        size = int(c.max()) + 1
+        if bound * size > 2 ** 62:
+            key = np.unique(key, return_inverse=True)[1].astype(np.int64, copy=False)
+            bound = int(key.max()) + 1                 # now at most the number of rows
+        key = key * size + c
+        bound *= size
     return key
 
 

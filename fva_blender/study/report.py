@@ -86,6 +86,10 @@ def analysis_json(file: str, scale: tuple[float, float], block: str, results) ->
     keep 100,000 measures to a fraction of a second; an indented dump takes seconds)."""
     import json
 
+    from fva_blender.study.columns import paused_gc
+
     head = json.dumps({"file": file, "scale": list(scale), "block": block}, allow_nan=False)[:-1]
-    rows = ",\n".join(json.dumps(m.to_dict(), allow_nan=False) for m in results)
+    encode = json.JSONEncoder(allow_nan=False).encode
+    with paused_gc():                  # 100,000 small dicts: no collections while they come and go
+        rows = ",\n".join([encode(m.to_dict()) for m in results])
     return f'{head}, "measures": [\n{rows}\n]}}'

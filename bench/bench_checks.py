@@ -14,10 +14,11 @@ round by round so they see the same machine load; each process warms up once, th
 
 The processes' timings differ by more than 5 % from one run to the next on a busy machine, so the
 bench also switches the checks off and on inside one process, load by load: each check function
-of the stimulus-set path (``OFF``: paths, content sniffing, ids, limits) is replaced by the
+of the stimulus-set path (``_unchecked``: paths, content sniffing, ids, limits) is replaced by the
 unchecked code it stands for (a path is resolved, a value taken as it is), and the two states
 alternate 2 x ``--loads`` times per round. The scenario's checks are range comparisons inside its
-reader's accessors, not separate functions: for it the A/B comparison of trees is the figure.
+reader's accessors, not separate functions: for it this tree's parser and the base tree's run side
+by side in one process (the rest of loading, the whole-scenario validation, is the same code).
 
     .venv/bin/python bench/bench_checks.py [--base REV] [--rounds 7] [--loads 40]
 """
@@ -124,6 +125,41 @@ def checks_on_off(loads: int, rounds: int) -> dict[str, float]:
     return out
 
 
+def scenario_parse_on_off(base_tree: Path, loads: int, rounds: int) -> dict[str, float]:
+    """The scenario's checks live inside its parser, so the parser is what changes: this tree's
+    ``parse_scenario`` against the base tree's (``sim/scenario.py`` imports only errors and io.checks,
+    so the old one loads beside the new under another name), alternated in this process on the
+    parsed TOML of scenes/ar_lab.toml; and the whole ``load_scenario`` for scale."""
+    import importlib.util
+    import time
+
+    from fva_blender.errors import SceneError
+    from fva_blender.io.checks import load_toml
+    from fva_blender.sim.load import load_scenario
+    from fva_blender.sim.scenario import parse_scenario
+
+    spec = importlib.util.spec_from_file_location("scenario_before", base_tree / "fva_blender" / "sim" / "scenario.py")
+    before = importlib.util.module_from_spec(spec)
+    sys.modules["scenario_before"] = before          # dataclasses look their module up
+    spec.loader.exec_module(before)
+    path = ROOT / "scenes" / "ar_lab.toml"
+    data = load_toml(path, error=SceneError)
+    sides = {"parse": lambda: parse_scenario(data, path), "parse_before": lambda: before.parse_scenario(data, path),
+             "load": lambda: load_scenario(path)}
+    best: dict[str, list[float]] = {k: [] for k in sides}
+    for _ in range(rounds):
+        times: dict[str, list[float]] = {k: [] for k in sides}
+        for _ in range(loads):
+            for k, f in sides.items():
+                t = time.perf_counter()
+                f()
+                times[k].append(time.perf_counter() - t)
+        for k in sides:
+            best[k].append(min(times[k]))
+    parse, old, load = (statistics.median(best[k]) for k in ("parse", "parse_before", "load"))
+    return {"parse_s": parse, "parse_before_s": old, "load_s": load, "ratio": load / (load - (parse - old))}
+
+
 def export_tree(rev: str, folder: Path) -> Path:
     """The project at ``rev`` (its tracked files) in ``folder``."""
     archive = folder / "base.tar"
@@ -156,6 +192,7 @@ def main() -> None:
             order = ("checks", "base") if i % 2 == 0 else ("base", "checks")
             for side in order:
                 runs[side].append(run_side(ROOT if side == "checks" else old_tree, args.loads))
+        parse = scenario_parse_on_off(old_tree, args.loads, args.rounds)
     print(f"{args.rounds} rounds x {args.loads} loads; this tree vs {base[:10]} (no checks), alternated; per "
           "process the median and the fastest load, then the median over rounds of the per-round ratios")
     ok, report = True, {}
@@ -172,6 +209,11 @@ def main() -> None:
               f"{row['min']['checks_s'] * 1e3:6.2f})   without {row['median']['base_s'] * 1e3:7.2f} ms (fastest "
               f"{row['min']['base_s'] * 1e3:6.2f})   ratio {row['median']['ratio']:5.3f} (fastest "
               f"{row['min']['ratio']:5.3f})")
+    report["scenario_parse"] = parse
+    print(f"scenario, in one process: parse_scenario {parse['parse_s'] * 1e3:.3f} ms with checks, "
+          f"{parse['parse_before_s'] * 1e3:.3f} ms without; of the whole load ({parse['load_s'] * 1e3:.2f} ms) "
+          f"that is a ratio {parse['ratio']:.3f}")
+    ok &= parse["ratio"] <= TARGET
     toggled = checks_on_off(args.loads, args.rounds)
     report["on_off"] = toggled
     print("in one process, checks on vs off, alternated load by load (fastest loads): "

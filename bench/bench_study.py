@@ -175,6 +175,7 @@ def load_before(rev: str):
     (folder / "analysis_before.py").write_text(text)
     spec = importlib.util.spec_from_file_location("analysis_before", folder / "analysis_before.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules["analysis_before"] = module          # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 

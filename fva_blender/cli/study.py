@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import FiniteFloat, WholeNumber
 from fva_blender.errors import StudyError
+from fva_blender.io.checks import decode_utf8, read_bytes
 
 PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -26,16 +28,19 @@ def study() -> None:
 
 def assignment_options(f):
     for deco in reversed([
-        click.option("--per-participant", "k", type=int, default=10, show_default=True,
+        # Digits 0-9 and the sign here; the upper limits (a study of at most 10,000 participants...)
+        # are checked, and named, by study.assign.
+        click.option("--per-participant", "k", type=WholeNumber(1), default=10, show_default=True,
                      help="K: videos each participant sees (the paper: 10); at most the number of videos."),
-        click.option("--min-responses", "m", type=int, default=10, show_default=True,
+        click.option("--min-responses", "m", type=WholeNumber(1), default=10, show_default=True,
                      help="M: responses every video gets at least (the paper: 10)."),
-        click.option("--participants", type=int, help="Listed participant slots p001...; default: the fewest "
-                     "that give every video M responses."),
+        click.option("--participants", type=WholeNumber(1), help="Listed participant slots p001...; default: the "
+                     "fewest that give every video M responses."),
         click.option("--pids", type=PATH, help="File with one participant id per line for the listed slots."),
-        click.option("--spare", type=int, help="Extra slots for unknown or missing pids [default: as many as "
-                     "listed, at least 10]."),
-        click.option("--seed", type=int, default=0, show_default=True, help="Seed of the assignment."),
+        click.option("--spare", type=WholeNumber(0), help="Extra slots for unknown or missing pids [default: as "
+                     "many as listed, at least 10]."),
+        click.option("--seed", type=WholeNumber(0, 2 ** 63 - 1), default=0, show_default=True,
+                     help="Seed of the assignment (0..2^63-1)."),
     ]):
         f = deco(f)
     return f
@@ -46,10 +51,8 @@ def _assignment(stimuli, k, m, participants, pids, spare, seed):
 
     ids = None
     if pids is not None:
-        try:
-            ids = [ln.strip() for ln in pids.read_text(encoding="utf-8-sig").splitlines() if ln.strip()]
-        except OSError as exc:
-            raise StudyError(f"cannot read participant ids: {exc.strerror}", path=pids) from None
+        text = decode_utf8(read_bytes(pids, error=StudyError, what="participant-id file"), error=StudyError, path=pids)
+        ids = [ln.strip() for ln in text.splitlines() if ln.strip()]
     return assign(stimuli, per_participant=k, min_responses=m, seed=seed, pids=ids,
                   participants=participants, spare=spare)
 
@@ -241,8 +244,8 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
               help="Friedman blocks: participant,model or participant.")
 @click.option("--baseline", help="Condition A of the improvement (default: the first in the file).")
 @click.option("--treatment", help="Condition B (default: the next one).")
-@click.option("--scale-min", type=float, default=1.0, show_default=True)
-@click.option("--scale-max", type=float, default=7.0, show_default=True)
+@click.option("--scale-min", type=FiniteFloat(-1e6, 1e6), default=1.0, show_default=True)
+@click.option("--scale-max", type=FiniteFloat(-1e6, 1e6), default=7.0, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: measure, mean, sd, improvement_pct, chi2, p_value.")
 @click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
               help="Write measures.png/.svg into this folder.")
@@ -254,7 +257,7 @@ def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_
     in percent, and the Friedman test (tie-corrected; works for two conditions) over blocks.
     """
     from fva_blender.study.analysis import analyze
-    from fva_blender.study.report import analysis_table
+    from fva_blender.study.report import analysis_json, analysis_table
     from fva_blender.study.responses import read_responses
 
     if not scale_max > scale_min:
@@ -263,8 +266,7 @@ def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_
     results = analyze(read_responses(responses, scale), block=tuple(b.strip() for b in block.split(",") if b.strip()),
                       baseline=baseline, treatment=treatment, scale=scale)
     if as_json:
-        click.echo(json.dumps({"file": str(responses), "scale": list(scale), "block": block,
-                               "measures": [m.to_dict() for m in results]}, indent=2))
+        click.echo(analysis_json(str(responses), scale, block, results))
     else:
         click.echo(analysis_table(results, scale))
     if plots:

@@ -276,3 +276,13 @@ def test_the_ar_variants_manifest_is_the_same_contract(tmp_path):
     s = read_stimulus_set(path)
     assert len(s.stimuli) == 4 and s.agents()["ar_lab_fva_default"].f_pred == (0.9, 0.9)
     assert read_stimulus_set(tmp_path / "manifest.csv").agents()["ar_lab_default_default_b"].f_pred == (0.52, 0.52)
+
+
+def test_a_cr_only_manifest_csv_reads_like_lf(tmp_path):
+    from study_helpers import agent, moving_square, stimulus, write_manifest, write_mp4
+
+    write_mp4(tmp_path / "g0.mp4", moving_square())
+    write_manifest(tmp_path, [stimulus(tmp_path, "g0", "g0", "g0.mp4", [agent("g0", "center", [0.2, 0.4])])])
+    lf = read_stimulus_set(tmp_path / "manifest.csv")
+    (tmp_path / "manifest.csv").write_bytes((tmp_path / "manifest.csv").read_bytes().replace(b"\n", b"\r"))
+    assert read_stimulus_set(tmp_path / "manifest.csv") == lf and lf.agents()["g0"].f_pred == (0.2, 0.4)

@@ -28,7 +28,7 @@ from pathlib import Path, PurePosixPath
 
 from fva_blender.errors import StudyError, printable
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.io.checks import decode_utf8, load_json, parse_float, quote, read_bytes
+from fva_blender.io.checks import load_json, parse_float, parse_count, quote, read_csv_text
 
 FORMAT = "fva-stimuli-manifest/1"
 CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,"
@@ -446,8 +446,6 @@ def read_stimulus_set(path: str | Path) -> StimulusSet:
 
 
 def _csv_number(text: str, column: str, path: Path, line: int, integer: bool):
-    from fva_blender.io.checks import parse_count
-
     if text == "":
         return None
     what = f"column '{column}'"
@@ -464,8 +462,8 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
     One row per (stimulus, agent); the rows of one stimulus are consecutive and agree on its
     columns. Numbers are read with the project's ASCII-only rules.
     """
-    text = decode_utf8(read_bytes(path, error=ManifestError, what="manifest"), error=ManifestError, path=path)
-    reader = csv.reader(io.StringIO(text.replace("\r\n", "\n").replace("\r", "\n"), newline=""))
+    text = read_csv_text(path, error=ManifestError, what="manifest")        # the one CSV reading rule
+    reader = csv.reader(io.StringIO(text, newline=""))
     header = next(reader, None)
     if header is None or [c.strip() for c in header] != CSV_HEADER:
         raise ManifestError(f"expected the header {','.join(CSV_HEADER)}", path=path, line=1)

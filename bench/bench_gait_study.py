@@ -14,6 +14,13 @@ Runs, in one go, the real CLI in fresh processes (timed from outside), side by s
 The whole gait-study loop (tests/test_gait_study_loop.py) prints its own wall time.
 
     .venv/bin/python bench/bench_gait_study.py [--repeats 3]
+
+Measured 2026-12-19 22:20-22:22 on the shared 2-core machine (load average 4.0 at the start, 4.7 at
+the end; no idle window that day): 49 skeleton videos 75.2 s wall with the default --jobs (2);
+point-light limited lifetime 40.9 s (x0.54); study bundle of the 49 videos 1.68 s (median of 3;
+a plain copy 0.019 s); motion energy 8.4 ms per video, 0.5 % of its drawing+encoding. Against
+main side by side (the same 49 files, interleaved, user+sys of all processes): main 98.5 / 96.0 s
+CPU, this code 101.7 / 95.5 s, so the idle wall time stays main's ~36 s (bench_stimuli.py).
 """
 from __future__ import annotations
 

@@ -13,6 +13,9 @@ import pytest
 from fva_blender.friendliness.estimate import estimate_friendliness
 from fva_blender.io.bvh import read_bvh
 from fva_blender.retarget import footskate as fs
+from fva_blender.retarget import footskate_contacts as fc
+from fva_blender.retarget import footskate_legs as fl
+from fva_blender.retarget import footskate_targets as ft
 from fva_blender.retarget import legik
 from fva_blender.retarget.features import gait_features
 from fva_blender.retarget.soles import sole_from_joints, sole_from_vertices
@@ -31,7 +34,7 @@ def test_hysteresis_enters_on_strict_and_leaves_on_loose():
     enter = np.array([0, 0, 1, 0, 0, 0, 0, 1, 0], bool)
     stay = np.array([1, 1, 1, 1, 1, 0, 1, 1, 1], bool)
     # frames 0-1 are loose only (never entered), 2-4 on until stay fails at 5, 7-8 on again
-    assert fs.hysteresis(enter, stay).tolist() == [0, 0, 1, 1, 1, 0, 0, 1, 1]
+    assert fc.hysteresis(enter, stay).tolist() == [0, 0, 1, 1, 1, 0, 0, 1, 1]
 
 
 def test_two_bone_ik_reaches_target_with_knee_in_pole_plane():
@@ -62,7 +65,7 @@ def test_hips_drop_brings_target_within_reach():
 
 
 def test_ramps_blend_in_and_out_smoothly():
-    w, first = fs._ownership([(10, 20)], 30, 3)
+    w, first = ft._ownership([(10, 20)], 30, 3)
     assert np.all(w[10:20] == 1.0) and np.all(w[:7] == 0.0) and np.all(w[23:] == 0.0)
     assert np.all(np.diff(w[6:11]) > 0) and np.all(np.diff(w[19:24]) < 0)
     assert set(first[7:23]) == {10}
@@ -75,7 +78,7 @@ def test_stance_of_a_foot_that_stops_on_the_floor():
     z = np.where((np.arange(n) >= 20) & (np.arange(n) < 45), 0.0, 0.15)
     pts = np.stack([x, np.zeros(n), z], axis=1)[:, None].repeat(2, axis=1)
     heights = {s: np.c_[z, z] for s in ("left", "right")}
-    contacts = fs.detect_contacts(heights, {"left": pts, "right": pts}, fps, 0.9)
+    contacts = fc.detect_contacts(heights, {"left": pts, "right": pts}, fps, 0.9)
     (a, b), = contacts.stances("left")
     assert abs(a - 20) <= 2 and abs(b - 45) <= 2
 
@@ -127,10 +130,10 @@ def model_a():
 def _soles_and_knees(motion, found, sole):
     """Lowest sole point (F,), per stance the slip of the pivot (m), the smallest knee angle."""
     pos, q = motion.fk()
-    legs = fs._legs(motion.skeleton, found, sole)
+    legs = fl._legs(motion.skeleton, found, sole)
     lowest, slips, knees = [], [], []
     for side, g in legs.items():
-        z = fs._sole_z(g, q[:, g.foot], q[:, g.toe])
+        z = fl._sole_z(g, q[:, g.foot], q[:, g.toe])
         k = np.argmin(z, axis=1)
         lowest.append(pos[:, g.foot, 2] + z[np.arange(len(k)), k])
         knees.append(legik.knee_angle_deg(pos[:, g.upleg], pos[:, g.leg], pos[:, g.foot]))
@@ -138,8 +141,8 @@ def _soles_and_knees(motion, found, sole):
             f = np.arange(a + 1, b)      # step f-1 -> f turns about the lowest point of frame f-1 or f
             moves = []
             for p in (k[f - 1], k[f]):
-                before = pos[f - 1, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f - 1, p)
-                after = pos[f, g.foot] + fs._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f, p)
+                before = pos[f - 1, g.foot] + ft._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f - 1, p)
+                after = pos[f, g.foot] + ft._candidate_offsets(g, q[:, g.foot], q[:, g.toe], f, p)
                 moves.append(np.linalg.norm((after - before)[:, :2], axis=1))
             slips.append(np.minimum(*moves).sum())
     return np.min(lowest, axis=0), slips, min(k.min() for k in knees)

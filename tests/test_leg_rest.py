@@ -15,7 +15,7 @@ import pytest
 
 from conftest import cmu_files
 from fva_blender.io.bvh import read_bvh
-from fva_blender.retarget import footskate as fs
+from fva_blender.retarget import footskate_legs as fl
 from fva_blender.retarget.maps import detect_map
 from fva_blender.retarget.solve import load_rig_skeleton, retarget
 
@@ -29,8 +29,8 @@ def mid_stance_toe_lifts_m(motion, found, sole) -> list[float]:
     and heel off."""
     _, world = motion.fk()
     out = []
-    for side, leg in fs._legs(motion.skeleton, found, sole).items():
-        heel_toe = fs._heel_toe(leg, fs._sole_z(leg, world[:, leg.foot], world[:, leg.toe]))
+    for side, leg in fl._legs(motion.skeleton, found, sole).items():
+        heel_toe = fl._heel_toe(leg, fl._sole_z(leg, world[:, leg.foot], world[:, leg.toe]))
         for a, b in motion.meta["feet"]["contacts"][side]:
             if a > 0 and b < motion.n_frames and b - a >= 6:
                 out.append(float(np.median(heel_toe[a:b, 1] - heel_toe[a:b, 0])))

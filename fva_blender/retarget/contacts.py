@@ -27,8 +27,8 @@ from fva_blender.core.motion import Motion, change_basis
 from fva_blender.errors import RigError
 from fva_blender.retarget.maps import RigMap, detect_map
 from fva_blender.retarget.solve import file_to_world, leg_length
+from fva_blender.retarget.stances import SIDES, runs
 
-SIDES = ("left", "right")
 DEFAULT_HEIGHT_TOL_M = 0.03
 DEFAULT_SPEED_TOL_M_S = 0.35
 MIN_STANCE_S = 0.08
@@ -82,14 +82,6 @@ def foot_points_m(pos_m: np.ndarray, found: dict[str, int], fps: float) -> dict[
     return out
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[(start, stop)) index ranges where ``mask (F,)`` is True."""
-    padded = np.zeros(len(mask) + 2, bool)
-    padded[1:-1] = mask
-    edges = (padded[1:] != padded[:-1]).nonzero()[0].tolist()
-    return list(zip(edges[::2], edges[1::2]))
-
-
 @dataclass(frozen=True)
 class FootContacts:
     """Stance detection result for one motion.
@@ -107,7 +99,7 @@ class FootContacts:
 
     def stances(self, side: str) -> list[tuple[int, int]]:
         """[(first frame, stop frame)) of each stance of ``side``."""
-        return _runs(self.stance[side])
+        return runs(self.stance[side])
 
 
 def detect_contacts(points_m: dict[str, np.ndarray], fps: float, *,
@@ -124,7 +116,7 @@ def detect_contacts(points_m: dict[str, np.ndarray], fps: float, *,
         touch = (height - floor < height_tol_m) & (speed < speed_tol_m_s)
         foot = touch.any(axis=1)
         min_len = max(1, int(round(min_stance_s * fps)))
-        for a, b in _runs(foot):
+        for a, b in runs(foot):
             if b - a < min_len:
                 foot[a:b] = False
         touching[side] = touch & foot[:, None]

@@ -25,6 +25,7 @@ from fva_blender.blender import mannequin
 from fva_blender.retarget import facing
 from fva_blender.core.skeleton import Skeleton, bone_matrix, skeleton_from_bones
 from fva_blender.errors import FVAError, RigError
+from fva_blender.io import gltf_skin
 from fva_blender.retarget.maps import RigMap, load_map, normalize_name
 
 IMPORT_EXTENSIONS = (".glb", ".gltf", ".fbx")
@@ -47,6 +48,8 @@ class Character:
     materials : the built-in body's materials in ``mannequin.COLOR_PARTS`` order (empty for imports).
     rest_turn_deg : how far an imported character was turned (about the world origin) to face -Y,
         Z up, as its bones said (``retarget.facing``); 0 for characters that already did.
+    rest_from_bind : for a glTF saved in a pose, how far the character was moved back onto the
+        bind pose of its skin (``stand_on_bind_pose``); empty when it already stood on it.
 
     ``skeleton`` reflects the armature object's transform when it was built; after moving the
     object, refresh it with ``skeleton_of(character.rig)`` before retargeting.
@@ -61,6 +64,7 @@ class Character:
     source: str = ""
     materials: list = field(default_factory=list)
     rest_turn_deg: float = 0.0
+    rest_from_bind: dict = field(default_factory=dict)
 
 
 def build_character(rig: str | Path, *, collection=None, verbose: bool = False) -> Character:
@@ -222,9 +226,11 @@ def _import_character(path: Path, collection, verbose: bool = False) -> Characte
     for ob in new:
         if ob is not rig and ob not in meshes:
             bpy.data.objects.remove(ob)   # cameras, lights, stray empties from the file
-    for pb in rig.pose.bones:
+    for pb in rig.pose.bones:       # the pose the file was saved in is not the character
         pb.rotation_mode = "QUATERNION"
         pb.matrix_basis = Matrix.Identity(4)
+    bpy.context.view_layer.update()
+    moved = stand_on_bind_pose(rig, meshes, path) if path.suffix.lower() in (".glb", ".gltf") else {}
     skeleton = skeleton_of(rig)
     rig_map = load_map("mixamo")
     _check_bones(skeleton, rig_map, path)
@@ -232,7 +238,47 @@ def _import_character(path: Path, collection, verbose: bool = False) -> Characte
     if turned:
         skeleton = skeleton_of(rig)
     return Character(rig=rig, meshes=meshes, skeleton=skeleton, rig_map=rig_map,
-                     height_m=_height(rig, meshes), name=path.stem, source=str(path), rest_turn_deg=turned)
+                     height_m=_height(rig, meshes), name=path.stem, source=str(path), rest_turn_deg=turned,
+                     rest_from_bind=moved)
+
+
+BIND_MOVE_TOLERANCE_M = 1e-4      # rest heads this close to the skin's bind pose stand on it already
+BIND_RIGID_TOLERANCE_M = 5e-3     # the rest must be the bind pose moved as a whole (else left alone)
+
+
+def stand_on_bind_pose(rig, meshes, path: Path) -> dict:
+    """Move a glTF character saved in a pose back onto its skin's bind pose; returns what was done.
+
+    Blender rebuilds the rest pose from the inverse bind matrices except at the root joint, which
+    keeps the TRS it was saved with (``io.gltf_skin``): the whole figure, bones and re-bound mesh,
+    is then the bind pose moved rigidly by the saved hips' offset. Undoing that move (about the
+    world origin, the rig and its meshes together) makes every rest measurement the bind pose's.
+    """
+    bind = gltf_skin.bind_positions(path)
+    names, _, heads, _ = world_rest(rig)
+    common = [k for k, n in enumerate(names) if n in bind]
+    if len(common) < 3:
+        return {}
+    bind_xyz = np.array([bind[names[k]] for k in common])
+    r, t, residual = gltf_skin.rigid_fit(heads[common], bind_xyz)
+    offset = float(np.abs(bind_xyz @ r.T + t - bind_xyz).max())
+    if offset <= BIND_MOVE_TOLERANCE_M or residual > BIND_RIGID_TOLERANCE_M:
+        return {} if offset <= BIND_MOVE_TOLERANCE_M else {"residual_m": round(residual, 4), "moved": False}
+    undo = np.eye(4)
+    undo[:3, :3], undo[:3, 3] = r.T, -r.T @ t
+    _transform_group(rig, meshes, undo)
+    return {"moved": True, "largest_offset_m": round(offset, 4), "turned_deg": round(facing.turn_degrees(r), 3),
+            "shift_m": [round(float(x), 4) for x in t]}
+
+
+def _transform_group(rig, meshes, m: np.ndarray) -> None:
+    """``m (4, 4)`` applied in world space to the rig and its meshes (children follow their parent)."""
+    mat = Matrix(m.tolist())
+    group = {rig, *meshes}
+    for ob in group:
+        if ob.parent not in group:
+            ob.matrix_world = mat @ ob.matrix_world
+    bpy.context.view_layer.update()
 
 
 def face_convention(rig, meshes, skeleton: Skeleton, rig_map: RigMap) -> float:
@@ -241,15 +287,9 @@ def face_convention(rig, meshes, skeleton: Skeleton, rig_map: RigMap) -> float:
     turn = facing.rest_turn(skeleton, rig_map)
     if np.array_equal(turn, np.eye(3)):
         return 0.0
-    m = Matrix.Identity(4)
-    for r in range(3):
-        for c in range(3):
-            m[r][c] = float(turn[r, c])
-    group = {rig, *meshes}
-    for ob in group:
-        if ob.parent not in group:      # children (meshes parented to the rig) follow their parent
-            ob.matrix_world = m @ ob.matrix_world
-    bpy.context.view_layer.update()
+    m = np.eye(4)
+    m[:3, :3] = turn
+    _transform_group(rig, meshes, m)
     return round(facing.turn_degrees(turn), 6)
 
 
@@ -368,14 +408,32 @@ def skeleton_of(rig) -> Skeleton:
     return skeleton_from_bones(names, parents, heads, rests)
 
 
+def evaluated_vertices(ob, depsgraph) -> np.ndarray:
+    """(V, 3) world positions (metres) of mesh object ``ob`` as ``depsgraph`` evaluates it (skinned).
+    Read from the evaluated object's own mesh: no copy (``to_mesh``) is made."""
+    ev = ob.evaluated_get(depsgraph)
+    co = np.empty(3 * len(ev.data.vertices), np.float32)
+    ev.data.vertices.foreach_get("co", co)
+    mw = np.array(ev.matrix_world)
+    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+
+
 def _height(rig, meshes) -> float:
-    """Floor-to-crown height at rest: the mesh bounds if any, else the bone heads."""
+    """Floor-to-crown height at rest: the evaluated meshes' vertices if any, else the bone heads.
+    (The pose is at rest and the scene updated by now: a bounding box kept from the pose the file
+    was saved in would measure that pose.)"""
+    dg = bpy.context.evaluated_depsgraph_get()
     zs = []
     for ob in meshes:
-        mw = np.array(ob.matrix_world)
-        corners = np.array([list(c) + [1.0] for c in ob.bound_box]) @ mw.T
-        zs.extend(corners[:, 2])
-    if not zs:
-        _, _, heads, _ = world_rest(rig)
-        zs = list(heads[:, 2])
-    return float(max(zs) - min(zs))
+        ev = ob.evaluated_get(dg)
+        me = ev.to_mesh()
+        try:
+            co = np.empty(3 * len(me.vertices), np.float32)
+            me.vertices.foreach_get("co", co)
+        finally:
+            ev.to_mesh_clear()
+        # homogeneous, in float64: for an unrotated object the same sums the mesh's box corners gave
+        local = np.c_[co.reshape(-1, 3).astype(float), np.ones(len(co) // 3)]
+        zs.append(local @ np.array(ev.matrix_world)[2])
+    zs = np.concatenate(zs) if zs else world_rest(rig)[2][:, 2]
+    return float(zs.max() - zs.min())

@@ -141,7 +141,7 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     unreadable BVH (``FVAError`` subclasses). ``feet`` : footskate cleanup ``off|floor|lock``.
     """
     from fva_blender.blender.soles import character_sole
-    from fva_blender.retarget.footskate import check_mode
+    from fva_blender.retarget.footskate import check_mode, levelled_reference
     from fva_blender.blender.animation import apply_motion
     from fva_blender.blender.character import build_character
     from fva_blender.io.atomic import check_writable_dir
@@ -161,10 +161,13 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     sole = character_sole(character) if feet != "off" else None
     motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place,
                       feet=feet, sole=sole)
+    reference = None if feet == "off" else levelled_reference(
+        retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place),
+        motion.meta["feet"])
     apply_motion(character, motion)
     from fva_blender.blender import qa
     facts = {"job": "export", "character": {"name": character.name, "source": character.source}}
-    warnings = tuple(qa.annotate(character, motion, facts))
+    warnings = tuple(qa.annotate(character, motion, facts, reference=reference))
     path = export_character(character, out, fps, verbose=verbose)
     sidecar = _write_export_sidecar(path, facts, src)
     return ExportResult(path=path, character=character.name, n_frames=motion.n_frames, fps=float(fps),

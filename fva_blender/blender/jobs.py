@@ -150,7 +150,7 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     soles measured from its mesh; the detected stances go into the sidecar.
     """
     from fva_blender.blender.soles import character_sole
-    from fva_blender.retarget.footskate import check_mode, report_for_frames
+    from fva_blender.retarget.footskate import check_mode, levelled_reference, report_for_frames
     from fva_blender.retarget.solve import retarget
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
@@ -166,6 +166,10 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     t1 = time.perf_counter()
     motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=options.fps,
                       in_place=in_place, feet=feet, sole=sole)
+    reference = None
+    if feet != "off":       # the posture check's yardstick: the same clip without the cleanup
+        reference = levelled_reference(retarget(source, character.skeleton, target_map=character.rig_map,
+                                                fps=options.fps, in_place=in_place), motion.meta["feet"])
     if options.max_frames is not None:
         motion = motion.slice(0, options.max_frames)
     inputs = {"motion": Path(src_bvh)}
@@ -174,7 +178,8 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
                         "tpose_dropped": source.meta.get("tpose_dropped")},
              "feet": report_for_frames(motion.meta.get("feet", {"mode": "off"}), motion.n_frames)}
     timings = {"load_s": t1 - t0, "retarget_s": time.perf_counter() - t1}
-    return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings)
+    return render_motion(character, motion, options, outputs, inputs=inputs, facts=facts, timings=timings,
+                         reference=reference)
 
 
 def check_job(options: RenderOptions, outputs: Outputs) -> Outputs:
@@ -189,14 +194,16 @@ def check_job(options: RenderOptions, outputs: Outputs) -> Outputs:
 def render_motion(character: Character, motion: Motion, options: RenderOptions, outputs: Outputs, *,
                   inputs: dict[str, Path], facts: dict | None = None, timings: dict | None = None,
                   animate: Callable[[Character], None] | None = None,
-                  style_with: Callable[[Character, str], styles.Figure] = styles.apply_style) -> RenderResult:
+                  style_with: Callable[[Character, str], styles.Figure] = styles.apply_style,
+                  reference: Motion | None = None) -> RenderResult:
     """Film ``motion`` (on ``character.skeleton``, world metres) and write every output.
 
     The shared back half of all render jobs. ``motion`` is written as the base animation (and
     frames the camera); ``animate(character)``, when given, runs next, e.g. to add gesture or gaze
     layers on top (``animation.add_override`` / ``add_rotation_offsets``). ``inputs`` are hashed
     into the sidecar; ``facts`` (job kind, rig, ...) are copied into it. ``style_with`` dresses
-    the character in the style (``reuse.styled`` keeps a reused character's figure).
+    the character in the style (``reuse.styled`` keeps a reused character's figure). ``reference``:
+    the motion before foot locking, for the qa block's posture check (``qa.posture``).
     """
     outputs = check_job(options, outputs)
     timings = dict(timings or {})
@@ -214,7 +221,8 @@ def render_motion(character: Character, motion: Motion, options: RenderOptions, 
     if options.engine == FAST_ENGINE:       # one pass over the frames feeds the QA and the drawing
         evaluated = fastpath.evaluate(scene, figure, character)
     poses = None if evaluated is None else evaluated.poses
-    qa_warnings = tuple(qa.annotate(character, motion, facts, poses=poses))   # measured on the rig, before filming
+    qa_warnings = tuple(qa.annotate(character, motion, facts, poses=poses,      # measured on the rig, before filming
+                                    reference=reference))
     doc = dict(facts)
     doc["character"] = {"name": character.name, "source": character.source, "height_m": character.height_m}
     inputs = dict(inputs)

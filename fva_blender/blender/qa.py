@@ -8,7 +8,10 @@ skinned meshes) at the scene's frames and returns a plain dict plus the warnings
 - ``mesh_follows_bones``: skin vertices weighted mostly (>= 75 %) to a hand, forearm, head or foot
   keep their rest place in that bone's frame within 3 cm, at a dozen frames spread over the clip;
 - ``standing_head``: head pitch/roll in the first frame of a standing idle, posed on the rig;
-- ``rest_pose``: the canonical T-pose retargeted onto the rig, largest miss of a bone's rest frame.
+- ``rest_pose``: the canonical T-pose retargeted onto the rig, largest miss of a bone's rest frame;
+- ``posture`` (when the job passes the ``--feet off`` motion it cleaned): the top of the rendered
+  body against the same body posed by the uncleaned motion on the levelled floor, at a couple of
+  dozen frames: foot locking must not lower it by more than 5 cm (``POSTURE_LIMIT_M``).
 
 ``gaze_on_rig`` measures eye contact on the rendered character (the head as Blender evaluates it,
 from the eyes' midpoint where the rig has eye bones).
@@ -23,6 +26,7 @@ import bpy
 import numpy as np
 
 from fva_blender.blender.animation import root_locations, sample_world_pose
+from fva_blender.blender.character import evaluated_vertices
 from fva_blender.core import rotations as rot
 from fva_blender.retarget import quality as qm
 from fva_blender.retarget.maps import normalize_name
@@ -30,6 +34,8 @@ from fva_blender.retarget.maps import normalize_name
 MOSTLY = 0.75           # a vertex belongs to a bone when that bone carries >= 75 % of its weight
 MESH_SAMPLES = 12       # frames sampled for the mesh check
 MAX_VERTS_PER_BONE = 400
+POSTURE_SAMPLES = 24    # frames sampled for the posture check
+POSTURE_LIMIT_M = 0.05  # the top of the body may sit this much lower than without foot locking
 
 
 def _frames(n: int, k: int | None = None) -> np.ndarray:
@@ -66,6 +72,15 @@ def _muted(rig):
         bpy.context.scene.frame_set(bpy.context.scene.frame_current)
 
 
+def _pose(character, motion, k: int) -> None:
+    """Pose the (muted) rig by frame ``k`` of ``motion`` (on the character's skeleton) and update."""
+    sk, rig = character.skeleton, character.rig
+    for j, name in enumerate(sk.names):
+        rig.pose.bones[name].rotation_quaternion = motion.rotations[k, j].tolist()
+    rig.pose.bones[sk.names[0]].location = root_locations(rig, sk.names[0], motion.root_positions[k:k + 1])[0].tolist()
+    bpy.context.view_layer.update()
+
+
 def standing_head(character, fps: float = 30.0) -> dict:
     """Head pitch/roll (degrees) of the rig in the first frame of the standing idle."""
     from fva_blender.behavior.idle import idle
@@ -75,9 +90,7 @@ def standing_head(character, fps: float = 30.0) -> dict:
     motion = from_canonical(idle(1.0, fps), sk, character.rig_map, in_place=True)
     head = character.rig_map.resolve(sk)["head"]
     with _muted(rig):
-        for j, name in enumerate(sk.names):
-            rig.pose.bones[name].rotation_quaternion = motion.rotations[0, j].tolist()
-        rig.pose.bones[sk.names[0]].location = root_locations(rig, sk.names[0], motion.root_positions[:1])[0].tolist()
+        _pose(character, motion, 0)
         _, quats = sample_world_pose(character, [bpy.context.scene.frame_current], [sk.names[head]])
     pitch, roll = qm.head_pitch_roll_deg(quats[:, 0], sk.rest_world()[1][head])
     ok = abs(pitch[0]) <= qm.HEAD_LEVEL_LIMIT_DEG and abs(roll[0]) <= qm.HEAD_LEVEL_LIMIT_DEG
@@ -193,11 +206,54 @@ def mesh_follows_bones(character, n_frames: int, poses=None) -> dict:
             "ok": bool(top <= qm.MESH_DRIFT_LIMIT_M)}
 
 
-def qa_block(character, motion, poses=None) -> tuple[dict, list[str]]:
+def body_extent(character) -> tuple[float, float]:
+    """Lowest and highest point (world metres) of the character's meshes as Blender evaluates them now."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    z = np.concatenate([evaluated_vertices(ob, dg)[:, 2] for ob in character.meshes])
+    return float(z.min()), float(z.max())
+
+
+def animated_extents(character, frames) -> np.ndarray:
+    """(S, 2) lowest and highest mesh point at Blender ``frames`` of the character's animation."""
+    scene, keep = bpy.context.scene, bpy.context.scene.frame_current
+    try:
+        out = []
+        for f in frames:
+            scene.frame_set(int(f))
+            out.append(body_extent(character))
+    finally:
+        scene.frame_set(keep)
+    return np.array(out).reshape(-1, 2)
+
+
+def posed_extents(character, motion, frames) -> np.ndarray:
+    """(S, 2) lowest and highest mesh point with the rig posed by ``motion`` at Blender ``frames``
+    (its frame f - 1), the animation muted meanwhile and restored after."""
+    with _muted(character.rig):
+        out = []
+        for f in frames:
+            _pose(character, motion, int(f) - 1)
+            out.append(body_extent(character))
+    return np.array(out).reshape(-1, 2)
+
+
+def posture(character, motion, reference) -> dict:
+    """The top of the rendered body against ``reference`` (the same clip without foot locking, on
+    the levelled floor: ``footskate.levelled_reference``) at up to ``POSTURE_SAMPLES`` frames."""
+    n = min(motion.n_frames, reference.n_frames)
+    frames = _frames(n, POSTURE_SAMPLES)
+    below = posed_extents(character, reference, frames)[:, 1] - animated_extents(character, frames)[:, 1]
+    return {"top_below_off_median_m": round(float(np.median(below)), 4),
+            "top_below_off_max_m": round(float(below.max()), 4), "limit_m": POSTURE_LIMIT_M,
+            "frames_sampled": int(len(frames)), "ok": bool(below.max() <= POSTURE_LIMIT_M)}
+
+
+def qa_block(character, motion, poses=None, reference=None) -> tuple[dict, list[str]]:
     """The ``qa`` dict for a sidecar and the warnings of the checks that failed.
 
     poses : heads ``(F, J, 3)`` and orientations ``(F, J, 4)`` of the skeleton's joints at frames
-    1..F = 1..n_frames, when the caller evaluated them already (the fast path's single pass)."""
+    1..F = 1..n_frames, when the caller evaluated them already (the fast path's single pass).
+    reference : the motion before foot locking (``footskate.levelled_reference``), for ``posture``."""
     n = motion.n_frames
     if poses is not None and len(poses[0]) != n:
         poses = None
@@ -210,6 +266,10 @@ def qa_block(character, motion, poses=None) -> tuple[dict, list[str]]:
            "rest_pose": {"rest_frame_joints_max_deg": round(max(framed.values(), default=0.0), 3),
                          "aligned_joints_max_deg": round(max(aligned.values(), default=0.0), 3),
                          "aligned_worst_joint": max(aligned, key=aligned.get) if aligned else None}}
+    if getattr(character, "rest_from_bind", None):
+        doc["rest_from_bind"] = character.rest_from_bind
+    if reference is not None and character.meshes:
+        doc["posture"] = posture(character, motion, reference)
     warnings = []
     if not doc["left_stays_left"]["ok"]:
         warnings.append(f"qa: the left shoulder/hip crossed to the body's right in "
@@ -220,6 +280,10 @@ def qa_block(character, motion, poses=None) -> tuple[dict, list[str]]:
     if mesh is not None and not mesh["ok"]:
         warnings.append(f"qa: skin drifts {mesh['max_drift_m'] * 100:.1f} cm from its bone "
                         f"(limit {qm.MESH_DRIFT_LIMIT_M * 100:.0f} cm): {mesh['per_part_m']}")
+    kept = doc.get("posture")
+    if kept is not None and not kept["ok"]:
+        warnings.append(f"qa: foot locking lowered the top of the body {kept['top_below_off_max_m'] * 100:.1f} cm "
+                        f"below the --feet off render (limit {POSTURE_LIMIT_M * 100:.0f} cm): the posture changed")
     head = doc["standing_head"]
     if not head["ok"]:
         warnings.append(f"qa: standing head not level (pitch {head['pitch_deg']:+.2f} deg, "
@@ -287,10 +351,10 @@ def _gaze_facts(character, n_frames: int, facts: dict, fps: float) -> list[str]:
     return []
 
 
-def annotate(character, motion, facts: dict, poses=None) -> list[str]:
+def annotate(character, motion, facts: dict, poses=None, reference=None) -> list[str]:
     """Put the ``qa`` block (and, for a gaze job, the rig's own gaze error) into ``facts``;
-    return the warnings of failed checks. poses : see ``qa_block``."""
-    doc, warnings = qa_block(character, motion, poses)
+    return the warnings of failed checks. poses, reference : see ``qa_block``."""
+    doc, warnings = qa_block(character, motion, poses, reference)
     facts["qa"] = doc
     if facts.get("job") == "gaze" and "per_frame" in facts:
         warnings += _gaze_facts(character, motion.n_frames, facts, motion.fps)

@@ -20,10 +20,13 @@ hips' height. Four stages, each in its module:
    so nothing jumps. Targets blend in over ``BLEND_S`` before a stance and out after it
    (smoothstep). On every frame the foot is kept out of the floor.
 4. **Legs** (``footskate_legs.lower_and_solve``). Hips are lowered (smoothly) where a leg could not
-   reach its target without straightening past ``legik.MIN_KNEE_DEG``; then each leg is solved with
-   analytic two-bone IK, the knee bending in the plane the source knee bends in. Thigh and shin turn
-   by the shortest arc from their source directions (twist kept); foot and toe take their target
-   orientations.
+   reach its target without straightening past ``legik.MIN_KNEE_DEG``, but never more than
+   ``MAX_HIPS_LOWERED_LEGS`` leg lengths below the uncleaned motion on the levelled floor (taking
+   the floor level off moves the whole figure, feet too): foot locking does not change the posture. A target still out of reach gives way
+   (moved horizontally toward the hip until the leg reaches it: the foot slides a little). Then
+   each leg is solved with analytic two-bone IK, the knee bending in the plane the source knee
+   bends in. Thigh and shin turn by the shortest arc from their source directions (twist kept);
+   foot and toe take their target orientations.
 
 Every bone outside the legs keeps its source rotation, so mapped segments outside the legs keep
 their source directions exactly; ``mode="off"`` returns the motion unchanged.
@@ -48,6 +51,9 @@ from fva_blender.retarget.stances import SIDES
 MODES = ("off", "floor", "lock")
 FLOOR_WINDOW_S = 1.5
 FLOOR_PERCENTILE = 50
+# The hips come down at most this many leg lengths below the uncleaned (--feet off) motion on the
+# levelled floor: a pin that needs more gives way (the foot slides) rather than the body crouching.
+MAX_HIPS_LOWERED_LEGS = 0.1
 
 
 def check_mode(mode: str) -> str:
@@ -78,18 +84,37 @@ def _level_and_detect(sides: dict[str, Side], fps: float, leg_m: float) -> tuple
 
 
 def _feet_report(mode: str, contacts: Contacts, leg_m: float, floor: np.ndarray, drop: np.ndarray,
-                 sole: SoleModel) -> dict:
+                 given_way: int, sole: SoleModel) -> dict:
     return {"mode": mode, "contacts": contacts.as_dict(), "leg_length_m": round(leg_m, 4),
             "floor_level_m": [round(float(floor.min()), 4), round(float(floor.max()), 4)],
-            "hips_lowered_max_m": round(float(drop.max()), 4), "sole": sole.as_dict()}
+            "hips_lowered_max_m": round(float(drop.max()), 4),
+            "hips_lowered_limit_m": round(MAX_HIPS_LOWERED_LEGS * leg_m, 4),
+            "pins_given_way_frames": int(given_way), "sole": sole.as_dict(),
+            "floor_level_per_frame_m": np.round(floor, 4).tolist()}
 
 
 def report_for_frames(report: dict, n_frames: int) -> dict:
-    """``report`` (``meta["feet"]``) with its stances cut to the first ``n_frames`` frames."""
+    """``report`` (``meta["feet"]``) with its stances and per-frame floor cut to the first ``n_frames`` frames."""
     if "contacts" not in report:
         return report
     cut = {s: [[a, min(b, n_frames)] for a, b in runs if a < n_frames] for s, runs in report["contacts"].items()}
-    return dict(report, contacts=cut)
+    out = dict(report, contacts=cut)
+    if "floor_level_per_frame_m" in report:
+        out["floor_level_per_frame_m"] = report["floor_level_per_frame_m"][:n_frames]
+    return out
+
+
+def levelled_reference(off: Motion, feet: dict) -> Motion:
+    """The ``--feet off`` motion ``off`` standing on the floor the cleanup levelled (``feet`` its
+    report, ``meta["feet"]``): the root lowered by the floor level taken off in each frame, so it
+    differs from the cleaned motion only by what foot locking did to the posture."""
+    floor = np.asarray(feet.get("floor_level_per_frame_m", []), float)
+    if not len(floor):
+        return off
+    root = off.root_positions.copy()
+    n = min(len(root), len(floor))
+    root[:n, 2] -= floor[:n]
+    return replace(off, root_positions=root)
 
 
 def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, root: np.ndarray, fps: float,
@@ -108,14 +133,15 @@ def clean_world(skeleton: Skeleton, world: np.ndarray, positions: np.ndarray, ro
     leg_m = sum(g.thigh_m + g.shin_m for g in legs.values()) / len(legs)
     groups, sides = group_legs(legs, world, positions)
     floor, contacts = _level_and_detect(sides, fps, leg_m)
-    targets, drop = plan(groups, sides, contacts, mode, fps)
-    lower_and_solve(groups, legs, targets, drop)
+    targets, drop, held_up = plan(groups, sides, contacts, mode, fps, MAX_HIPS_LOWERED_LEGS * leg_m)
+    given_way = lower_and_solve(groups, legs, targets, drop, held_up)
     out = world if in_place else world.copy()
     for d in sides.values():
         out[:, d.joints] = d.q
     root = root.copy()
     root[:, 2] -= floor + drop
-    return out, root, _feet_report(mode, contacts, leg_m, floor, drop, sole)
+    report = _feet_report(mode, contacts, leg_m, floor, drop, given_way, sole)
+    return out, root, report
 
 
 def clean_feet(motion: Motion, found: dict[str, int], sole: SoleModel, mode: str = "lock") -> Motion:

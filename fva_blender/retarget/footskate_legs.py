@@ -262,11 +262,40 @@ def _solve_legs(legs: list[Leg], q: np.ndarray, p: np.ndarray, target: np.ndarra
     q[:, 0], q[:, 1] = both[:m], both[m:]
 
 
-def lower_and_solve(groups: list[Group], legs: dict[str, Leg], targets: list, drop: np.ndarray) -> None:
-    """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place)."""
+def lower_and_solve(groups: list[Group], legs: dict[str, Leg], targets: list, drop: np.ndarray,
+                    held_up: np.ndarray) -> int:
+    """Lower the hips by ``drop`` and solve the legs onto their targets (``q`` in place). On the
+    frames ``held_up (F,)``, where the hips were not let down as far as the pins needed, pinned
+    targets out of reach give way (``give_way``); returns how many leg frames did."""
+    given_way = 0
     for gr, (xy, w, lock_z) in zip(groups, targets):
         p = gr.p
         p[..., 2] -= np.concatenate([drop] * len(gr.names))[:, None]
         z = p[:, 2, 2]
-        _solve_legs([legs[s] for s in gr.names], gr.q, p,
-                    np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)]))
+        group = [legs[s] for s in gr.names]
+        target = np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)])
+        n = len(p) // len(group)
+        reach = np.repeat([legik.max_reach(g.thigh_m, g.shin_m) for g in group], n)
+        given_way += give_way(p[:, 0].T, target, reach, (w > 0) & np.concatenate([held_up] * len(group)))
+        _solve_legs(group, gr.q, p, target)
+    return given_way
+
+
+def give_way(hip: np.ndarray, target: np.ndarray, reach: np.ndarray, pinned: np.ndarray) -> int:
+    """Move each ``pinned (F,)`` ankle target ``(3, F)`` (columns) that lies beyond ``reach (F,)`` of
+    its ``hip (3, F)`` horizontally toward the hip, onto the reach sphere at the target's height (in
+    place): the pin gives way and the foot slides instead of the hips coming lower. A target too low
+    to reach even straight below the hip is left for the IK to meet as closely as it can, as are
+    the frames not ``pinned``. Returns how many targets moved."""
+    d = target - hip
+    far = pinned & (legik.dot_cols(d, d) > reach * reach)
+    if not far.any():
+        return 0
+    horizontal = np.sqrt(d[0, far] ** 2 + d[1, far] ** 2)
+    room = reach[far] ** 2 - d[2, far] ** 2
+    ok = room > 0.0
+    scale = np.where(ok, np.sqrt(np.maximum(room, 0.0)) / np.maximum(horizontal, 1e-12), 1.0)
+    cols = far.nonzero()[0]
+    target[0, cols] = hip[0, cols] + d[0, cols] * scale
+    target[1, cols] = hip[1, cols] + d[1, cols] * scale
+    return int(ok.sum())

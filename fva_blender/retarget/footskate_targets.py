@@ -211,9 +211,11 @@ def _smooth_drop(drop: np.ndarray, fps: float) -> np.ndarray:
 
 
 def plan(groups: list[Group], sides: dict[str, Side], contacts: Contacts, mode: str,
-          fps: float) -> tuple[list, np.ndarray]:
+         fps: float, limit_m: float) -> tuple[list, np.ndarray, np.ndarray]:
     """Per group of legs the stacked ankle targets (before the hips come down) and foot/toe rotations
-    (set in ``q``), and the smooth drop of the hips ``(F,)`` that lets planted legs reach."""
+    (set in ``q``), the smooth drop of the hips ``(F,)`` that lets planted legs reach, at most
+    ``limit_m``, and the frames ``(F,)`` where that limit held the hips up (there a pin gives
+    way: ``footskate_legs.lower_and_solve``)."""
     n = len(contacts.stance[SIDES[0]])
     targets, drop = [], np.zeros(n)
     for gr in groups:
@@ -230,4 +232,5 @@ def plan(groups: list[Group], sides: dict[str, Side], contacts: Contacts, mode: 
         need = np.where(w > 0, legik.hips_drop_m(p[:, 0], planted, reach), 0.0)
         drop = np.maximum(drop, np.maximum.reduce(need.reshape(len(ds), n)))
         targets.append((xy, w, lock_z))
-    return targets, _smooth_drop(drop, fps)
+    wanted = _smooth_drop(drop, fps)
+    return targets, np.minimum(wanted, limit_m), wanted > limit_m

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import click
@@ -107,3 +108,70 @@ def map_(src: Path, output: Path | None, name: str | None) -> None:
     write_text_atomic(output, text)
     guesses = f", {len(inference.guesses)} guesses (see the file's comments)" if inference.guesses else ""
     click.echo(f"wrote {output}: {len(inference.roles)} roles{guesses}; figure {inference.height_m:.2f} m")
+
+
+CHECK_HELP = """Check every MOTION (BVH) on every character (--rig) before a study.
+
+\b
+Each motion is retargeted onto each character with --feet lock (and
+--feet off, for comparison), written as the character's animation and
+evaluated in Blender on the rendered, skinned figure over the first
+--frames frames. A pair passes when:
+  retargeted       the motion maps onto the character (else: why not)
+  left stays left  the left shoulder, hip and elbow stay on the body's left
+  facing           the figure is upright (hips->head within 60 deg of vertical:
+                   not lying, not upside down) and faces the way it walks
+                   (within 60 deg, for clips that travel 0.5 m or more)
+  height           the character is 1.0-2.5 m tall at rest and the rendered
+                   figure keeps at least 80 % of it (no kneeling, no lying)
+  floor            the lowest body point is within 1.5 cm of the floor in
+                   95 % of the frames and never 2 cm below it
+  posture          foot locking keeps the top of the body within 5 cm (median)
+                   and 10 cm (any frame) of the --feet off figure on the same
+                   levelled floor
+  head level       the character's head is level at a standing idle (1 deg)
+
+\b
+Writes into OUT_DIR (each file complete or not at all):
+  check.png   a grid: a row per motion, a column per character, a few frames
+              of each pair above a green (passed) or red (what failed) strip
+  check.csv   one row per pair with the numbers behind each verdict
+  check.json  the same with the options and every check's details
+and prints the table. Exit status 0 when every pair passes, 1 when any
+fails (so it can gate a batch), 2 on bad input.
+
+\b
+Example:
+  fva mocap check mocap/*.bvh --rig default --rig ~/chars/hero.fbx -o check/
+"""
+
+
+@mocap.command("check", help=CHECK_HELP)
+@click.argument("motions", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--rig", "rigs", multiple=True, required=True,
+              help="A character: default (model A), default-b (model B), a character .toml, or a Mixamo-rigged "
+                   ".glb/.gltf/.fbx file. Repeat for several.")
+@click.option("-o", "--out-dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for check.png, check.csv and check.json (created if needed).")
+@click.option("--frames", type=click.IntRange(2, 100_000), default=90, show_default=True,
+              help="Check (and sample the sheet from) the first N frames of each clip, at --fps.")
+@click.option("--fps", type=FPS, default=30.0, show_default=True, help="Frame rate the clips are resampled to.")
+@click.option("--resolution", default="160x120", show_default=True, help="Size of each rendered frame on the sheet.")
+@click.option("--sheet-frames", type=click.IntRange(1, 6), default=3, show_default=True,
+              help="Frames of each pair shown side by side on the sheet.")
+@click.option("--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Blender processes working at once (each builds its characters once); 2 on a 2-core machine.")
+def check(motions: tuple[Path, ...], rigs: tuple[str, ...], out_dir: Path, frames: int, fps: float,
+          resolution: str, sheet_frames: int, jobs: int) -> None:
+    from fva_blender.blender.check_matrix import run_check, table
+    from fva_blender.cli.render import parse_resolution
+    from fva_blender.retarget.pair_checks import CheckOptions
+
+    options = CheckOptions(fps=fps, frames=frames, resolution=parse_resolution(resolution), sheet_frames=sheet_frames)
+    report = run_check(list(motions), list(rigs), out_dir, options, jobs=jobs)
+    click.echo(table(report))
+    failed = sum(not r["ok"] for r in report.results)
+    click.echo(f"\n{len(report.results) - failed} of {len(report.results)} pairs passed; wrote {report.sheet}, "
+               f"{report.csv.name}, {report.json.name}")
+    if failed:
+        sys.exit(1)

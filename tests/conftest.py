@@ -65,3 +65,53 @@ def pytest_collection_modifyitems(config, items):
 
 def pytest_report_header(config):
     return f"fva_blender test tier: {config.getoption('--tier')} (--tier all runs the bpy tier too)"
+
+
+# ---------------------------------------------------------------- a Mixamo character saved with an animation
+RIGS_DIR = FIXTURES / "rigs"
+SAVED_FRAME = 20        # mid-stride in Walking_InPlace (62 frames): the pose the files are saved in
+
+
+def _build_animated_ybot(out_dir: Path) -> dict[str, Path]:
+    """Y Bot (``y_bot.fbx``, a T-pose download) with the Mixamo walk ``Walking_InPlace.fbx`` (no skin)
+    assigned, at frame ``SAVED_FRAME``, exported by Blender as one FBX (its default settings: the
+    nodes carry the current pose, the bind pose is the rest) and as one GLB saved in that pose (the
+    nodes' TRS are the current pose, as exporters that write the scene as it stands do; the skin's
+    inverse bind matrices are the T-pose). That is how a character downloaded "With Skin" plus a
+    motion arrives. Built with real Blender from real parts; nothing is written into the repo."""
+    from fva_blender.blender import session
+
+    import bpy
+
+    session.reset()
+    with session.quiet():
+        bpy.ops.import_scene.fbx(filepath=str(RIGS_DIR / "y_bot.fbx"))
+        rig = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+        before, actions = set(bpy.data.objects), set(bpy.data.actions)
+        bpy.ops.import_scene.fbx(filepath=str(RIGS_DIR / "Walking_InPlace.fbx"))
+        walk = next(a for a in bpy.data.actions if a not in actions)
+        for ob in set(bpy.data.objects) - before:
+            bpy.data.objects.remove(ob)
+        rig.animation_data_create()
+        rig.animation_data.action = walk
+        rig.animation_data.action_slot = walk.slots[0]
+        scene = bpy.context.scene
+        scene.frame_start, scene.frame_end = 1, int(walk.frame_range[1])
+        scene.frame_set(SAVED_FRAME)
+        for ob in bpy.data.objects:
+            ob.select_set(True)
+        out = {"fbx": out_dir / "y_bot_walking.fbx", "glb": out_dir / "y_bot_walking.glb"}
+        bpy.ops.export_scene.fbx(filepath=str(out["fbx"]))
+        bpy.ops.export_scene.gltf(filepath=str(out["glb"]), export_format="GLB", export_rest_position_armature=False)
+    session.reset()
+    return out
+
+
+@pytest.fixture(scope="session")
+def animated_ybot(tmp_path_factory) -> dict[str, Path]:
+    """{"fbx": path, "glb": path}: Y Bot saved mid-walk (``_build_animated_ybot``), made once a session."""
+    pytest.importorskip("bpy")
+    for name in ("y_bot.fbx", "Walking_InPlace.fbx"):
+        if not (RIGS_DIR / name).is_file():
+            pytest.skip(f"Mixamo fixture {name} not found at {RIGS_DIR}")
+    return _build_animated_ybot(tmp_path_factory.mktemp("animated_ybot"))

@@ -79,6 +79,8 @@ def grid_image(cells: dict[tuple[int, int], Cell], rows: list[str], cols: list[s
             frames = () if cell is None else cell.frames
             for k, frame in enumerate(frames[:per_cell]):
                 body[:, k * tw:(k + 1) * tw] = frame[:th, :tw]
+                if k:
+                    body[:, k * tw] = BACKGROUND           # a hairline between a cell's frames
             if cell is None:
                 continue
             strip = img[y + th:y + cell_h, x:x + cell_w]

@@ -6,6 +6,11 @@ golden SHA-256 values below were then rendered again after the intended changes 
 with bpy 5.0.1 on the project's machine (llvmpipe). A failure here means the default output
 changed: if that was intended, render again and update the values (and say why in the commit).
 Other Blender builds may encode differently, so the test only runs on that version.
+
+Issue 17 changed ``xbot`` deliberately: its height (which frames the camera) was read from the
+mesh's bounding box in the pose Xbot.glb was saved in (its ``agree`` clip: 1.797 m) and is now
+measured at rest (1.809 m, as the T-pose download x_bot.fbx). With the old height forced back the
+video is byte-identical to the old value (5838d240...), so nothing else in it moved.
 """
 from __future__ import annotations
 
@@ -23,7 +28,7 @@ from conftest import CMU_DIR, XBOT  # noqa: E402
 GOLDEN = {   # rig -> sha256 of 02_01_mb, character style, Workbench preview, 160x120, 10 fps, 8 frames
     "default": "14a9c92747615293ed498b48c3cfd0ffd33288c4a585f3192299d4b460933ffd",
     "default-b": "ab1e1313e93e75a4739825aa78261f78b989bdf2406596ba7502cb07b81de9a6",
-    "xbot": "5838d240f24c88031a8c757a269223c49b87cdd0f073f5efdd4ff99cfdf2b10c",
+    "xbot": "be152d0afe8b3e7c9b23f96e09ad8bef2b62d7ec932187b52d3818a973a3eabb",
 }
 
 

@@ -14,6 +14,7 @@ from fva_blender.blender import session  # noqa: F401  (first: the one module th
 import bpy
 import numpy as np
 
+from fva_blender.blender.character import evaluated_vertices
 from fva_blender.blender.soles import group_weights
 from fva_blender.retarget.soles import DOMINANT_WEIGHT, SIDES
 
@@ -31,18 +32,6 @@ class GroundTrack:
     legs: dict[str, np.ndarray]
 
 
-def _world_vertices(ob, depsgraph) -> np.ndarray:
-    ev = ob.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    try:
-        co = np.empty(3 * len(me.vertices), np.float32)
-        me.vertices.foreach_get("co", co)
-    finally:
-        ev.to_mesh_clear()
-    mw = np.array(ev.matrix_world)
-    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
-
-
 def ground_track(character, frames) -> GroundTrack:
     """Evaluate ``character`` (a ``character.Character``) at Blender ``frames`` (see the module doc)."""
     sk, rig = character.skeleton, character.rig
@@ -58,7 +47,7 @@ def ground_track(character, frames) -> GroundTrack:
     for f in frames:
         scene.frame_set(int(f))
         dg = bpy.context.evaluated_depsgraph_get()
-        verts = [_world_vertices(ob, dg) for ob in character.meshes]
+        verts = [evaluated_vertices(ob, dg) for ob in character.meshes]
         lowest.append(min(float(v[:, 2].min()) for v in verts))
         for s in SIDES:
             feet[s].append(np.concatenate([v[i] for v, i in zip(verts, feet_idx[s])]))

@@ -142,18 +142,6 @@ def _rigid_vertices(ob, bone_names: dict[str, int]) -> tuple[np.ndarray, np.ndar
     return np.array(idx, int), np.array(owner, int)
 
 
-def _world_vertices(ob, depsgraph, idx: np.ndarray) -> np.ndarray:
-    ev = ob.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    try:
-        co = np.empty(len(me.vertices) * 3, np.float32)
-        me.vertices.foreach_get("co", co)
-    finally:
-        ev.to_mesh_clear()
-    mw = np.array(ob.matrix_world)
-    return co.reshape(-1, 3)[idx].astype(float) @ mw[:3, :3].T + mw[:3, 3]
-
-
 def _matrices(heads: np.ndarray, quats: np.ndarray) -> np.ndarray:
     m = np.zeros(heads.shape[:-1] + (4, 4))
     m[..., :3, :3] = rot.to_matrix(quats)
@@ -192,7 +180,7 @@ def mesh_follows_bones(character, n_frames: int, poses=None) -> dict:
             samples = [co.reshape(-1, 3)[idx].astype(float) @ mw[:3, :3].T + mw[:3, 3]]
             for f in frames:
                 scene.frame_set(int(f))
-                samples.append(_world_vertices(ob, depsgraph, idx))
+                samples.append(evaluated_vertices(ob, depsgraph)[idx])
             mats = np.concatenate([rest_m[None], _matrices(heads, quats)])
             drift = qm.mesh_drift_m(np.stack(samples), mats, owner)
             for k, name in enumerate(parts):

@@ -1,6 +1,7 @@
 """Issue 17's matrix, run through ``fva mocap check`` itself (the real command, two Blender workers).
 
-Every walk of the fixtures x built-in characters A and B, Xbot.glb, x_bot.fbx, y_bot.fbx and Y Bot
+Every walk of the fixtures (the CMU and Xia walks, the Bandai-Namco walk and the Reallusion
+iClone export of CMU 02_01) x built-in characters A and B, Xbot.glb, x_bot.fbx, y_bot.fbx and Y Bot
 saved mid-walk as FBX and GLB (``conftest.animated_ybot``), with --feet lock, the first 60 frames
 at 30 fps: the command must call every pair OK, and the numbers it read from Blender's evaluated
 meshes must meet the acceptance as the issue words it: the lowest body point within 1.5 cm of the
@@ -23,7 +24,9 @@ from conftest import CMU_DIR, FIXTURES, REPO, RIGS_DIR, XBOT
 pytestmark = pytest.mark.blender
 
 WALKS = [CMU_DIR / f"{w}.bvh" for w in ("02_01_mb", "02_02_daz", "05_01_daz", "06_01_daz", "07_01_daz",
-                                        "08_04_daz", "08_05_daz", "xia_neutral_01_000", "xia_old_13_000")]
+                                        "08_04_daz", "08_05_daz", "xia_neutral_01_000", "xia_old_13_000")] + [
+    FIXTURES / "other" / "bandai2_walk_normal_001.bvh",          # zero pose no standing figure (issue 17, 1)
+    FIXTURES / "other" / "iclone_ccbase_cmu_002_01.bvh"]         # Reallusion CC3 from iClone (issue 17, 2)
 FRAMES = 60
 
 
@@ -52,7 +55,7 @@ def test_every_pair_is_ok(matrix):
     assert doc["ok"] and len(doc["pairs"]) == len(WALKS) * 7
     bad = [(p["motion"], p["character"], p["failed"]) for p in doc["pairs"] if not p["ok"]]
     assert not bad
-    assert "63 of 63 pairs passed" in run.stdout
+    assert f"{len(doc['pairs'])} of {len(doc['pairs'])} pairs passed" in run.stdout
 
 
 def test_feet_on_the_floor_and_posture_as_the_issue_words_it(matrix):

@@ -20,8 +20,7 @@ from fva_blender.blender import session  # noqa: E402
 import bpy  # noqa: E402
 
 from fva_blender.blender.animation import sample_world_pose  # noqa: E402
-from fva_blender.blender.character import Character, skeleton_of  # noqa: E402
-from fva_blender.blender.footcheck import _world_vertices  # noqa: E402
+from fva_blender.blender.character import Character, evaluated_vertices, skeleton_of  # noqa: E402
 from fva_blender.blender.jobs import render_gait  # noqa: E402
 from fva_blender.blender.soles import group_weights  # noqa: E402
 from fva_blender.retarget import quality as qm  # noqa: E402
@@ -48,7 +47,7 @@ def _heights_m(ch: Character, frames) -> np.ndarray:
     for f in frames:
         scene.frame_set(int(f))
         dg = bpy.context.evaluated_depsgraph_get()
-        verts = [_world_vertices(ob, dg) for ob in ch.meshes]
+        verts = [evaluated_vertices(ob, dg) for ob in ch.meshes]
         top = max(float(v[i, 2].max()) for v, i in zip(verts, carried) if len(i))
         out.append(top - min(float(v[:, 2].min()) for v in verts))
     return np.array(out)

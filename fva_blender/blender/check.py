@@ -111,6 +111,8 @@ def _character_facts(rig: str):
     """The character for ``rig`` with its sole and idle head, or the reason it cannot be checked."""
     try:
         character = reused_character(rig)
+        if not character.meshes:
+            return None, None, None, "the file has no mesh skinned to its armature (an animation without skin?)"
         sole = character_sole(character)
         head = qa.standing_head(character)
     except FVAError as exc:

@@ -86,8 +86,12 @@ def test_a_motion_no_character_takes_fails_the_run(tmp_path):
                    " JOINT Elbow\n {\n  OFFSET 0 -30 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n"
                    "  End Site\n  {\n   OFFSET 0 -25 0\n  }\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n"
                    "0 0 0 0 0 0\n0 0 0 10 0 0\n")
-    run = _fva("mocap", "check", bvh, "--rig", "default", "-o", tmp_path / "out", "--frames", 2)
+    skinless = RIGS_DIR / "Walking_InPlace.fbx"          # an armature and keys, no mesh: no character
+    if not skinless.is_file():
+        pytest.skip(f"Mixamo fixture not found at {skinless}")
+    run = _fva("mocap", "check", bvh, "--rig", "default", "--rig", skinless, "-o", tmp_path / "out", "--frames", 2)
     assert run.returncode == 1, run.stdout + run.stderr
-    assert "arm" in run.stdout and "not retargeted" in run.stdout and "0 of 1 pairs passed" in run.stdout
-    row = next(csv.DictReader((tmp_path / "out" / "check.csv").open()))
-    assert row["ok"] == "False" and row["failed"] == "retargeted" and row["reason"]
+    assert "arm" in run.stdout and "not retargeted" in run.stdout and "0 of 2 pairs passed" in run.stdout
+    rows = list(csv.DictReader((tmp_path / "out" / "check.csv").open()))
+    assert [r["ok"] for r in rows] == ["False", "False"] and {r["failed"] for r in rows} == {"retargeted"}
+    assert "no rig map" in rows[0]["reason"] and "no mesh skinned" in rows[1]["reason"]

@@ -46,7 +46,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=3, help="render-gait repeats for the reference")
     args = ap.parse_args()
-    motions = sorted((FIX / "cmu").glob("*.bvh"))[:10] + [REPO / "mocap" / "default_walk.bvh", REPO / "mocap" / "brisk.bvh"]
+    motions = sorted((FIX / "cmu").glob("*.bvh"))[:10] + [REPO / "mocap" / f"{g}.bvh" for g in ("default_walk", "brisk")]
     rigs = [FIX / "rigs" / n for n in ("Xbot.glb", "x_bot.fbx", "y_bot.fbx")]
     if len(motions) < 12 or not all(r.is_file() for r in rigs):
         print(f"needs the fixtures under {FIX}")

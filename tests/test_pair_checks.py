@@ -111,3 +111,15 @@ def test_bad_input_is_one_error_line_before_blender(tmp_path, args, message):
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], result.output
     assert not (tmp_path / "out" / "check.csv").exists()
     assert had_bpy or "bpy" not in sys.modules          # refused before Blender was even imported
+
+
+def test_shares_keep_characters_whole_unless_there_are_too_few():
+    from fva_blender.blender.check_matrix import _units
+
+    pairs = [{"key": f"{r}{m}", "rig": r} for r in "abc" for m in range(4)]
+    shares = _units(pairs, 2)
+    assert sorted(len(s) for s in shares) == [4, 8]
+    assert all(len({p["rig"] for p in s}) == len(s) // 4 for s in shares)      # each rig in one share
+    one = _units(pairs[:4], 2)
+    assert [len(s) for s in one] == [2, 2] and {p["key"] for s in one for p in s} == {"a0", "a1", "a2", "a3"}
+    assert len(_units(pairs[:1], 4)) == 1

@@ -144,14 +144,18 @@ def _run_children(shares: list[list[dict]], options, tile_dir: Path, on_result) 
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=dict(os.environ, FVA_NO_PROGRESS="1"))
         err: list[str] = []
+        keys = {p["key"] for p in share}
         drain = threading.Thread(target=lambda: err.extend(proc.stderr), daemon=True)
         drain.start()
         proc.stdin.write(payload)
         proc.stdin.close()
         got = set()
         for line in proc.stdout:
-            if line.startswith("{"):
-                r = json.loads(line)
+            try:            # Blender may print on stdout too: only the worker's own lines count
+                r = json.loads(line) if line.startswith('{"') else None
+            except json.JSONDecodeError:
+                r = None
+            if isinstance(r, dict) and r.get("key") in keys:
                 got.add(r["key"])
                 with lock:
                     results.append(r)

@@ -1,4 +1,4 @@
-"""``fva mocap``: inspect, retarget (and, registered from cli/synth.py, synthesise) BVH motion."""
+"""``fva mocap``: inspect, retarget, check on characters (and, registered from cli/synth.py, synthesise) BVH motion."""
 from __future__ import annotations
 
 import json
@@ -14,7 +14,7 @@ from fva_blender.io.checks import check_outputs
 
 @click.group()
 def mocap() -> None:
-    """Motion-capture files: inspect, retarget onto Mixamo-style rigs, synthesise walks."""
+    """Motion-capture files: inspect, retarget onto Mixamo-style rigs, check on characters, synthesise walks."""
 
 
 @mocap.command()

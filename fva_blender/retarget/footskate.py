@@ -22,9 +22,9 @@ hips' height. Four stages, each in its module:
 4. **Legs** (``footskate_legs.lower_and_solve``). Hips are lowered (smoothly) where a leg could not
    reach its target without straightening past ``legik.MIN_KNEE_DEG``, but never more than
    ``MAX_HIPS_LOWERED_LEGS`` leg lengths below the uncleaned motion on the levelled floor (taking
-   the floor level off moves the whole figure, feet too): foot locking does not change the posture. A target still out of reach gives way
-   (moved horizontally toward the hip until the leg reaches it: the foot slides a little). Then
-   each leg is solved with analytic two-bone IK, the knee bending in the plane the source knee
+   the floor level off moves the whole figure, feet too): foot locking does not change the
+   posture. A target still out of reach gives way (moved horizontally toward the hip until the
+   leg reaches it: the foot slides a little). Then each leg is solved with analytic two-bone IK, the knee bending in the plane the source knee
    bends in. Thigh and shin turn by the shortest arc from their source directions (twist kept);
    foot and toe take their target orientations.
 

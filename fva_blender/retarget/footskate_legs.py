@@ -276,7 +276,8 @@ def lower_and_solve(groups: list[Group], legs: dict[str, Leg], targets: list, dr
         target = np.array([xy[0], xy[1], np.maximum(z + w * (lock_z - z), lock_z)])
         n = len(p) // len(group)
         reach = np.repeat([legik.max_reach(g.thigh_m, g.shin_m) for g in group], n)
-        given_way += give_way(p[:, 0].T, target, reach, (w > 0) & np.concatenate([held_up] * len(group)))
+        pinned = (w > 0) & np.concatenate([held_up] * len(group))
+        given_way += give_way(p[:, 0].T, target, reach, pinned)
         _solve_legs(group, gr.q, p, target)
     return given_way
 

@@ -197,8 +197,15 @@ def mesh_follows_bones(character, n_frames: int, poses=None) -> dict:
 def body_extent(character) -> tuple[float, float]:
     """Lowest and highest point (world metres) of the character's meshes as Blender evaluates them now."""
     dg = bpy.context.evaluated_depsgraph_get()
-    z = np.concatenate([evaluated_vertices(ob, dg)[:, 2] for ob in character.meshes])
-    return float(z.min()), float(z.max())
+    lo, hi = np.inf, -np.inf
+    for ob in character.meshes:
+        ev = ob.evaluated_get(dg)
+        co = np.empty(3 * len(ev.data.vertices), np.float32)
+        ev.data.vertices.foreach_get("co", co)
+        row = np.array(ev.matrix_world)[2]
+        z = co.reshape(-1, 3) @ row[:3] + row[3]          # world heights only: one column of the transform
+        lo, hi = min(lo, float(z.min())), max(hi, float(z.max()))
+    return lo, hi
 
 
 def animated_extents(character, frames) -> np.ndarray:

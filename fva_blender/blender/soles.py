@@ -2,7 +2,9 @@
 
 Built-in characters are measured from their definition: the numpy mannequin body that
 ``character.py`` skins (``mannequin.build_body``), so no Blender state is read. Imported rigs
-are measured in Blender: the rest-pose mesh vertices weighted to the foot and toe bones.
+are measured in Blender: the rest-pose mesh vertices weighted to the foot and toe bones (the mesh
+data, which the armature deforms from, placed by the objects' transforms once ``character.py``
+has reset the pose the file was saved in and moved a posed glTF back onto its bind pose).
 """
 from __future__ import annotations
 

@@ -58,14 +58,20 @@ def validation_json(v) -> dict:
             "judged": v.n_judged, "stimuli": [r.to_dict() for r in v.rows]}
 
 
+MAX_TABLE_CONDITIONS = 8
+
+
 def analysis_table(results, scale: tuple[float, float]) -> str:
     """Per measure: mean (SD) per condition, improvement, Friedman chi2 and p (Tables 3-4)."""
     conds = list(dict.fromkeys(c for m in results for c in m.mean))
+    a, b = results[0].baseline, results[0].treatment
+    lines = [f"improvement = (mean {b} - mean {a}) / {scale[1] - scale[0]:g} (scale {scale[0]:g}..{scale[1]:g})"]
+    if len(conds) > MAX_TABLE_CONDITIONS:      # a table measures x conditions wide: the compared two only
+        lines.append(f"({len(conds)} conditions: showing {a} and {b}; --json has every condition)")
+        conds = [a, b]
     w = max([len("measure")] + [len(m.measure) for m in results])
     head = f"{'measure':<{w}}  " + "  ".join(f"{c + ' mean (SD)':>18}" for c in conds)
-    a, b = results[0].baseline, results[0].treatment
-    lines = [f"improvement = (mean {b} - mean {a}) / {scale[1] - scale[0]:g} (scale {scale[0]:g}..{scale[1]:g})",
-             head + f"  {'improv.':>8}  {'chi2':>7}  {'p':>6}  blocks"]
+    lines.append(head + f"  {'improv.':>8}  {'chi2':>7}  {'p':>6}  blocks")
     for m in results:
         cells = "  ".join(f"{_f(m.mean.get(c)) + ' (' + _f(m.sd.get(c)) + ')':>18}" if c in m.mean else f"{'-':>18}"
                           for c in conds)
@@ -73,3 +79,17 @@ def analysis_table(results, scale: tuple[float, float]) -> str:
         lines.append(f"{m.measure:<{w}}  {cells}  {_f(m.improvement_pct, '.2f') + '%':>8}  {_f(m.chi2):>7}  "
                      f"{_f(m.p_value):>6}  {m.n_blocks}{drop}")
     return "\n".join(lines)
+
+
+def analysis_json(file: str, scale: tuple[float, float], block: str, results) -> str:
+    """``fva study analyze --json``: the header fields, then one measure per line (compact lines
+    keep 100,000 measures to a fraction of a second; an indented dump takes seconds)."""
+    import json
+
+    from fva_blender.study.columns import paused_gc
+
+    head = json.dumps({"file": file, "scale": list(scale), "block": block}, allow_nan=False)[:-1]
+    encode = json.JSONEncoder(allow_nan=False).encode
+    with paused_gc():                  # 100,000 small dicts: no collections while they come and go
+        rows = ",\n".join([encode(m.to_dict()) for m in results])
+    return f'{head}, "measures": [\n{rows}\n]}}'

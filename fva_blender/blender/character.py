@@ -426,12 +426,8 @@ def _height(rig, meshes) -> float:
     zs = []
     for ob in meshes:
         ev = ob.evaluated_get(dg)
-        me = ev.to_mesh()
-        try:
-            co = np.empty(3 * len(me.vertices), np.float32)
-            me.vertices.foreach_get("co", co)
-        finally:
-            ev.to_mesh_clear()
+        co = np.empty(3 * len(ev.data.vertices), np.float32)
+        ev.data.vertices.foreach_get("co", co)
         # homogeneous, in float64: for an unrotated object the same sums the mesh's box corners gave
         local = np.c_[co.reshape(-1, 3).astype(float), np.ones(len(co) // 3)]
         zs.append(local @ np.array(ev.matrix_world)[2])

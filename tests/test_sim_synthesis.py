@@ -9,7 +9,7 @@ import pytest
 
 from fva_blender.retarget.contacts import world_fk
 from fva_blender.retarget.solve import load_rig_skeleton
-from fva_blender.sim import synthesis
+from fva_blender.sim import stream, synthesis
 from fva_blender.sim.pipeline import rig_measures, run_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -24,7 +24,7 @@ def rig():
 @pytest.fixture(scope="module")
 def scenario_motion(rig):
     tl = run_scenario(AR_LAB, "fva", rig="default", n_tasks=1)
-    motion, facts = synthesis.agent_motion(tl, *rig)
+    motion, facts = stream.agent_motion(tl, *rig)
     return tl, motion, facts
 
 
@@ -76,5 +76,5 @@ def test_gestures_and_gaze_at_the_timeline_steps(scenario_motion):
 
 def test_default_variant_keeps_the_base_head(rig):
     tl = run_scenario(AR_LAB, "default", rig="default", n_tasks=1)
-    motion, facts = synthesis.agent_motion(tl, *rig)
+    motion, facts = stream.agent_motion(tl, *rig)
     assert facts["gestures"] == [] and facts["gaze"] is None

@@ -52,14 +52,22 @@ def eye_bones(skeleton: Skeleton, rig_map: RigMap) -> list[int]:
             and _descends(skeleton, j, head)]
 
 
-def _ramp(active: np.ndarray, fps: float, ramp_s: float) -> np.ndarray:
+@dataclass
+class EyeState:
+    """The saccade ramp carried from one chunk of frames to the next (None: no frame yet)."""
+
+    weight: float | None = None
+
+
+def _ramp(active: np.ndarray, fps: float, ramp_s: float, state: EyeState) -> np.ndarray:
     """(F,) 0..1 weight following ``active`` with a smooth rise and fall of ``ramp_s`` seconds."""
     step = 1.0 / max(1.0, ramp_s * fps)
     out = np.empty(active.shape[0])
-    cur = 1.0 if active[0] else 0.0
+    cur = (1.0 if active[0] else 0.0) if state.weight is None else state.weight
     for i, a in enumerate(active):
         cur = min(cur + step, 1.0) if a else max(cur - step, 0.0)
         out[i] = cur
+    state.weight = cur
     return smootherstep(out)
 
 
@@ -77,14 +85,15 @@ def _clamped_direction(head_rel: np.ndarray, to_target: np.ndarray, limits: EyeL
 
 
 def aim_eyes(motion: Motion, rig_map: RigMap, target_m, active=True, *,
-             limits: EyeLimits = EyeLimits()) -> tuple[Motion, dict]:
+             limits: EyeLimits = EyeLimits(), state: EyeState | None = None) -> tuple[Motion, dict]:
     """``motion`` with its eye bones turned toward ``target_m`` where ``active``.
 
     target_m : (3,) or (F, 3) world metres (the motion's own space). active : bool or (F,) bools.
     Returns the new motion (input unchanged) and facts: the eye bones, the largest eye turn from
     the head's forward direction, the frames where the limits held an eye back, and the angle
     left between an eye's forward axis and its target (degrees): the largest over the active,
-    unclamped frames after the saccade, and at the last frame.
+    unclamped frames after the saccade, and at the last frame. state : continue the saccade ramp
+    of the previous frames (a live runtime's frame-by-frame use; updated in place).
     """
     sk = motion.skeleton
     eyes = eye_bones(sk, rig_map)
@@ -95,7 +104,7 @@ def aim_eyes(motion: Motion, rig_map: RigMap, target_m, active=True, *,
     if not np.all(np.isfinite(target)):
         raise GestureError("the eyes' target must be finite world coordinates in metres")
     act = np.broadcast_to(np.asarray(active, bool), (n,))
-    w = _ramp(act, motion.fps, limits.ramp_s)
+    w = _ramp(act, motion.fps, limits.ramp_s, state if state is not None else EyeState())
     head = rig_map.resolve(sk)["head"]
     pos, quat = motion.fk()
     _, rest_q = sk.rest_world()

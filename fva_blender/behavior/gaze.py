@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -172,6 +172,13 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
     limit, while pursuit may keep up with a goal that itself moves faster (the chest swaying under
     the neck during a walk) -- people stabilise the head rather than let it wobble with the torso.
     """
+    return track_from(goal, goal_velocity, fps, limits, start, (0.0, 0.0), clamp=clamp)[0]
+
+
+def track_from(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeLimits, start, velocity,
+               *, clamp: bool = True) -> tuple[np.ndarray, list[float], list[float]]:
+    """:func:`track` from the state ``(start, velocity)``; also returns the state after the last frame,
+    so a live runtime continues frame by frame exactly where the previous frames left off."""
     omega = 1.0 / limits.time_constant_s
     dt = 1.0 / float(fps)
     n_sub = max(1, math.ceil(dt * omega / 0.2))     # keeps the explicit update stable at low fps
@@ -180,7 +187,7 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
     ylim, plim = (float(limits.max_yaw_rad), float(limits.max_pitch_rad)) if clamp else (math.inf, math.inf)
     out = np.empty_like(goal)
     a = np.clip(np.asarray(start, float), [-ylim, -plim], [ylim, plim]).tolist()
-    v = [0.0, 0.0]
+    v = [float(velocity[0]), float(velocity[1])]
     for i in range(goal.shape[0]):
         g0, g1 = float(goal[i, 0]), float(goal[i, 1])
         gv0, gv1 = float(goal_velocity[i, 0]), float(goal_velocity[i, 1])
@@ -195,7 +202,41 @@ def track(goal: np.ndarray, goal_velocity: np.ndarray, fps: float, limits: GazeL
             a[0] = min(max(a[0] + h * v[0], -ylim), ylim)
             a[1] = min(max(a[1] + h * v[1], -plim), plim)
         out[i] = a
-    return out
+    return out, a, v
+
+
+@dataclass
+class _Carry:
+    """One solve iteration's state between chunks of frames (None: nothing seen yet)."""
+
+    a: list | None = None                # tracker: world yaw/pitch and their rates
+    v: tuple = (0.0, 0.0)
+    goal: np.ndarray | None = None       # last world goal (yaw unwrapped), for the goal's velocity
+    active: bool | None = None
+    steady: bool | None = None
+    clamp: np.ndarray | None = None      # last clamped goal, and whether it was beyond the limits
+    beyond: bool = False
+    last_active: float = -math.inf       # frame number of the last frame seeking contact
+    weight: float | None = None          # the layer's ramp before smoothing
+
+
+@dataclass
+class GazeState:
+    """What the gaze layer carries from one chunk of frames to the next.
+
+    ``apply_gaze(..., state=s)`` called on consecutive chunks (a live runtime's frames, one at a
+    time) gives the frames that one call on the whole motion gives: every pass is causal.
+    """
+
+    start: str = "target"
+    iterations: int = 3
+    frame: int = 0
+    carries: list = field(default_factory=list)
+    last: np.ndarray | None = None       # last frame's world rotations (quaternion continuity)
+
+    def __post_init__(self):
+        if not self.carries:
+            self.carries = [_Carry() for _ in range(max(1, int(self.iterations)))]
 
 
 @dataclass(frozen=True)
@@ -238,17 +279,22 @@ def settled_mask(ok: np.ndarray, settle_s: float, fps: float) -> np.ndarray:
     return run > int(round(settle_s * fps))
 
 
-def clamp_to_limits(want: np.ndarray, lim: np.ndarray) -> np.ndarray:
+def clamp_to_limits(want: np.ndarray, lim: np.ndarray, carry: "_Carry | None" = None) -> np.ndarray:
     """(F, 2) yaw/pitch clipped to ``+-lim``, keeping the side while the user is out of reach.
 
     A user passing behind the agent flips atan2's yaw from +180 to -180 degrees; the head should
     stay turned to the side it reached until the user is within the limits again, not swing across.
+    carry : the previous chunk's last frame (updated), for frame-by-frame use.
     """
     out = np.clip(want, -lim, lim)
     beyond = np.abs(want[:, 0]) > lim[0]
+    if carry is not None and carry.clamp is not None and beyond[0] and carry.beyond:
+        out[0, 0] = carry.clamp[0]
     for i in range(1, out.shape[0]):
         if beyond[i] and beyond[i - 1]:
             out[i, 0] = out[i - 1, 0]
+    if carry is not None:
+        carry.clamp, carry.beyond = out[-1].copy(), bool(beyond[-1])
     return out
 
 
@@ -272,18 +318,21 @@ def _flags(xi, n: int) -> np.ndarray:
     return arr.astype(bool)
 
 
-def _goal_velocity(goal: np.ndarray, steady: np.ndarray, fps: float, vmax: float) -> np.ndarray:
-    """Finite-difference goal velocity (F, 2), zero around switches where ``steady`` is False.
+def _goal_velocity(goal: np.ndarray, active: np.ndarray, fps: float, vmax: float, carry: _Carry) -> np.ndarray:
+    """Goal velocity (F, 2) by backward differences, zero around switches of ``active``.
 
-    Capped at ``vmax`` (the pursuit cap, see ``track``) so a teleporting user cannot whip the head.
+    Causal (a live runtime has no next frame): the first frame ever has no velocity. Capped at
+    ``vmax`` (the pursuit cap, see ``track``) so a teleporting user cannot whip the head.
     """
-    if goal.shape[0] < 2:
-        return np.zeros_like(goal)
-    vel = np.gradient(goal, axis=0) * fps
-    jump = np.r_[False, np.linalg.norm(np.diff(goal, axis=0), axis=1) * fps > vmax]
-    steady = steady & ~jump         # a goal that leaps (the user reappears on the other side) is no pursuit
-    still = ~steady | ~np.roll(steady, 1) | ~np.roll(steady, -1)
-    vel[still] = 0.0
+    prev = goal[:1] if carry.goal is None else carry.goal[None]
+    diff = np.diff(np.concatenate([prev, goal]), axis=0)
+    vel = diff * fps
+    jump = np.linalg.norm(diff, axis=1) * fps > vmax
+    prev_active = bool(active[0]) if carry.active is None else carry.active
+    steady = (active == np.r_[prev_active, active[:-1]]) & ~jump   # a goal that leaps is no pursuit
+    prev_steady = bool(steady[0]) if carry.steady is None else carry.steady
+    vel[~steady | ~np.r_[prev_steady, steady[:-1]]] = 0.0
+    carry.goal, carry.active, carry.steady = goal[-1].copy(), bool(active[-1]), bool(steady[-1])
     speed = np.linalg.norm(vel, axis=1, keepdims=True)
     return vel * np.minimum(1.0, vmax / np.maximum(speed, 1e-12))
 
@@ -292,62 +341,73 @@ ENGAGE_RAMP_S = 0.15      # fade of the gaze layer in and out around eye contact
 _BACK_AT_BASE_RAD = math.radians(1.0)
 
 
-def _engagement(active: np.ndarray, away: np.ndarray, fps: float, linger_s: float) -> np.ndarray:
+def _engagement(active: np.ndarray, away: np.ndarray, fps: float, linger_s: float, carry: _Carry,
+                frame0: int) -> np.ndarray:
     """(F,) weight of the gaze layer: 1 while seeking contact and while the head returns to the base.
 
     away : (F,) the tracked head is still more than ~1 degree from the base head direction. The
     layer lingers at most ``linger_s`` after contact ends, then fades over ``ENGAGE_RAMP_S``, so with
-    xi = 0 the base motion comes out exactly.
+    xi = 0 the base motion comes out exactly. frame0 : frame number of the first frame.
     """
     n = active.shape[0]
     engaged = active.copy()
-    last = -math.inf
+    last = carry.last_active
     for i in range(n):
         if active[i]:
-            last = i
-        elif (i - last) / fps < linger_s and away[i]:
+            last = frame0 + i
+        elif (frame0 + i - last) / fps < linger_s and away[i]:
             engaged[i] = True
     step = 1.0 / max(1.0, ENGAGE_RAMP_S * fps)
     w = np.empty(n)
-    cur = 1.0 if engaged[0] else 0.0
+    cur = (1.0 if engaged[0] else 0.0) if carry.weight is None else carry.weight
     for i in range(n):
         cur = min(cur + step, 1.0) if engaged[i] else max(cur - step, 0.0)
         w[i] = cur
+    carry.last_active, carry.weight = last, cur
     return smootherstep(w)
 
 
-def _world_angles(chest: np.ndarray, rel: np.ndarray) -> np.ndarray:
-    """(F, 2) world yaw (unwrapped) and pitch of chest-relative yaw/pitch ``rel (F, 2)``."""
+def _world_angles(chest: np.ndarray, rel: np.ndarray, yaw_before: float | None = None) -> np.ndarray:
+    """(F, 2) world yaw (unwrapped, continuing from ``yaw_before``) and pitch of chest-relative
+    yaw/pitch ``rel (F, 2)``."""
     d = rot.rotate(chest, rot.rotate(swing(rel[:, 0], rel[:, 1]), FORWARD))
     out = np.stack(yaw_pitch(d), axis=1)
-    out[:, 0] = np.unwrap(out[:, 0])
+    if yaw_before is None:
+        out[:, 0] = np.unwrap(out[:, 0])
+    else:
+        out[:, 0] = np.unwrap(np.r_[yaw_before, out[:, 0]])[1:]
     return out
 
 
 def _head_offsets(chest: np.ndarray, goal: np.ndarray, base: np.ndarray, active: np.ndarray, fps: float,
-                  limits: GazeLimits, start: str) -> tuple[np.ndarray, np.ndarray]:
+                  limits: GazeLimits, start: str, carry: _Carry, frame0: int) -> tuple[np.ndarray, np.ndarray]:
     """Chest-frame head offsets (F, 4) and the achieved chest-relative yaw/pitch (F, 2).
 
     The tracker runs on the head's *world* direction, so the neck absorbs the chest's sway (people
     stabilise the head in space while walking); the result is then clamped to the neck limits.
     goal, base : (F, 2) chest-relative yaw/pitch of the goal and of the base motion's head.
+    carry : this solve iteration's state from the previous frames (updated).
     """
-    goal_w = _world_angles(chest, goal)
-    vel = _goal_velocity(goal_w, active == np.roll(active, 1), fps, 2.0 * limits.max_speed_rad_s)
-    first = goal_w[0].copy()
-    if start == "base":
-        first = _world_angles(chest[:1], base[:1])[0]
-        first[0] += 2.0 * math.pi * round((goal_w[0, 0] - first[0]) / (2.0 * math.pi))
-    state_w = track(goal_w, vel, fps, limits, first, clamp=False)
+    goal_w = _world_angles(chest, goal, None if carry.goal is None else float(carry.goal[0]))
+    vel = _goal_velocity(goal_w, active, fps, 2.0 * limits.max_speed_rad_s, carry)
+    if carry.a is None:
+        first = goal_w[0].copy()
+        if start == "base":
+            first = _world_angles(chest[:1], base[:1])[0]
+            first[0] += 2.0 * math.pi * round((goal_w[0, 0] - first[0]) / (2.0 * math.pi))
+        carry.a = first.tolist()
+    state_w, carry.a, carry.v = track_from(goal_w, vel, fps, limits, carry.a, carry.v, clamp=False)
     head = rot.rotate(swing(state_w[:, 0], state_w[:, 1]), FORWARD)
     rel = np.stack(yaw_pitch(rot.rotate(rot.conj(chest), head)), axis=1)
     lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
     rel = np.clip(rel, -lim, lim)
-    base_dir = rot.rotate(swing(base[:, 0], base[:, 1]), FORWARD)
-    rel_dir = rot.rotate(swing(rel[:, 0], rel[:, 1]), FORWARD)
+    base_swing = swing(base[:, 0], base[:, 1])
+    base_dir = rot.rotate(base_swing, FORWARD)
+    rel_swing = swing(rel[:, 0], rel[:, 1])
+    rel_dir = rot.rotate(rel_swing, FORWARD)
     away = np.sum(base_dir * rel_dir, axis=1) < math.cos(_BACK_AT_BASE_RAD)
-    w = _engagement(active, away, fps, linger_s=math.pi / limits.max_speed_rad_s + 1.0)
-    full = rot.mul(swing(rel[:, 0], rel[:, 1]), rot.conj(swing(base[:, 0], base[:, 1])))
+    w = _engagement(active, away, fps, math.pi / limits.max_speed_rad_s + 1.0, carry, frame0)
+    full = rot.mul(rel_swing, rot.conj(base_swing))
     offset = rot.slerp(rot.identity((goal.shape[0],)), full, w)
     achieved = np.stack(yaw_pitch(rot.rotate(offset, base_dir)), axis=1)
     return offset, achieved
@@ -371,7 +431,8 @@ def _with_head_offset(world: np.ndarray, local: np.ndarray, offset: np.ndarray, 
 
 def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geometry: HeadGeometry | None = None,
                obstacles=(), limits: GazeLimits = GazeLimits(), neck_share: float = 0.4, start: str = "target",
-               hips_world_m: np.ndarray | None = None, iterations: int = 3) -> tuple[CanonicalMotion, GazeTrace]:
+               hips_world_m: np.ndarray | None = None, iterations: int = 3,
+               state: GazeState | None = None) -> tuple[CanonicalMotion, GazeTrace]:
     """Turn neck and head towards the user's eye where ``xi`` (= xi_f and xi_BFSM) and sight allow.
 
     user_eye_m : (3,) or (F, 3) world metres (the rendering camera). xi : bool or (F,) bools.
@@ -379,7 +440,11 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
     rendered when already known (else computed via ``from_canonical``). start : "target" starts in
     eye contact, "base" starts from the base head pose and turns. ``iterations`` re-solves with the
     eyes where the turned head puts them. Returns the edited motion and a :class:`GazeTrace`.
+    state : continue from the previous frames' :class:`GazeState` (updated in place; its ``start``
+    and ``iterations`` apply): a live runtime passes one frame at a time.
     """
+    if state is not None:
+        start, iterations = state.start, state.iterations
     if start not in ("target", "base"):
         raise GestureError(f"start must be 'target' or 'base', got {start!r}")
     if not 0.0 <= float(neck_share) <= 1.0:
@@ -389,6 +454,7 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
     if not np.all(np.isfinite(target)):
         raise GestureError("user_eye_m must be finite world coordinates in metres")
     xi = _flags(xi, n)
+    state = state if state is not None else GazeState(start, max(1, int(iterations)))
     geometry = geometry or rig_geometry("mixamo")
     hips = geometry.hips_world(canon) if hips_world_m is None else np.asarray(hips_world_m, float)
     world, local = canon.world_rotations, canon.local_rotations()
@@ -397,22 +463,26 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
     base = np.stack(yaw_pitch(rot.rotate(base_rel, FORWARD)), axis=1)
     lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
     new_world, eye = world, geometry.eye_positions(world, hips)
-    for _ in range(max(1, int(iterations))):
+    for carry in state.carries:
         want = yaw_pitch(rot.rotate(chest_inv, target - eye))
         want = np.stack(want, axis=1)
         visible = line_of_sight(eye, target, obstacles)
         active = xi & visible
         within = np.all(np.abs(want) <= lim, axis=1)
-        goal = np.where(active[:, None], clamp_to_limits(want, lim), base)
-        offset, state = _head_offsets(world[:, _I_CHEST], goal, base, active, canon.fps, limits, start)
+        goal = np.where(active[:, None], clamp_to_limits(want, lim, carry), base)
+        offset, achieved = _head_offsets(world[:, _I_CHEST], goal, base, active, canon.fps, limits, start, carry,
+                                         state.frame)
         new_world = _with_head_offset(world, local, offset, float(neck_share))
         eye = geometry.eye_positions(new_world, hips)
+    state.frame += n
     to_user = target - eye
     head_fwd = rot.rotate(new_world[:, _I_HEAD], FORWARD)
     cos = np.sum(head_fwd * to_user, axis=1) / np.linalg.norm(to_user, axis=1)
     theta_f, theta_r = eq67_angles(target, eye, world[:, _I_CHEST])
-    trace = GazeTrace(theta_f, theta_r, goal[:, 0], goal[:, 1], state[:, 0], state[:, 1], visible, active,
+    trace = GazeTrace(theta_f, theta_r, goal[:, 0], goal[:, 1], achieved[:, 0], achieved[:, 1], visible, active,
                       within, np.arccos(np.clip(cos, -1.0, 1.0)))
     meta = dict(canon.meta, gaze={"neck_share": neck_share, "start": start, "obstacles": len(obstacles),
                                   "max_speed_deg_s": math.degrees(limits.max_speed_rad_s)})
-    return replace(canon, world_rotations=rot.make_continuous(new_world), meta=meta), trace
+    new_world = rot.make_continuous(new_world, before=state.last)
+    state.last = new_world[-1].copy()
+    return replace(canon, world_rotations=new_world, meta=meta), trace

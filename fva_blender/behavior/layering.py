@@ -80,8 +80,13 @@ def layer(base: CanonicalMotion, clip: GestureClip, *, start_frame: int = 0) -> 
     return layer_all(base, [(clip, start_frame)])
 
 
-def layer_all(base: CanonicalMotion, clips: list[tuple[GestureClip, int]]) -> CanonicalMotion:
-    """Apply several ``(clip, start_frame)`` layers in order (later layers act on earlier results)."""
+def layer_all(base: CanonicalMotion, clips: list[tuple[GestureClip, int]], *, first_frame: int = 0) -> CanonicalMotion:
+    """Apply several ``(clip, start_frame)`` layers in order (later layers act on earlier results).
+
+    first_frame : the frame number of ``base``'s first frame on the timeline the starts refer to,
+    so a live runtime layers a clip that started in an earlier chunk onto the frames of this one
+    (frame by frame it gives exactly what the whole timeline at once gives). Starts must be >= 0.
+    """
     local = base.local_rotations()
     applied = []
     for clip, start in clips:
@@ -89,20 +94,21 @@ def layer_all(base: CanonicalMotion, clips: list[tuple[GestureClip, int]]) -> Ca
         start = int(start)
         if start < 0:
             raise GestureError(f"start_frame must be >= 0, got {start}")
-        stop = min(base.n_frames, start + clip.n_frames)
-        if stop <= start:
+        lo = max(start, first_frame)                       # timeline frames of the clip inside base
+        stop = min(first_frame + base.n_frames, start + clip.n_frames)
+        if stop <= lo:
             continue
-        k = stop - start
-        w = np.asarray(clip.weights[:k], float)
+        c0, b0, k = lo - start, lo - first_frame, stop - lo
+        w = np.asarray(clip.weights[c0:c0 + k], float)
         for col, name in enumerate(clip.joints):
             c = CANONICAL_INDEX[name]
-            g = clip.local_rotations[:k, col]
-            cur = local[start:stop, c]
+            g = clip.local_rotations[c0:c0 + k, col]
+            cur = local[b0:b0 + k, c]
             w_j = np.broadcast_to(w, cur.shape[:-1])
             if clip.mode == "override":
-                local[start:stop, c] = blend_swing_twist(cur, g, w_j, CANONICAL_REST_DIR[name])
+                local[b0:b0 + k, c] = blend_swing_twist(cur, g, w_j, CANONICAL_REST_DIR[name])
             else:
-                local[start:stop, c] = rot.mul(cur, rot.slerp(rot.identity(g.shape[:-1]), g, w_j))
+                local[b0:b0 + k, c] = rot.mul(cur, rot.slerp(rot.identity(g.shape[:-1]), g, w_j))
         applied.append({**clip.meta, "clip": clip.name, "start_frame": start, "frames": k, "mode": clip.mode})
     out = base.with_local_rotations(local)
     return replace(out, meta=dict(base.meta, layers=list(base.meta.get("layers", [])) + applied))

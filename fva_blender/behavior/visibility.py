@@ -83,13 +83,38 @@ class Circle:
 Obstacle = Box | Circle
 
 
+def _boxes_blocking(a: np.ndarray, b: np.ndarray, boxes: list[Box]) -> np.ndarray:
+    """(F,) True where a box blocks the segment: :meth:`Box.crossing` for all boxes at once (F, B)."""
+    lo = np.array([[bx.x_min, bx.y_min] for bx in boxes]).T[:, None]      # (2, 1, B)
+    hi = np.array([[bx.x_max, bx.y_max] for bx in boxes]).T[:, None]
+    height = np.array([bx.height_m for bx in boxes])
+    a2, d = a[:, :2].T[:, :, None], (b - a)[:, :2].T[:, :, None]          # (2, F, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - a2) / d
+        tb = (hi - a2) / d
+    parallel = np.abs(d) < 1e-12
+    inside = (a2 >= lo) & (a2 <= hi)
+    near = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+    far = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+    t0 = np.maximum(0.0, near.max(axis=0))
+    t1 = np.minimum(1.0, far.min(axis=0))
+    dz = (b[:, 2] - a[:, 2])[:, None]
+    z_low = a[:, 2, None] + np.minimum(np.clip(t0, 0, 1) * dz, np.clip(t1, 0, 1) * dz)
+    return np.any((t0 <= t1) & (z_low < height), axis=1)
+
+
 def line_of_sight(eye_m: np.ndarray, target_m: np.ndarray, obstacles: tuple[Obstacle, ...] | list = ()) -> np.ndarray:
     """(F,) True where the segment ``eye_m (F, 3) -> target_m (F, 3) or (3,)`` is unobstructed."""
     a = np.atleast_2d(np.asarray(eye_m, float))
     b = np.broadcast_to(np.asarray(target_m, float), a.shape)
     visible = np.ones(a.shape[0], bool)
+    boxes = [ob for ob in obstacles if isinstance(ob, Box)]
+    if boxes:       # all boxes in one block of arrays (a room has a dozen; one at a time is slow per frame)
+        visible &= ~_boxes_blocking(a, b, boxes)
     for ob in obstacles:
-        if not isinstance(ob, (Box, Circle)):
+        if isinstance(ob, Box):
+            continue
+        if not isinstance(ob, Circle):
             raise GestureError(f"obstacles must be Box or Circle, got {type(ob).__name__}")
         t0, t1 = ob.crossing(a, b)
         hit = t0 <= t1

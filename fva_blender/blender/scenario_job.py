@@ -1,7 +1,7 @@
 """Scenario jobs in Blender: the preview video from the participant's seat, and the glTF export.
 
 ``render_scenario``: build the character, simulate the scenario for it (its leg length sets the
-walking speed), synthesise the whole motion from the timeline (``sim.synthesis``), then film it
+walking speed), synthesise the whole motion from the timeline (``sim.stream``), then film it
 with the shared render job (``jobs.render_motion``) from the viewer camera at the participant's
 seated eye, with the room's walls, door and furniture, the walking people and the agent's
 responses as captions. Beside the video: the timeline JSON and the top-down trajectory plot.
@@ -26,7 +26,7 @@ from fva_blender.blender.export import export_character
 from fva_blender.blender.jobs import Outputs, RenderOptions, RenderResult, check_job, render_motion
 from fva_blender.errors import SceneError
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.sim import synthesis
+from fva_blender.sim import stream, synthesis
 from fva_blender.sim.pipeline import run_scenario
 from fva_blender.sim.scenario import load_scenario
 from fva_blender.sim.timeline import to_json
@@ -63,7 +63,7 @@ def render_scenario(scene_path: str | Path, *, variant: str, rig: str | Path = "
     session.reset()
     character = build_character(rig)
     scenario, tl = _simulate_for(character, scene_path, variant, rig, library, n_tasks)
-    motion, facts = synthesis.agent_motion(tl, character.skeleton, character.rig_map, fps=options.fps)
+    motion, facts = stream.agent_motion(tl, character.skeleton, character.rig_map, fps=options.fps)
     facts["foot_slide"] = synthesis.foot_slide_report(motion, character.rig_map)
     if max_frames is not None:
         motion = motion.slice(0, max_frames)
@@ -155,7 +155,7 @@ def export_scenario(scene_path: str | Path, *, variant: str, rig: str | Path = "
     session.reset()
     character = build_character(rig, verbose=verbose)
     scenario, tl = _simulate_for(character, scene_path, variant, rig, library, n_tasks)
-    motion, facts = synthesis.agent_motion(tl, character.skeleton, character.rig_map, fps=fps)
+    motion, facts = stream.agent_motion(tl, character.skeleton, character.rig_map, fps=fps)
     apply_motion(character, motion)
     path = export_character(character, out, fps, verbose=verbose)
     doc = to_dict(tl)

@@ -52,7 +52,10 @@ def scenario() -> None:
               help="Write the timeline JSON to FILE instead of standard output.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE.png",
               help="Also write the top-down trajectory plot.")
-def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot) -> None:
+@click.option("--commands", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="SESSION.jsonl",
+              help="Replay the operator's command times of a live session's log (fva scenario live --log) "
+                   "instead of the script's schedule: the same states at the same steps.")
+def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot, commands) -> None:
     """Simulate SCENE.toml without rendering and report the timeline.
 
     \b
@@ -64,7 +67,12 @@ def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot) -> None:
     from fva_blender.sim.pipeline import run_scenario
     from fva_blender.sim.timeline import to_json
 
-    tl = run_scenario(scene, variant, rig=rig, library=library, n_tasks=n_tasks)
+    times = None
+    if commands is not None:
+        from fva_blender.sim.commands import read_commands
+
+        times = read_commands(commands)
+    tl = run_scenario(scene, variant, rig=rig, library=library, n_tasks=n_tasks, commands=times)
     if plot is not None:
         from fva_blender.sim.plot import trajectory_plot
 

@@ -171,9 +171,14 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 
-def make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Flip signs along ``axis`` (frames) so consecutive quaternions lie in one hemisphere."""
+def make_continuous(q: np.ndarray, axis: int = 0, before: np.ndarray | None = None) -> np.ndarray:
+    """Flip signs along ``axis`` (frames) so consecutive quaternions lie in one hemisphere.
+
+    before : the frame preceding ``q`` (continuing a sequence chunk by chunk), or None.
+    """
     q = np.moveaxis(np.array(q, float, copy=True), axis, 0)
+    if before is not None:
+        q[0] *= np.where(np.sum(q[0] * before, axis=-1) < 0, -1.0, 1.0)[..., None]
     dots = np.sum(q[1:] * q[:-1], axis=-1)
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
     q[1:] *= flips[..., None]

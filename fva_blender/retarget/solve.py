@@ -151,9 +151,26 @@ def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMoti
     return CanonicalMotion(rot.make_continuous(world), hips, motion.fps, leg_m, present, meta)
 
 
-def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dict[str, int],
-                            dirs: dict[str, np.ndarray], rest_q: np.ndarray, rig_map: RigMap) -> np.ndarray:
-    """(F, J, 4) world rotations ``M_b`` of every target bone, a tree level at a time."""
+def _target_setup(target: Skeleton, rig_map: RigMap) -> tuple:
+    """The constant factors of a target rig, computed once per (skeleton, map) and kept on the skeleton.
+
+    Returns ``(found, rest_pos, rest_q, mapped (J,) bool, canon_of (J,), right (J, 4), legs)`` with
+    ``right`` the per-bone factor of ``M_b``: ``A_b * Rest_b`` (mapped) or ``Rest_p^-1 * Rest_b``.
+    A live runtime retargets one frame at a time; re-measuring the rig every frame cost more than
+    the frame itself.
+    """
+    cache = target.__dict__.get("_solve_cache")
+    if cache is None:
+        cache = {}
+        object.__setattr__(target, "_solve_cache", cache)
+    hit = cache.get(id(rig_map))
+    if hit is not None and hit[0] is rig_map:       # the entry holds the map, so its id is not reused
+        return hit[1]
+    found = rig_map.resolve(target)
+    if target.parents[found["hips"]] != -1:
+        raise RigError(f"the hips bone ({target.names[found['hips']]}) must be the root of the target skeleton")
+    rest_pos, rest_q = target.rest_world()
+    dirs = segment_directions(target, rig_map, found, rest_pos, rest_q, rig_map.path)
     by_joint = {j: c for c, j in found.items()}
     mapped = np.array([j in by_joint for j in range(target.n_joints)])
     canon_of = np.array([CANONICAL_INDEX[by_joint[j]] if mapped[j] else 0 for j in range(target.n_joints)])
@@ -168,6 +185,14 @@ def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, found: dic
             right[j] = rot.mul(rot.conj(rest_q[target.parents[j]]), rest_q[j])
         else:
             right[j] = rest_q[j]
+    setup = (found, rest_pos, rest_q, mapped, canon_of, right, leg_length(target, found, rest_pos))
+    cache[id(rig_map)] = (rig_map, setup)
+    return setup
+
+
+def _target_world_rotations(canon: CanonicalMotion, target: Skeleton, mapped: np.ndarray, canon_of: np.ndarray,
+                            right: np.ndarray) -> np.ndarray:
+    """(F, J, 4) world rotations ``M_b`` of every target bone, a tree level at a time."""
     world = np.empty((canon.n_frames, target.n_joints, 4))
     world[:, 0] = rot.mul(canon.world_rotations[:, canon_of[0]], right[0]) if mapped[0] else right[0]
     for js in target.levels:
@@ -224,13 +249,9 @@ def from_canonical(canon: CanonicalMotion, target: Skeleton, target_map: RigMap,
     on z = 0. ``feet`` (``off|floor|lock``) runs the footskate cleanup (``footskate.clean_feet``)
     with the character's ``sole`` (a ``soles.SoleModel``; default: measured from the joints).
     """
-    found = target_map.resolve(target)
-    if target.parents[found["hips"]] != -1:
-        raise RigError(f"the hips bone ({target.names[found['hips']]}) must be the root of the target skeleton")
-    rest_pos, rest_q = target.rest_world()
-    dirs = segment_directions(target, target_map, found, rest_pos, rest_q, target_map.path)
-    world = _target_world_rotations(canon, target, found, dirs, rest_q, target_map)
-    hips = canon.hips_positions * leg_length(target, found, rest_pos)
+    found, rest_pos, rest_q, mapped, canon_of, right, legs = _target_setup(target, target_map)
+    world = _target_world_rotations(canon, target, mapped, canon_of, right)
+    hips = canon.hips_positions * legs
     hips = hips.copy()
     hips[:, :2] -= hips[:1, :2]
     if in_place:

@@ -8,7 +8,7 @@ figure and a 1.6 m eye height stand in.
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +16,8 @@ import numpy as np
 from fva_blender.errors import SceneError
 from fva_blender.friendliness.library import load_library
 from fva_blender.sim import synthesis
-from fva_blender.sim.cues import state_cues
-from fva_blender.sim.scenario import Scenario, load_scenario
+from fva_blender.sim.cues import StateCues, state_cues
+from fva_blender.sim.scenario import Scenario, Variant, load_scenario
 from fva_blender.sim.simulate import simulate
 from fva_blender.sim.timeline import Timeline, build_timeline
 
@@ -57,14 +57,32 @@ def shorten(scenario: Scenario, n_tasks: int | None) -> Scenario:
     return replace(scenario, script=replace(scenario.script, tasks=scenario.script.tasks[:n_tasks]))
 
 
-def run_scenario(scenario: Scenario | str | Path, variant: str, *, rig: str | Path = "default",
-                 library: str | Path | None = None, skeleton=None, rig_map=None,
-                 n_tasks: int | None = None) -> Timeline:
-    """Simulate ``variant`` of ``scenario`` for ``rig``; returns the recorded :class:`Timeline`."""
+@dataclass(frozen=True)
+class Prepared:
+    """A scenario made ready to simulate for one variant on one rig (what simulate and live share).
+
+    legs_m : the rig's leg length (None: unknown, the gait's own figure); eye_m : standing eye height.
+    """
+
+    scenario: Scenario
+    variant: Variant
+    cues: StateCues
+    library: Path
+    rig: str
+    legs_m: float | None
+    eye_m: float
+    skeleton: object = None
+    rig_map: object = None
+
+
+def prepare(scenario: Scenario | str | Path, variant: str, *, rig: str | Path = "default",
+            library: str | Path | None = None, skeleton=None, rig_map=None, n_tasks: int | None = None) -> Prepared:
+    """Read and shorten the scenario, measure the rig, decide the cues per state."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = shorten(sc, n_tasks)
     var = sc.variant(variant)
-    lib = load_library(library or DEFAULT_LIBRARY)
+    lib_path = Path(library or DEFAULT_LIBRARY)
+    lib = load_library(lib_path)
     if skeleton is None:
         found = rig_skeleton(rig)
         if found is not None:
@@ -72,13 +90,29 @@ def run_scenario(scenario: Scenario | str | Path, variant: str, *, rig: str | Pa
     legs, eye = rig_measures(skeleton, rig_map) if skeleton is not None else (None, FALLBACK_EYE_M)
     fps = sc.simulation.fps
     cues = state_cues(sc, var, lib, speed_of=lambda p: synthesis.gait_speed_m_s(p, legs, fps))
-    result = simulate(sc, cues)
-    tl = build_timeline(sc, var, cues, result, rig=str(rig), eye_height_m=eye)
+    return Prepared(sc, var, cues, lib_path, str(rig), legs, eye, skeleton, rig_map)
+
+
+def timeline_of(prep: Prepared, result) -> Timeline:
+    """The :class:`Timeline` of a finished simulation of ``prep``."""
+    tl = build_timeline(prep.scenario, prep.variant, prep.cues, result, rig=prep.rig, eye_height_m=prep.eye_m)
+    legs = prep.legs_m
     meta = {"rig_measures": {"leg_length_m": None if legs is None else round(float(legs), 4),
-                             "eye_height_m": round(float(eye), 4)},
-            "library": str(Path(library or DEFAULT_LIBRARY)), "timings_s": {k: round(v, 3) for k, v in
-                                                                           result.timings_s.items()}}
+                             "eye_height_m": round(float(prep.eye_m), 4)},
+            "library": str(prep.library), "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()}}
     return replace(tl, meta=meta)
+
+
+def run_scenario(scenario: Scenario | str | Path, variant: str, *, rig: str | Path = "default",
+                 library: str | Path | None = None, skeleton=None, rig_map=None,
+                 n_tasks: int | None = None, commands=None) -> Timeline:
+    """Simulate ``variant`` of ``scenario`` for ``rig``; returns the recorded :class:`Timeline`.
+
+    commands : the operator's command times (``read_commands`` of a live session's log) instead of
+    the script's schedule.
+    """
+    prep = prepare(scenario, variant, rig=rig, library=library, skeleton=skeleton, rig_map=rig_map, n_tasks=n_tasks)
+    return timeline_of(prep, simulate(prep.scenario, prep.cues, commands=commands))
 
 
 def speeds_summary(tl: Timeline) -> dict[str, float]:

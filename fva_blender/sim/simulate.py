@@ -12,10 +12,12 @@ Only the per-agent calls into RVO2 loop in Python; everything else is numpy over
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from fva_blender.errors import SceneError
 from fva_blender.sim import geometry
 from fva_blender.sim.bfsm import Env, Machine
 from fva_blender.sim.cues import StateCues, gesture_duration_s
@@ -63,6 +65,40 @@ class Record:
 
     def trim(self, steps: int) -> "Record":
         return Record(**{k: (v[..., :steps] if k in ("t_s",) else v[:, :steps]) for k, v in self.__dict__.items()})
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One step as the record keeps it: the state after B(t, E) and the position before moving.
+
+    All (N,) arrays (xy (N, 2)); ``k`` the step index, ``t_s = k / fps``.
+    """
+
+    t_s: float
+    k: int
+    state: np.ndarray
+    xy: np.ndarray
+    heading_rad: np.ndarray
+    speed_m_s: np.ndarray
+    gesture: np.ndarray
+    task: np.ndarray
+
+
+def command_schedule(tasks, commands, scenario) -> np.ndarray:
+    """(n_tasks + 1,) command arrival times (inf: not issued yet), padded with inf."""
+    if commands is None:
+        times = [t.command_at_s for t in tasks]
+    elif isinstance(commands, str):
+        if commands != "live":
+            raise ValueError(f"commands must be a list of times, None or 'live', got {commands!r}")
+        times = [np.inf] * len(tasks)
+    else:
+        times = [float(c) for c in commands][:len(tasks)]
+        if any(not math.isfinite(c) or c < 0 for c in times) or any(b < a for a, b in zip(times, times[1:])):
+            raise SceneError("command times must be finite, >= 0 and in order, got "
+                             f"{', '.join(f'{c:g}' for c in times)}", path=scenario.path)
+        times += [np.inf] * (len(tasks) - len(times))
+    return np.array(list(times) + [np.inf], float)
 
 
 @dataclass
@@ -165,7 +201,11 @@ class _Paths:
 class Simulator:
     """The scenario's agents, people and participant, stepped by :meth:`step`."""
 
-    def __init__(self, scenario: Scenario, cues: StateCues, *, record_steps: int = 0, clearance: bool = True):
+    def __init__(self, scenario: Scenario, cues: StateCues, *, record_steps: int = 0, clearance: bool = True,
+                 commands: Sequence[float] | str | None = None):
+        """commands : when the operator issues each task's command (seconds, in script order);
+        None: the script's ``command_at_s`` schedule; ``"live"``: none yet, each comes from
+        :meth:`command` while the simulation runs (``fva scenario live``)."""
         import time
 
         t0 = time.perf_counter()
@@ -185,8 +225,8 @@ class Simulator:
         self.speed = np.zeros(n)
         self.next_cmd, self.task, self.completed = np.zeros(n, int), np.full(n, -1), np.zeros(n, int)
         tasks = scenario.script.tasks if scenario.script else ()
-        self.cmd_times = np.array([t.command_at_s for t in tasks] + [np.inf])
         self.n_tasks = len(tasks)
+        self.cmd_times = command_schedule(tasks, commands, scenario)
         self.gesture, self.gesture_until = np.zeros(n, int), np.zeros(n)
         self.durations = {(g, o): gesture_duration_s(GESTURES[g], o, sim.fps) for g in set(cues.gesture.tolist())
                           for o in set(cues.wave_openness)}
@@ -210,6 +250,22 @@ class Simulator:
         self.setup_s = time.perf_counter() - t0
         self.walking = np.array([s.locomotion == "walk" for s in scenario.bfsm.states], bool)
         self._enter(np.arange(n))
+        if clearance:
+            self._clearances()
+
+    def command(self) -> tuple[int, float] | None:
+        """The operator issues the next task's command now: it arrives at this step's time.
+
+        Returns ``(task index, t_s)``, or None when every task's command has been issued.
+        The BFSM takes it at the next :meth:`step` (or later, if the agent is busy), exactly as
+        a scheduled command at that time would be taken offline.
+        """
+        waiting = np.flatnonzero(~np.isfinite(self.cmd_times[:self.n_tasks]))
+        if not len(waiting):
+            return None
+        t = self.k * self.dt
+        self.cmd_times[waiting[0]] = t
+        return int(waiting[0]), t
 
     def env(self, t: float) -> Env:
         rows = np.arange(self.n)
@@ -262,6 +318,8 @@ class Simulator:
             due = np.flatnonzero(self.walking[self.state])
             if len(due):
                 self._plan(due)
+        self.sample = Sample(t, self.k, self.state.copy(), self.xy.copy(), self.heading.copy(), self.speed.copy(),
+                             self.gesture.copy(), self.task.copy())
         if self.record is not None and self.k < len(self.record.t_s):
             self._write(t)
         self._move()
@@ -328,15 +386,17 @@ class Simulator:
 
 
 def simulate(scenario: Scenario, cues: StateCues, *, record: bool = True, clearance: bool = True,
-             max_steps: int | None = None) -> SimResult:
-    """Run ``scenario`` until every agent has been in a final state for ``TAIL_S`` (or the time limit)."""
+             max_steps: int | None = None, commands: Sequence[float] | None = None) -> SimResult:
+    """Run ``scenario`` until every agent has been in a final state for ``TAIL_S`` (or the time limit).
+
+    commands : the operator's command times (a live session's log, replayed); default: the script's.
+    The live runtime steps the same :class:`Simulator` one step per tick instead.
+    """
     import time
 
     sim = scenario.simulation
     limit = int(round(sim.max_time_s * sim.fps)) + 1 if max_steps is None else int(max_steps)
-    s = Simulator(scenario, cues, record_steps=limit if record else 0, clearance=clearance)
-    if clearance:
-        s._clearances()
+    s = Simulator(scenario, cues, record_steps=limit if record else 0, clearance=clearance, commands=commands)
     t0 = time.perf_counter()
     done_at = None
     while s.k < limit:

@@ -1,32 +1,24 @@
-"""Motion synthesis from a timeline: the whole scenario as one motion on a rig (numpy only).
+"""The pieces of motion synthesis from a timeline (numpy only); ``sim.stream`` plays them.
 
-1. **Gait cycle** (:func:`gait_cycle`): the chosen gait BVH on the canonical humanoid, turned to
-   walk along -Y, one stride picked where the pose at its end best matches its start, the
-   remaining mismatch spread over the stride (a seamless loop), the forward travel removed.
-2. **Played by distance**: the cycle's phase is the distance walked divided by the stride length,
-   so the feet move exactly as fast as the ground passes (no ice-skating at any speed).
-3. **Idle blend**: below walking speed the standing idle takes over (smoothly, by speed), so
-   starts and stops go from and to the idle.
-4. **Heading**: the whole body turns with the timeline's heading (already rate-limited).
-5. **Gestures** (nod, wave) are layered at the steps where the timeline starts them; **gaze** is
-   applied with ``behavior.gaze.apply_gaze`` towards the participant's eye where xi = 1 and the
-   line of sight is clear; then ``retarget.from_canonical`` puts it on the rig.
+- **Gait cycle** (:func:`gait_cycle`): the chosen gait BVH on the canonical humanoid, turned to
+  walk along -Y, one stride picked where the pose at its end best matches its start, the
+  remaining mismatch spread over the stride (a seamless loop), the forward travel removed;
+  :func:`sample_cycle` reads it at a phase (distance walked / stride length: no ice-skating).
+- The gait's walking speed on a rig (:func:`gait_speed_m_s`: the simulation's preferred speed),
+  the line-of-sight boxes of a scenario, and the foot-slide report of a synthesised motion.
 """
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fva_blender.behavior import gestures, idle, layering, timing
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion, resample
 from fva_blender.errors import FVAError
-from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CanonicalMotion
-from fva_blender.sim.scenario import GESTURES
 
 _Z = np.array([0.0, 0.0, 1.0])
 WALK_BLEND_M_S = 0.35         # below this speed the idle takes over
@@ -103,8 +95,8 @@ def gait_speed_m_s(path: Path, leg_length_m: float | None = None, fps: float = 3
     return cycle.speed_m_s(leg_length_m)
 
 
-def _sample_cycle(cycle: GaitCycle, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World rotations (T, C, 4) and hips offsets (T, 3) at cycle phases in [0, 1)."""
+def sample_cycle(cycle: GaitCycle, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (T, C, 4) and hips offsets (T, 3) at cycle phases (strides; wraps at 1)."""
     n = cycle.world_rotations.shape[0]
     x = (phase % 1.0) * n
     i0 = np.floor(x).astype(int) % n
@@ -116,66 +108,10 @@ def _sample_cycle(cycle: GaitCycle, phase: np.ndarray) -> tuple[np.ndarray, np.n
     return q, cycle.offsets[i0] * (1 - f[:, None]) + cycle.offsets[i1] * f[:, None]
 
 
-def _smooth(x: np.ndarray, sigma_frames: float) -> np.ndarray:
-    from scipy.ndimage import gaussian_filter1d
-
-    return gaussian_filter1d(x, sigma_frames, axis=0, mode="nearest") if sigma_frames > 0 else x
-
-
-def locomotion(xy: np.ndarray, heading_rad: np.ndarray, gait_path: np.ndarray, fps: float,
-               leg_length_m: float) -> tuple[CanonicalMotion, dict]:
-    """The walk-and-stand base motion of one agent (canonical; hips in the rig's leg lengths).
-
-    xy : (T, 2) positions, heading_rad : (T,), gait_path : (T,) gait BVH path per step (None while
-    standing: the last gait's cycle keeps its phase so a new start resumes mid-stride smoothly).
-    """
-    n = len(xy)
-    xy = _smooth(np.asarray(xy, float), 1.5)
-    heading = _smooth(np.unwrap(np.asarray(heading_rad, float)), 1.5)
-    step = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]
-    speed = _smooth(step * fps, 2.0)
-    known = [p for p in gait_path if p is not None]
-    if not known:
-        raise FVAError("the timeline never walks, so no gait clip is known for it")
-    fill = np.array([p if p is not None else None for p in gait_path], object)
-    last = known[0]
-    for k in range(n):                      # standing steps keep the most recent gait
-        last = fill[k] = fill[k] if fill[k] is not None else last
-    stand = idle.idle((n - 1) / fps, fps, leg_length_m=leg_length_m)
-    world = stand.world_rotations[:n].copy()
-    hips = stand.hips_positions[:n].copy()
-    w = timing.smootherstep(np.clip(speed / WALK_BLEND_M_S, 0.0, 1.0))
-    used = {}
-    for path in dict.fromkeys(fill.tolist()):
-        cycle = gait_cycle(path, fps)
-        sel = fill == path
-        phase = np.cumsum(step) / (cycle.stride_legs * leg_length_m)
-        q, off = _sample_cycle(cycle, phase[sel])
-        ww = w[sel]
-        world[sel] = rot.slerp(world[sel], q, np.broadcast_to(ww[:, None], q.shape[:2]))
-        hips[sel] = hips[sel] * (1 - ww[:, None]) + off * ww[:, None]
-        used[cycle.name] = {"period_s": round(cycle.period_s, 4), "stride_m": round(cycle.stride_legs * leg_length_m, 4),
-                            "speed_m_s": round(cycle.speed_m_s(leg_length_m), 4),
-                            "loop_error_deg": round(cycle.loop_error_deg, 3)}
-    turn = rot.from_axis_angle(np.broadcast_to(_Z, (n, 3)), heading)
-    world = rot.mul(turn[:, None], world)
-    hips = rot.rotate(turn, hips)
-    hips[:, :2] += xy / leg_length_m
-    canon = CanonicalMotion(rot.make_continuous(world), hips, float(fps), leg_length_m,
-                            np.ones(len(CANONICAL_JOINTS), bool), {"source": "scenario timeline", "gaits": used})
-    return canon, {"gaits": used, "walk_frames": int((w > 0.5).sum())}
-
-
-def gesture_layers(gesture: np.ndarray, openness: list[str], fps: float) -> list[tuple[gestures.GestureClip, int]]:
-    """``(clip, start_frame)`` for every step where the timeline's gesture column starts one."""
-    starts = np.flatnonzero((gesture > 0) & (np.r_[0, gesture[:-1]] != gesture))
-    out = []
-    for k in starts.tolist():
-        kind = GESTURES[int(gesture[k])]
-        clip = {"nod": lambda: gestures.nod(fps=fps), "shake": lambda: gestures.shake(fps=fps),
-                "wave": lambda: gestures.wave(openness[k], fps=fps)}[kind]()
-        out.append((clip, k))
-    return out
+def cycle_facts(cycle: GaitCycle, leg_length_m: float) -> dict:
+    """A gait cycle's period, stride and speed on a figure of ``leg_length_m`` (JSON-ready)."""
+    return {"period_s": round(cycle.period_s, 4), "stride_m": round(cycle.stride_legs * leg_length_m, 4),
+            "speed_m_s": round(cycle.speed_m_s(leg_length_m), 4), "loop_error_deg": round(cycle.loop_error_deg, 3)}
 
 
 def sight_obstacles(scenario) -> tuple:
@@ -183,44 +119,6 @@ def sight_obstacles(scenario) -> tuple:
     from fva_blender.behavior.visibility import Box
 
     return tuple(Box(b.x0, b.y0, b.x1, b.y1, b.height_m) for b in scenario.obstacles)
-
-
-def agent_motion(timeline, skeleton, rig_map, *, agent: int = 0, fps: float | None = None) -> tuple[Motion, dict]:
-    """The whole scenario of ``agent`` as a Motion on ``skeleton`` (world metres) and facts.
-
-    fps : output rate (default: the timeline's); the motion is synthesised at the timeline's rate
-    and resampled.
-    """
-    from fva_blender.behavior.gaze import HeadGeometry, apply_gaze
-    from fva_blender.retarget.solve import from_canonical, leg_length
-
-    col = timeline.columns[agent]
-    sc, cues = timeline.scenario, timeline.cues
-    found = rig_map.resolve(skeleton)
-    legs = leg_length(skeleton, found, skeleton.rest_world()[0])
-    walking = np.array([s.locomotion == "walk" for s in sc.bfsm.states])
-    st = col["state"]
-    paths = [cues.gait_file[s] if walking[s] else None for s in st.tolist()]
-    canon, facts = locomotion(col["xy"], col["heading_rad"], np.array(paths, object), timeline.fps, legs)
-    layers = gesture_layers(col["gesture"], [cues.wave_openness[s] for s in st.tolist()], timeline.fps)
-    if layers:
-        canon = layering.layer_all(canon, layers)
-    base = from_canonical(canon, skeleton, rig_map)
-    shift = np.r_[canon.hips_positions[0, :2] * legs - base.root_positions[0, :2], 0.0]
-    hips_world = base.root_positions + shift
-    gaze_facts = None
-    if sc.participant is not None and col["xi"].any():
-        canon, trace = apply_gaze(canon, np.asarray(sc.participant.eye_m), col["xi"].astype(bool),
-                                  geometry=HeadGeometry.from_rig(skeleton, rig_map), obstacles=sight_obstacles(sc),
-                                  hips_world_m=hips_world, start="base")
-        gaze_facts = trace.summary(0.8, timeline.fps)
-    motion = from_canonical(canon, skeleton, rig_map)
-    motion = replace(motion, root_positions=motion.root_positions + shift)
-    if fps is not None and abs(fps - timeline.fps) > 1e-9:
-        motion = resample(motion, fps)
-    facts.update(gestures=[{"gesture": c.name, "start_frame": k, "start_s": round(k / timeline.fps, 3)} for c, k in layers],
-                 gaze=gaze_facts, leg_length_m=round(legs, 4), frames=motion.n_frames, fps=motion.fps)
-    return motion, facts
 
 
 def foot_slide_report(motion: Motion, rig_map) -> dict:

@@ -51,10 +51,10 @@ def export_character(character, path: str | Path, fps: float, *, verbose: bool =
     return path.resolve()
 
 
-def _export_gltf(tmp: Path) -> None:
+def _export_gltf(tmp: Path, animations: bool = True) -> None:
     # SCENE mode bakes what the scene evaluates (gait + layers) into a single animation.
     bpy.ops.export_scene.gltf(
-        filepath=str(tmp), export_format="GLB", use_selection=True, export_animations=True,
+        filepath=str(tmp), export_format="GLB", use_selection=True, export_animations=animations,
         export_animation_mode="SCENE", export_nla_strips_merged_animation_name="gait",
         export_force_sampling=True, export_frame_step=1, export_anim_slide_to_zero=True,
         export_optimize_animation_size=False, export_reset_pose_bones=True,
@@ -117,6 +117,32 @@ def import_for_check(path: str | Path, fps: float):
     if len(armatures) != 1:
         raise FVAError(f"expected one armature in the exported file, found {len(armatures)}", path=path)
     return armatures[0]
+
+
+def export_rest_character(rig, out: str | Path, *, verbose: bool = False) -> dict:
+    """The character ``rig`` in its rest pose, without animation, as ``.glb`` (for a live runtime
+    that poses the bones itself, ``fva scenario live``); returns facts about it (bones, seconds)."""
+    import time
+
+    from fva_blender.blender.character import build_character
+
+    out = Path(out)
+    if out.suffix.lower() != ".glb":
+        raise FVAError(f"the live character is written as .glb, got '{out.suffix}'", path=out)
+    t0 = time.perf_counter()
+    session.reset()
+    character = build_character(rig, verbose=verbose)
+    objects = [character.rig, *character.meshes]
+    with atomic_path(out) as tmp, _scene_state(bpy.context.scene, objects), session.quiet(verbose):
+        try:
+            _export_gltf(tmp, animations=False)
+        except RuntimeError as exc:
+            raise FVAError(f"Blender could not export: {str(exc).strip()}", path=out) from None
+    sk = character.skeleton
+    return {"file": str(out.resolve()), "character": character.name, "bones": list(sk.names),
+            "parents": sk.parents.tolist(), "offsets": sk.offsets.tolist(),
+            "rest_rotations": sk.rest_rotations.tolist(), "export_s": round(time.perf_counter() - t0, 3),
+            "blender_version": bpy.app.version_string}
 
 
 @dataclass(frozen=True)

@@ -173,3 +173,36 @@ def export(scene, variant, rig, library, n_tasks, out, fps, verbose) -> None:
                         verbose=verbose)
     click.echo(f"exported: {r['path']}  ({r['character']}, {r['frames']} frames at {r['fps']:g} fps)")
     click.echo(f"timeline: {r['timeline']}  ({r['clips']} named clip ranges)")
+
+
+@scenario.command()
+@_common
+@click.option("--port", type=int, default=8765, show_default=True, help="Port of the page and its WebSocket.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to listen on; 0.0.0.0 for a headset on the lab network (then use --cert/--key).")
+@click.option("--log", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="SESSION.jsonl",
+              help="Session log (JSON lines, appended and flushed as it goes): states, commands, captions, "
+                   "the head pose and gaze error of every step.")
+@click.option("--cache", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
+              help="Where the exported character is cached (default ~/.cache/fva_blender/live).")
+@click.option("--cert", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="TLS certificate (PEM): serve HTTPS, which WebXR needs on any origin but localhost.")
+@click.option("--key", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="The certificate's private key (PEM).")
+def live(scene, variant, rig, library, n_tasks, port, host, log, cache, cert, key) -> None:
+    """Run the scenario live for a browser or a WebXR headset (the paper's AR study).
+
+    \b
+    The server steps the same BFSM, navigation, cues, motion and gaze as `simulate`/`render`
+    in real time and streams the agent to the page at http://HOST:PORT/ (three.js): a seated
+    desktop preview (drag or arrow keys/WASD/QE move the head), the operator panel (next task,
+    pause, the tasks with what was said) and "Enter AR" (WebXR immersive-ar; the room's origin is
+    put at the participant's chair from the headset's pose). The head pose comes back every frame,
+    so eye contact follows the participant's real head. Ctrl-C stops it. docs/live.md: a study on
+    a headset, HTTPS, what to check first. Replay a session offline:
+    fva scenario simulate SCENE --commands SESSION.jsonl
+    """
+    from fva_blender.live.run import run_live
+
+    run_live(scene, variant, rig=rig, library=library, n_tasks=n_tasks, host=host, port=port, log=log,
+             cache=cache, cert=cert, key=key, echo=click.echo)

@@ -43,7 +43,7 @@ class Timeline:
         return int(self.record.t_s.shape[0])
 
 
-def _caption_texts(scenario: Scenario, state: np.ndarray, task: np.ndarray) -> list[str | None]:
+def caption_texts(scenario: Scenario, state: np.ndarray, task: np.ndarray) -> list[str | None]:
     script, states = scenario.script, scenario.bfsm.states
     out: list[str | None] = []
     for s, k in zip(state.tolist(), task.tolist()):
@@ -95,7 +95,7 @@ def build_timeline(scenario: Scenario, variant: Variant, cues: StateCues, result
         columns.append({"state": st, "xy": rec.xy[a], "heading_rad": rec.heading_rad[a], "speed_m_s": rec.speed_m_s[a],
                         "gait": gait.tolist(), "gesture": rec.gesture[a].astype(int), "xi": cues.xi[st],
                         "theta_f_deg": theta_f, "theta_r_deg": theta_r, "task": rec.task[a].astype(int),
-                        "caption": _caption_texts(scenario, st, rec.task[a]),
+                        "caption": caption_texts(scenario, st, rec.task[a]),
                         "static_clearance_m": rec.static_clearance_m[a],
                         "dynamic_clearance_m": rec.dynamic_clearance_m[a]})
     summary = summarise(scenario, rec, result, columns)

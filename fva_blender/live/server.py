@@ -1,0 +1,184 @@
+"""The live server: aiohttp serving the page and the character, one WebSocket per page.
+
+Routes: ``/`` the page (``web/live/index.html``; ``?role=operator`` shows only the operator panel,
+``?xr=emulate`` loads the iwer WebXR emulator for tests and headset-less trials), ``/live/*`` its
+scripts, ``/vendor/three/*`` and ``/vendor/iwer/*`` the pinned npm packages from
+``web/node_modules``, ``/character.glb``, ``/status`` (JSON), ``/ws`` the stream.
+
+The tick task steps the session at the scenario's rate (30 Hz for ``ar_lab``) against the
+monotonic clock and sends each frame to every page as one binary message (``Frame.encode``),
+events (state, caption, command, pause) as JSON. A page sends ``head`` (the viewer's eye in room
+coordinates, every display frame), ``command`` ("next task"), ``pause``. Nothing lives only in a
+page: a page that reloads gets the whole session back in its ``hello``.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+
+from aiohttp import WSMsgType, web
+
+from fva_blender.live.session import LiveSession
+
+WEB = Path(__file__).resolve().parents[2] / "web"
+MAX_BEHIND_S = 0.25           # further behind real time than this: resynchronise rather than burst
+
+
+class Hub:
+    """The session, its pages and the pacing statistics."""
+
+    def __init__(self, session: LiveSession, character: Path, character_facts: dict, echo=None):
+        self.session, self.character, self.character_facts = session, character, character_facts
+        self.pages: dict[web.WebSocketResponse, dict] = {}
+        self.echo = echo or (lambda *_: None)
+        self.sent = 0
+        self.head_to_send_s: list[float] = []   # head pose received -> first frame using it sent
+        self._head_at: float | None = None
+        self._ids = 0
+        self.started = asyncio.Event()           # the clock starts when the first page connects
+
+    async def broadcast_json(self, msg: dict) -> None:
+        text = json.dumps(msg)
+        for ws in list(self.pages):
+            if not ws.closed:
+                await ws.send_str(text)
+
+    async def tick_forever(self) -> None:
+        s = self.session
+        dt = 1.0 / s.fps
+        loop = asyncio.get_running_loop()
+        await self.started.wait()
+        next_t = loop.time()
+        while True:
+            now = loop.time()
+            if now < next_t:
+                await asyncio.sleep(next_t - now)
+                continue
+            if s.paused:
+                next_t = loop.time() + dt
+                await asyncio.sleep(dt)
+                continue
+            frame = s.tick()
+            data = frame.encode()
+            for ws in list(self.pages):
+                if not ws.closed:
+                    await ws.send_bytes(data)
+            if self._head_at is not None:
+                self.head_to_send_s.append(time.perf_counter() - self._head_at)
+                self._head_at = None
+            for ev in frame.events:
+                await self.broadcast_json({**ev, "k": frame.k, "t_s": frame.t_s})
+            self.sent += 1
+            next_t += dt
+            if loop.time() - next_t > MAX_BEHIND_S:
+                next_t = loop.time()
+
+    async def handle(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=1 << 16)
+        await ws.prepare(request)
+        self._ids += 1
+        page = {"id": f"page{self._ids}", "role": request.query.get("role", "viewer"),
+                "peer": request.remote}
+        self.pages[ws] = page
+        s = self.session
+        s.log.write("client", s.t_s, event="connect", id=page["id"], role=page["role"], peer=page["peer"])
+        if not self.started.is_set():
+            self.echo(f"{page['id']} ({page['role']}) connected from {page['peer']}: the session starts")
+            self.started.set()
+        await ws.send_str(json.dumps({**s.hello(), "page": page["id"]}))
+        if s.last_frame is not None:
+            await ws.send_bytes(s.last_frame.encode())
+        try:
+            async for msg in ws:
+                if msg.type == WSMsgType.TEXT:
+                    await self._message(page, msg.data)
+        finally:
+            self.pages.pop(ws, None)
+            s.log.write("client", s.t_s, event="disconnect", id=page["id"], role=page["role"])
+        return ws
+
+    async def _message(self, page: dict, text: str) -> None:
+        s = self.session
+        try:
+            msg = json.loads(text)
+        except json.JSONDecodeError:
+            return
+        if not isinstance(msg, dict):
+            return
+        kind = msg.get("type")
+        if kind == "head" and page["role"] != "operator":
+            if s.set_head(msg.get("p"), msg.get("q"), msg.get("seq"), page["id"]):
+                self._head_at = time.perf_counter()
+        elif kind == "command":
+            rec = s.command(page["id"])
+            await self.broadcast_json({"type": "command", **rec} if rec else
+                                      {"type": "notice", "text": "every task's command has been given"})
+        elif kind == "pause":
+            s.set_paused(bool(msg.get("paused")), page["id"])
+            await self.broadcast_json({"type": "pause", "paused": s.paused, "t_s": s.t_s})
+
+    def status(self) -> dict:
+        import statistics as st
+
+        s = self.session
+        ticks = s.tick_s[-600:]
+        h = self.head_to_send_s[-600:]
+        return {"t_s": s.t_s, "k": s.sim.k, "paused": s.paused, "finished": s.finished, "pages": len(self.pages),
+                "state": None if s.state is None else s.scenario.bfsm.names[s.state],
+                "tick_cpu_ms_median": round(1000 * st.median(ticks), 3) if ticks else None,
+                "head_to_send_ms_median": round(1000 * st.median(h), 3) if h else None,
+                "character": self.character_facts.get("character"), "export_s": self.character_facts.get("export_s")}
+
+
+def make_app(hub: Hub) -> web.Application:
+    app = web.Application()
+    page = WEB / "live" / "index.html"
+
+    async def index(_):
+        return web.FileResponse(page, headers={"Cache-Control": "no-store"})
+
+    async def character(_):
+        return web.FileResponse(hub.character, headers={"Content-Type": "model/gltf-binary"})
+
+    async def status(_):
+        return web.json_response(hub.status())
+
+    app.router.add_get("/", index)
+    app.router.add_get("/ws", hub.handle)
+    app.router.add_get("/character.glb", character)
+    app.router.add_get("/status", status)
+    app.router.add_static("/live/", WEB / "live")
+    app.router.add_static("/vendor/three/", WEB / "node_modules" / "three")
+    app.router.add_static("/vendor/iwer/", WEB / "node_modules" / "iwer" / "build")
+
+    async def start(app_):
+        app_["ticker"] = asyncio.create_task(hub.tick_forever())
+
+    async def stop(app_):
+        app_["ticker"].cancel()
+        hub.session.close()
+
+    app.on_startup.append(start)
+    app.on_cleanup.append(stop)
+    return app
+
+
+def check_web() -> None:
+    """The page's npm packages must be installed (``npm ci`` in ``web/``)."""
+    from fva_blender.errors import FVAError
+
+    for need in (WEB / "node_modules" / "three" / "build" / "three.module.js",
+                 WEB / "node_modules" / "iwer" / "build" / "iwer.module.js"):
+        if not need.is_file():
+            raise FVAError(f"{need} is missing: run `npm ci --ignore-scripts` in {WEB} (install.sh does)")
+
+
+def serve(hub: Hub, host: str, port: int, ssl_context=None, echo=print) -> None:
+    """Run until interrupted (Ctrl-C)."""
+    scheme = "https" if ssl_context else "http"
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    echo(f"live: {scheme}://{shown}:{port}/  (operator panel only: {scheme}://{shown}:{port}/?role=operator)")
+    web.run_app(make_app(hub), host=host, port=port, ssl_context=ssl_context, print=None,
+                handle_signals=True, shutdown_timeout=2.0)

@@ -28,7 +28,7 @@ from fva_blender.errors import SceneError
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.sim import stream, synthesis
 from fva_blender.sim.pipeline import run_scenario
-from fva_blender.sim.scenario import load_scenario
+from fva_blender.sim.load import load_scenario
 from fva_blender.sim.timeline import to_json
 
 # A wide lens: the agent stands ~1.3 m from the seated viewer and should be seen whole.
@@ -101,8 +101,8 @@ def _add_captions(scene, options: RenderOptions, motion, character, texts: list)
     rig = bpy.data.objects.new("CaptionRig", None)
     scene.collection.objects.link(rig)
     rig.rotation_mode = "QUATERNION"
-    stage._key_object(rig, "location", eye, scene.frame_start)
-    stage._key_object(rig, "rotation_quaternion", stage.look_at_quaternions(eye, target), scene.frame_start)
+    stage.key_object(rig, "location", eye, scene.frame_start)
+    stage.key_object(rig, "rotation_quaternion", stage.look_at_quaternions(eye, target), scene.frame_start)
     spans = cap.caption_spans(texts, scene.frame_start)
     cap.add_captions(scene, rig, spans, stage.tan_half_fov(spec))
     return [{"text": c.text, "first_frame": c.first_frame, "last_frame": c.last_frame} for c in spans]

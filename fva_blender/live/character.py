@@ -24,7 +24,7 @@ DEFAULT_CACHE = Path.home() / ".cache" / "fva_blender" / "live"
 
 def cache_key(rig: str | Path) -> str:
     """A file name for ``rig``'s export: the rig's name and a hash of its definition and the version."""
-    from fva_blender.blender.mannequin import definition_path    # plain data, no bpy
+    from fva_blender.retarget.maps import definition_path
 
     path = definition_path(rig) or (Path(rig) if Path(rig).is_file() else None)
     h = hashlib.sha256(f"{rig}|{__version__}".encode())

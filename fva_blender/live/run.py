@@ -41,7 +41,7 @@ def run_live(scene, variant: str, *, rig: str = "default", library=None, n_tasks
     from fva_blender.live.character import ensure_character
     from fva_blender.live.server import Hub, check_web, serve
     from fva_blender.live.session import LiveSession
-    from fva_blender.sim.scenario import load_scenario
+    from fva_blender.sim.load import load_scenario
 
     check_web()
     sc = load_scenario(scene)                      # a bad scene fails before Blender does any work

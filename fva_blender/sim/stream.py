@@ -33,7 +33,8 @@ from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion, resample
 from fva_blender.errors import FVAError
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CanonicalMotion
-from fva_blender.retarget.solve import foot_clearance, from_canonical, leg_length
+from fva_blender.retarget.rest import leg_length
+from fva_blender.retarget.solve import foot_clearance, from_canonical
 from fva_blender.sim import synthesis
 from fva_blender.sim.scenario import GESTURES
 

@@ -4,7 +4,7 @@ A job is plain JSON-serialisable data (:func:`variant_jobs`): inputs by absolute
 options, output name, seed. :func:`run_job` runs one (in this process, with Blender) and returns
 its manifest entry; any executor can call it. A job is skipped when its record in
 ``DIR/.jobs/<id>.json`` has the same job hash and the video's sha256 still matches. The manifest
-(``manifest.json`` / ``manifest.csv``, format in /work/coord/MANIFEST.md: ``fva-stimuli-manifest/1``)
+(``manifest.json`` / ``manifest.csv``, format ``fva-stimuli-manifest/1``, docs/stimuli.md)
 is rewritten after every job, atomically.
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ def variant_jobs(scene: str | Path, *, rig: str | Path = "default", library: str
                  quality: str = "preview", max_frames: int | None = None) -> list[dict]:
     """One job per (variant, character): both built-ins, plus ``rig`` when it is a file."""
     from fva_blender.sim.pipeline import DEFAULT_LIBRARY
-    from fva_blender.sim.scenario import load_scenario
+    from fva_blender.sim.load import load_scenario
 
     sc = load_scenario(scene)
     lib = Path(library or DEFAULT_LIBRARY).resolve()

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fva_blender.behavior.gaze import descends, swing, yaw_pitch
+from fva_blender.behavior.gaze import descends, direction, yaw_pitch
 from fva_blender.behavior.timing import GestureError, check_positive, smootherstep
 from fva_blender.core import rotations as rot
 from fva_blender.core.motion import Motion
@@ -57,6 +57,7 @@ class EyeState:
     """The saccade ramp carried from one chunk of frames to the next (None: no frame yet)."""
 
     weight: float | None = None
+    bones: tuple | None = None         # (skeleton, rig map, eye bone indices, head index) last used
 
 
 def _ramp(active: np.ndarray, fps: float, ramp_s: float, state: EyeState) -> np.ndarray:
@@ -80,7 +81,7 @@ def _clamped_direction(head_rel: np.ndarray, to_target: np.ndarray, limits: EyeL
     yaw, pitch = yaw_pitch(local)
     lim_y, lim_p = limits.max_yaw_rad, limits.max_pitch_rad
     clamped = (np.abs(yaw) > lim_y) | (np.abs(pitch) > lim_p)
-    d = rot.rotate(swing(np.clip(yaw, -lim_y, lim_y), np.clip(pitch, -lim_p, lim_p)), FORWARD)
+    d = direction(np.clip(yaw, -lim_y, lim_y), np.clip(pitch, -lim_p, lim_p))
     return rot.rotate(head_rel, d), clamped
 
 
@@ -96,7 +97,10 @@ def aim_eyes(motion: Motion, rig_map: RigMap, target_m, active=True, *,
     of the previous frames (a live runtime's frame-by-frame use; updated in place).
     """
     sk = motion.skeleton
-    eyes = eye_bones(sk, rig_map)
+    state = state if state is not None else EyeState()
+    if state.bones is None or state.bones[0] is not sk or state.bones[1] is not rig_map:
+        state.bones = (sk, rig_map, eye_bones(sk, rig_map), rig_map.resolve(sk)["head"])
+    eyes, head = state.bones[2], state.bones[3]
     if not eyes:
         return motion, {"eye_bones": [], "note": "the rig has no eye bones; only the head turns"}
     n = motion.n_frames
@@ -104,31 +108,27 @@ def aim_eyes(motion: Motion, rig_map: RigMap, target_m, active=True, *,
     if not np.all(np.isfinite(target)):
         raise GestureError("the eyes' target must be finite world coordinates in metres")
     act = np.broadcast_to(np.asarray(active, bool), (n,))
-    w = _ramp(act, motion.fps, limits.ramp_s, state if state is not None else EyeState())
-    head = rig_map.resolve(sk)["head"]
+    w = _ramp(act, motion.fps, limits.ramp_s, state)
     pos, quat = motion.fk()
     _, rest_q = sk.rest_world()
-    head_rel = rot.mul(quat[:, head], rot.conj(rest_q[head]))
+    head_rel = rot.mul(quat[:, head], rot.conj(rest_q[head]))[:, None]        # (n, 1, 4)
     rotations = np.array(motion.rotations, float, copy=True)
-    turn, error, clamped_frames = 0.0, [], np.zeros(n, bool)
-    for j in eyes:
-        world_j = quat[:, j]
-        forward = rot.rotate(rot.mul(world_j, rot.conj(rest_q[j])), FORWARD)
-        to_target = target - pos[:, j]
-        dist = np.linalg.norm(to_target, axis=1, keepdims=True)
-        if np.any(dist < 1e-6):
-            raise GestureError("the eyes' target coincides with an eye")
-        want, clamped = _clamped_direction(head_rel, to_target / dist, limits)
-        delta = rot.slerp(rot.identity((n,)), rot.between(forward, want), w)
-        # A world turn ``delta`` of the eye is the local offset conj(W) delta W on its basis.
-        rotations[:, j] = rot.mul(rotations[:, j], rot.mul(rot.conj(world_j), rot.mul(delta, world_j)))
-        new_fwd = rot.rotate(delta, forward)
-        head_fwd = rot.rotate(head_rel, FORWARD)
-        turn = max(turn, float(np.degrees(np.arccos(np.clip(np.sum(new_fwd * head_fwd, 1), -1, 1))).max()))
-        err = np.degrees(np.arccos(np.clip(np.sum(new_fwd * to_target / dist, 1), -1, 1)))
-        error.append(err)
-        clamped_frames |= clamped
-    err = np.max(error, axis=0)
+    world = quat[:, eyes]                                                     # (n, E, 4): both eyes at once
+    forward = rot.rotate(rot.mul(world, rot.conj(rest_q[eyes])[None]), FORWARD)
+    to_target = target[:, None] - pos[:, eyes]
+    dist = np.linalg.norm(to_target, axis=-1, keepdims=True)
+    if np.any(dist < 1e-6):
+        raise GestureError("the eyes' target coincides with an eye")
+    to_target = to_target / dist
+    want, clamped = _clamped_direction(head_rel, to_target, limits)
+    delta = rot.slerp(rot.identity(world.shape[:-1]), rot.between(forward, want), np.broadcast_to(w[:, None], dist.shape[:-1]))
+    # A world turn ``delta`` of the eye is the local offset conj(W) delta W on its basis.
+    rotations[:, eyes] = rot.mul(rotations[:, eyes], rot.mul(rot.conj(world), rot.mul(delta, world)))
+    new_fwd = rot.rotate(delta, forward)
+    head_fwd = rot.rotate(head_rel, FORWARD)
+    turn = float(np.degrees(np.arccos(np.clip(np.sum(new_fwd * head_fwd, -1), -1, 1))).max())
+    err = np.degrees(np.arccos(np.clip(np.sum(new_fwd * to_target, -1), -1, 1))).max(axis=1)
+    clamped_frames = clamped.any(axis=1)
     settled = act & (w >= 1.0 - 1e-9) & ~clamped_frames
     facts = {"eye_bones": [sk.names[j] for j in eyes], "active_frames": int(act.sum()),
              "max_turn_deg": round(turn, 3), "clamped_frames": int((clamped_frames & act).sum()),

@@ -76,10 +76,20 @@ def yaw_pitch(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def swing(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
-    """(..., 4) rotation ``Rz(yaw) Rx(-pitch)`` taking the forward axis to that yaw and pitch."""
+    """(..., 4) rotation ``Rz(yaw) Rx(-pitch)`` taking the forward axis to that yaw and pitch.
+
+    Written out (the product of the two axis rotations has four non-zero terms): the gaze layer
+    calls it per solve pass on every frame, and a live runtime on one frame at a time.
+    """
     yaw, pitch = np.broadcast_arrays(np.asarray(yaw_rad, float), np.asarray(pitch_rad, float))
-    return rot.mul(rot.from_axis_angle(np.broadcast_to(_Z, yaw.shape + (3,)), yaw),
-                   rot.from_axis_angle(np.broadcast_to(_X, pitch.shape + (3,)), -pitch))
+    cy, sy, cp, sp = np.cos(0.5 * yaw), np.sin(0.5 * yaw), np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+    return np.stack([cy * cp, -cy * sp, -sy * sp, sy * cp], axis=-1)
+
+
+def direction(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
+    """(..., 3) the forward axis turned by ``swing(yaw, pitch)``: the inverse of :func:`yaw_pitch`."""
+    cp = np.cos(pitch_rad)
+    return np.stack([np.sin(yaw_rad) * cp, -np.cos(yaw_rad) * cp, np.sin(pitch_rad) + 0.0 * cp], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -127,10 +137,10 @@ class HeadGeometry:
 
     def eye_positions(self, world_rotations: np.ndarray, hips_m: np.ndarray) -> np.ndarray:
         """(F, 3) eye midpoint in world metres for canonical world rotations (F, C, 4)."""
-        pos = np.array(hips_m, float, copy=True)
-        for k in range(1, len(self.chain)):
-            pos += rot.rotate(world_rotations[:, CANONICAL_INDEX[self.chain[k - 1]]], self.offsets_m[k])
-        return pos + rot.rotate(world_rotations[:, _I_HEAD], self.eye_m)
+        # every link of the chain (hips .. head) and the eye offset from the head in one product
+        joints = [CANONICAL_INDEX[c] for c in self.chain[:-1]] + [_I_HEAD]
+        links = np.concatenate([self.offsets_m[1:], self.eye_m[None]])
+        return np.asarray(hips_m, float) + rot.rotate(world_rotations[:, joints], links[None]).sum(axis=1)
 
 
 def descends(skeleton: Skeleton, j: int, ancestor: int) -> bool:
@@ -370,7 +380,7 @@ def _engagement(active: np.ndarray, away: np.ndarray, fps: float, linger_s: floa
 def _world_angles(chest: np.ndarray, rel: np.ndarray, yaw_before: float | None = None) -> np.ndarray:
     """(F, 2) world yaw (unwrapped, continuing from ``yaw_before``) and pitch of chest-relative
     yaw/pitch ``rel (F, 2)``."""
-    d = rot.rotate(chest, rot.rotate(swing(rel[:, 0], rel[:, 1]), FORWARD))
+    d = rot.rotate(chest, direction(rel[:, 0], rel[:, 1]))
     out = np.stack(yaw_pitch(d), axis=1)
     if yaw_before is None:
         out[:, 0] = np.unwrap(out[:, 0])
@@ -379,52 +389,72 @@ def _world_angles(chest: np.ndarray, rel: np.ndarray, yaw_before: float | None =
     return out
 
 
-def _head_offsets(chest: np.ndarray, goal: np.ndarray, base: np.ndarray, active: np.ndarray, fps: float,
-                  limits: GazeLimits, start: str, carry: _Carry, frame0: int) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class _Base:
+    """What every solve pass of one call shares: the chest, the base head and the neck/head locals."""
+
+    chest: np.ndarray          # (F, 4) world rotation of the neck's parent
+    chest_inv: np.ndarray
+    yp: np.ndarray             # (F, 2) chest-relative yaw/pitch of the base head
+    swing: np.ndarray          # (F, 4) swing(yp)
+    dir: np.ndarray            # (F, 3) the base head's forward axis, chest frame
+    neck: np.ndarray           # (F, 4) local rotations of neck and head, and neck * head
+    neck_inv: np.ndarray
+    neck_head: np.ndarray
+
+    @classmethod
+    def of(cls, world: np.ndarray, local: np.ndarray) -> "_Base":
+        chest = world[:, _I_CHEST]
+        chest_inv = rot.conj(chest)
+        yp = np.stack(yaw_pitch(rot.rotate(rot.mul(chest_inv, world[:, _I_HEAD]), FORWARD)), axis=1)
+        neck, head = local[:, _I_NECK], local[:, _I_HEAD]
+        return cls(chest, chest_inv, yp, swing(yp[:, 0], yp[:, 1]), direction(yp[:, 0], yp[:, 1]), neck,
+                   rot.conj(neck), rot.mul(neck, head))
+
+
+def _head_offsets(goal: np.ndarray, base: _Base, active: np.ndarray, fps: float, limits: GazeLimits, start: str,
+                  carry: _Carry, frame0: int) -> tuple[np.ndarray, np.ndarray]:
     """Chest-frame head offsets (F, 4) and the achieved chest-relative yaw/pitch (F, 2).
 
     The tracker runs on the head's *world* direction, so the neck absorbs the chest's sway (people
     stabilise the head in space while walking); the result is then clamped to the neck limits.
-    goal, base : (F, 2) chest-relative yaw/pitch of the goal and of the base motion's head.
+    goal : (F, 2) chest-relative yaw/pitch of the goal (the base head's own where not seeking).
     carry : this solve iteration's state from the previous frames (updated).
     """
+    chest = base.chest
     goal_w = _world_angles(chest, goal, None if carry.goal is None else float(carry.goal[0]))
     vel = _goal_velocity(goal_w, active, fps, 2.0 * limits.max_speed_rad_s, carry)
     if carry.a is None:
         first = goal_w[0].copy()
         if start == "base":
-            first = _world_angles(chest[:1], base[:1])[0]
+            first = _world_angles(chest[:1], base.yp[:1])[0]
             first[0] += 2.0 * math.pi * round((goal_w[0, 0] - first[0]) / (2.0 * math.pi))
         carry.a = first.tolist()
     state_w, carry.a, carry.v = track_from(goal_w, vel, fps, limits, carry.a, carry.v, clamp=False)
-    head = rot.rotate(swing(state_w[:, 0], state_w[:, 1]), FORWARD)
-    rel = np.stack(yaw_pitch(rot.rotate(rot.conj(chest), head)), axis=1)
+    head = direction(state_w[:, 0], state_w[:, 1])
+    rel = np.stack(yaw_pitch(rot.rotate(base.chest_inv, head)), axis=1)
     lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
     rel = np.clip(rel, -lim, lim)
-    base_swing = swing(base[:, 0], base[:, 1])
-    base_dir = rot.rotate(base_swing, FORWARD)
-    rel_swing = swing(rel[:, 0], rel[:, 1])
-    rel_dir = rot.rotate(rel_swing, FORWARD)
-    away = np.sum(base_dir * rel_dir, axis=1) < math.cos(_BACK_AT_BASE_RAD)
+    rel_dir = direction(rel[:, 0], rel[:, 1])
+    away = np.sum(base.dir * rel_dir, axis=1) < math.cos(_BACK_AT_BASE_RAD)
     w = _engagement(active, away, fps, math.pi / limits.max_speed_rad_s + 1.0, carry, frame0)
-    full = rot.mul(rel_swing, rot.conj(base_swing))
+    full = rot.mul(swing(rel[:, 0], rel[:, 1]), rot.conj(base.swing))
     offset = rot.slerp(rot.identity((goal.shape[0],)), full, w)
-    achieved = np.stack(yaw_pitch(rot.rotate(offset, base_dir)), axis=1)
+    achieved = np.stack(yaw_pitch(rot.rotate(offset, base.dir)), axis=1)
     return offset, achieved
 
 
-def _with_head_offset(world: np.ndarray, local: np.ndarray, offset: np.ndarray, neck_share: float) -> np.ndarray:
+def _with_head_offset(world: np.ndarray, base: _Base, offset: np.ndarray, neck_share: float) -> np.ndarray:
     """World rotations with the chest-frame ``offset (F, 4)`` spread over neck and head.
 
     neck' = O^k neck and head' = neck^-1 O^(1-k) neck head, so neck' head' = O neck head exactly
     and an identity offset leaves the base untouched.
     """
     out = world.copy()
-    neck, head = local[:, _I_NECK], local[:, _I_HEAD]
     ident = rot.identity(offset.shape[:-1])
-    neck_new = rot.mul(rot.slerp(ident, offset, neck_share), neck)
-    head_new = rot.mul(rot.conj(neck), rot.mul(rot.slerp(ident, offset, 1.0 - neck_share), rot.mul(neck, head)))
-    out[:, _I_NECK] = rot.mul(world[:, _I_CHEST], neck_new)
+    neck_new = rot.mul(rot.slerp(ident, offset, neck_share), base.neck)
+    head_new = rot.mul(base.neck_inv, rot.mul(rot.slerp(ident, offset, 1.0 - neck_share), base.neck_head))
+    out[:, _I_NECK] = rot.mul(base.chest, neck_new)
     out[:, _I_HEAD] = rot.mul(out[:, _I_NECK], head_new)
     return out
 
@@ -457,22 +487,19 @@ def apply_gaze(canon: CanonicalMotion, user_eye_m: np.ndarray, xi=True, *, geome
     state = state if state is not None else GazeState(start, max(1, int(iterations)))
     geometry = geometry or rig_geometry("mixamo")
     hips = geometry.hips_world(canon) if hips_world_m is None else np.asarray(hips_world_m, float)
-    world, local = canon.world_rotations, canon.local_rotations()
-    chest_inv = rot.conj(world[:, _I_CHEST])
-    base_rel = rot.mul(chest_inv, world[:, _I_HEAD])
-    base = np.stack(yaw_pitch(rot.rotate(base_rel, FORWARD)), axis=1)
+    world = canon.world_rotations
+    base = _Base.of(world, canon.local_rotations())
     lim = np.array([limits.max_yaw_rad, limits.max_pitch_rad])
     new_world, eye = world, geometry.eye_positions(world, hips)
     for carry in state.carries:
-        want = yaw_pitch(rot.rotate(chest_inv, target - eye))
+        want = yaw_pitch(rot.rotate(base.chest_inv, target - eye))
         want = np.stack(want, axis=1)
         visible = line_of_sight(eye, target, obstacles)
         active = xi & visible
         within = np.all(np.abs(want) <= lim, axis=1)
-        goal = np.where(active[:, None], clamp_to_limits(want, lim, carry), base)
-        offset, achieved = _head_offsets(world[:, _I_CHEST], goal, base, active, canon.fps, limits, start, carry,
-                                         state.frame)
-        new_world = _with_head_offset(world, local, offset, float(neck_share))
+        goal = np.where(active[:, None], clamp_to_limits(want, lim, carry), base.yp)
+        offset, achieved = _head_offsets(goal, base, active, canon.fps, limits, start, carry, state.frame)
+        new_world = _with_head_offset(world, base, offset, float(neck_share))
         eye = geometry.eye_positions(new_world, hips)
     state.frame += n
     to_user = target - eye

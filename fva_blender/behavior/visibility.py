@@ -7,6 +7,7 @@ crosses the footprint while the segment is still below the obstacle's top there.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -83,11 +84,17 @@ class Circle:
 Obstacle = Box | Circle
 
 
-def _boxes_blocking(a: np.ndarray, b: np.ndarray, boxes: list[Box]) -> np.ndarray:
-    """(F,) True where a box blocks the segment: :meth:`Box.crossing` for all boxes at once (F, B)."""
-    lo = np.array([[bx.x_min, bx.y_min] for bx in boxes]).T[:, None]      # (2, 1, B)
+@functools.lru_cache(maxsize=32)
+def _box_arrays(boxes: tuple[Box, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lower and upper corners (2, 1, B) and heights (B,) of ``boxes`` (a scene's are fixed)."""
+    lo = np.array([[bx.x_min, bx.y_min] for bx in boxes]).T[:, None]
     hi = np.array([[bx.x_max, bx.y_max] for bx in boxes]).T[:, None]
-    height = np.array([bx.height_m for bx in boxes])
+    return lo, hi, np.array([bx.height_m for bx in boxes])
+
+
+def _boxes_blocking(a: np.ndarray, b: np.ndarray, boxes: tuple[Box, ...]) -> np.ndarray:
+    """(F,) True where a box blocks the segment: :meth:`Box.crossing` for all boxes at once (F, B)."""
+    lo, hi, height = _box_arrays(boxes)
     a2, d = a[:, :2].T[:, :, None], (b - a)[:, :2].T[:, :, None]          # (2, F, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ta = (lo - a2) / d
@@ -108,7 +115,7 @@ def line_of_sight(eye_m: np.ndarray, target_m: np.ndarray, obstacles: tuple[Obst
     a = np.atleast_2d(np.asarray(eye_m, float))
     b = np.broadcast_to(np.asarray(target_m, float), a.shape)
     visible = np.ones(a.shape[0], bool)
-    boxes = [ob for ob in obstacles if isinstance(ob, Box)]
+    boxes = tuple(ob for ob in obstacles if isinstance(ob, Box))
     if boxes:       # all boxes in one block of arrays (a room has a dozen; one at a time is slow per frame)
         visible &= ~_boxes_blocking(a, b, boxes)
     for ob in obstacles:

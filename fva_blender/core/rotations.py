@@ -36,8 +36,39 @@ def conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+# Small batches (a live runtime's single frame) go through one outer product and one matrix
+# product: per numpy call the overhead, not the arithmetic, is the cost there (3-5x faster than the
+# component-wise form below, which wins from a few hundred quaternions on). Same values to ~1e-16.
+_SMALL = 512          # elements in both operands together
+_MUL = np.zeros((4, 4, 4))
+_ROT = np.zeros((4, 4, 3, 3))
+
+
+def _init_tables() -> None:
+    e = np.eye(4)
+    for i in range(4):
+        for j in range(4):
+            _MUL[i, j] = _mul_components(e[i][None], e[j][None])[0]
+
+    def matrix(q):        # the rotation of unit q, as a quadratic form in q (not normalised)
+        w, x, y, z = q
+        return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    for k in range(4):
+        for m in range(4):
+            _ROT[k, m] = matrix(e[k]) if k == m else 0.5 * (matrix(e[k] + e[m]) - matrix(e[k]) - matrix(e[m]))
+
+
 def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
+    if a.size + b.size <= _SMALL:
+        ab = a[..., :, None] * b[..., None, :]
+        return ab.reshape(ab.shape[:-2] + (16,)) @ _MUL.reshape(16, 4)
+    return _mul_components(a, b)
+
+
+def _mul_components(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -50,6 +81,9 @@ def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``, broadcasting."""
+    if q.size + v.size <= _SMALL:
+        qq = (q[..., :, None] * q[..., None, :]).reshape(q.shape[:-1] + (16,)) @ _ROT.reshape(16, 9)
+        return (qq.reshape(qq.shape[:-1] + (3, 3)) @ v[..., :, None])[..., 0]
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
     # t = 2 (u x v); v' = v + w t + u x t   (written out: np.cross is slow on small batches)
@@ -61,6 +95,9 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     out[..., 1] = vy + w * ty + (z * tx - x * tz)
     out[..., 2] = vz + w * tz + (x * ty - y * tx)
     return out
+
+
+_init_tables()
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from fva_blender.errors import FVAError
 def skeleton_of(rig, facts: dict):
     """The (Skeleton, RigMap) the server poses: the built-in's numpy rig, else the exported bones."""
     from fva_blender.core.skeleton import Skeleton
-    from fva_blender.retarget.maps import detect_map
+    from fva_blender.retarget.detect import detect_map
     from fva_blender.sim.pipeline import rig_skeleton
 
     found = rig_skeleton(rig)

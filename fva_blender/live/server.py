@@ -150,8 +150,10 @@ def make_app(hub: Hub) -> web.Application:
     app.router.add_get("/character.glb", character)
     app.router.add_get("/status", status)
     app.router.add_static("/live/", WEB / "live")
-    app.router.add_static("/vendor/three/", WEB / "node_modules" / "three")
-    app.router.add_static("/vendor/iwer/", WEB / "node_modules" / "iwer" / "build")
+    for prefix, folder in (("/vendor/three/", WEB / "node_modules" / "three"),
+                           ("/vendor/iwer/", WEB / "node_modules" / "iwer" / "build")):
+        if folder.is_dir():             # run_live checks they are there (check_web); tests may lack them
+            app.router.add_static(prefix, folder)
 
     async def start(app_):
         app_["ticker"] = asyncio.create_task(hub.tick_forever())

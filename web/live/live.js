@@ -8,6 +8,7 @@
 // bones by their world rotation relative to rest, which needs no knowledge of bone axes.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
 const params = new URLSearchParams(location.search);
 const ROLE = params.get('role') === 'operator' ? 'operator' : 'viewer';
@@ -47,23 +48,27 @@ window.addEventListener('resize', () => {
   renderer.setSize(window.innerWidth, window.innerHeight);
 });
 
-function buildRoom(r) {
+function buildRoom(r) {                // one merged mesh: each draw call costs milliseconds in SwiftShader
   roomDecor.clear();
-  const floorMat = new THREE.MeshLambertMaterial({ color: 0x8d8a84 });
+  const parts = [];
+  const add = (geo, colour, x, y, z) => {
+    geo.translate(x, y, z);
+    const c = new THREE.Color(colour), n = geo.attributes.position.count;
+    geo.setAttribute('color', new THREE.Float32BufferAttribute(new Array(n).fill(0).flatMap(() => [c.r, c.g, c.b]), 3));
+    parts.push(geo.index ? geo.toNonIndexed() : geo);
+  };
   for (const b of r.floor) {
     const w = b.max[0] - b.min[0], d = b.max[1] - b.min[1];
-    const m = new THREE.Mesh(new THREE.PlaneGeometry(w, d), floorMat);
-    m.position.set((b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, 0);
-    roomDecor.add(m);
+    add(new THREE.PlaneGeometry(w, d), 0x8d8a84, (b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, 0);
   }
   const colours = { wall: 0xd7d2c8, door_frame: 0x6d4c41, furniture: 0x8d6e63 };
   for (const b of r.obstacles) {
     const w = b.max[0] - b.min[0], d = b.max[1] - b.min[1], h = b.height_m;
-    const mat = new THREE.MeshLambertMaterial({ color: colours[b.kind] || 0x999999 });
-    const m = new THREE.Mesh(new THREE.BoxGeometry(w, d, h), mat);
-    m.position.set((b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, h / 2);
-    roomDecor.add(m);
+    add(new THREE.BoxGeometry(w, d, h), colours[b.kind] || 0x999999, (b.min[0] + b.max[0]) / 2,
+        (b.min[1] + b.max[1]) / 2, h / 2);
   }
+  const merged = mergeGeometries(parts.map((g) => { g.deleteAttribute('uv'); return g; }));
+  roomDecor.add(new THREE.Mesh(merged, new THREE.MeshLambertMaterial({ vertexColors: true })));
 }
 
 // ------------------------------------------------------------------ the character and its pose
@@ -109,21 +114,25 @@ async function loadCharacter(skel) {
   rig.loaded = true;
 }
 
-const W = [], P = [];
+const W = [], P = [], restWInv = [];
+const basis = new THREE.Quaternion(), inRoom = new THREE.Quaternion();
 function applyPose(root, rot) {        // root: [x, y, z], rot: Float64Array J*4 (wxyz, Blender basis)
   const n = rig.names.length;
+  if (!W.length) {
+    for (let j = 0; j < n; j++) { W.push(new THREE.Quaternion()); P.push(new THREE.Vector3()); restWInv.push(rig.restW[j].clone().invert()); }
+  }
   for (let j = 0; j < n; j++) {
     const p = rig.parents[j];
-    const basis = q4(rot, 4 * j);
+    basis.set(rot[4 * j + 1], rot[4 * j + 2], rot[4 * j + 3], rot[4 * j]);
     if (p < 0) {
-      W[j] = rig.restLocal[j].clone().multiply(basis);
-      P[j] = new THREE.Vector3(root[0], root[1], root[2]);
+      W[j].copy(rig.restLocal[j]).multiply(basis);
+      P[j].set(root[0], root[1], root[2]);
     } else {
-      W[j] = W[p].clone().multiply(rig.restLocal[j]).multiply(basis);
-      P[j] = rig.offsets[j].clone().applyQuaternion(W[p]).add(P[p]);
+      W[j].copy(W[p]).multiply(rig.restLocal[j]).multiply(basis);
+      P[j].copy(rig.offsets[j]).applyQuaternion(W[p]).add(P[p]);
     }
     // the bone's rotation in `room`: (our world relative to our rest) applied to its rest in `room`
-    const inRoom = W[j].clone().multiply(rig.restW[j].clone().invert()).multiply(rig.restRoom[j]);
+    inRoom.copy(W[j]).multiply(restWInv[j]).multiply(rig.restRoom[j]);
     rig.roomM[j].compose(P[j], inRoom, one);
     const parentInv = p < 0 ? rig.rootParentInv : tmpM2.copy(rig.roomM[p]).invert();
     tmpM.multiplyMatrices(parentInv, rig.roomM[j]);
@@ -233,7 +242,7 @@ function viewerInRoom(frame) {
     viewerWorld.copy(camera.position);
     viewerQ.copy(camera.quaternion);
   }
-  room.updateMatrixWorld(true);
+  room.updateWorldMatrix(false, false);           // the room only, not the whole character below it
   const p = room.worldToLocal(viewerWorld.clone());
   return { p, q: room.quaternion.clone().invert().multiply(viewerQ), world: viewerWorld.clone() };
 }
@@ -293,7 +302,14 @@ function makeCaption3d() {              // in a headset the DOM is not seen: a c
 }
 caption3d = makeCaption3d();
 
-function setStatus(text, cls) { const s = $('status'); s.textContent = text; s.className = cls || ''; }
+let shownStatus = null;
+function setStatus(text, cls) {          // the DOM only when it changes: a layout per frame costs frames
+  const key = `${text}|${cls || ''}`;
+  if (key === shownStatus) return;
+  shownStatus = key;
+  const s = $('status'); s.textContent = text; s.className = cls || '';
+}
+let shownClock = null;
 
 function renderPanel() {
   const h = live.hello;
@@ -410,9 +426,11 @@ async function setupXR() {
 }
 live.enterAR = () => $('enter-ar').click();
 
+
 // ------------------------------------------------------------------ the loop
 let lastT = performance.now();
 renderer.setAnimationLoop((now, frame) => {
+  const t0 = performance.now();
   const dt = Math.min(0.1, (now - lastT) / 1000); lastT = now;
   metrics.rafTimes.push(now);
   while (metrics.rafTimes.length && now - metrics.rafTimes[0] > 1000) metrics.rafTimes.shift();
@@ -437,11 +455,16 @@ renderer.setAnimationLoop((now, frame) => {
     }
   }
   if (live.hello) {
-    $('clock').textContent = `${(s ? s.t : live.hello.t_s).toFixed(1)} s`;
+    const clock = `${(s ? s.t : live.hello.t_s).toFixed(1)} s`;
+    if (clock !== shownClock) { shownClock = clock; $('clock').textContent = clock; }
     if (live.connected) setStatus(live.hello.paused ? 'connected · paused' : (live.hello.finished ? 'connected · finished' : 'connected'),
       live.hello.paused ? 'warn' : '');
   }
+  const r0 = performance.now();
   renderer.render(scene, camera);
+  const r1 = performance.now();
+  metrics.renderMs = 0.9 * (metrics.renderMs || 0) + 0.1 * (r1 - r0);           // smoothed, for the bench
+  metrics.scriptMs = 0.9 * (metrics.scriptMs || 0) + 0.1 * (r0 - t0);
   const v = viewerInRoom(frame);
   if (v) live.viewerRoom = v.p.toArray();
   if (ROLE !== 'operator' && live.connected) {

@@ -1,0 +1,110 @@
+"""The live session and server without a browser: the stepper, the log, the WebSocket protocol.
+
+The server is the real aiohttp application on a real socket (aiohttp's TestServer), the session
+the real stepper; the browser tier (test_live_browser.py) adds Chromium, three.js and iwer.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fva_blender.live.session import LiveSession
+from fva_blender.sim.commands import LOG_FORMAT, read_commands
+from fva_blender.sim.pipeline import rig_skeleton, run_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+AR_LAB = REPO / "scenes" / "ar_lab.toml"
+
+
+def _session(tmp_path, variant="fva", **kw) -> LiveSession:
+    sk, rm = rig_skeleton("default")
+    return LiveSession(AR_LAB, variant, rig="default", skeleton=sk, rig_map=rm, n_tasks=1,
+                       log=tmp_path / "session.jsonl", **kw)
+
+
+def test_session_steps_logs_and_replays(tmp_path):
+    s = _session(tmp_path)
+    frames = [s.tick() for _ in range(200)]
+    assert [f.k for f in frames] == list(range(200))
+    assert frames[0].events[0] == {"type": "state", "state": "introduction", "task": None}
+    assert frames[0].events[1]["text"].startswith("Hello! I am your lab assistant")
+    cmd = s.command("page1")
+    assert cmd["task"] == "A1" and cmd["k"] == 200 and cmd["t_s"] == pytest.approx(200 / 30)
+    assert s.command() is None                          # one task in this session
+    frames += [s.tick() for _ in range(10)]
+    assert {"type": "state", "state": "accept", "task": "A1"} in frames[200].events
+    assert frames[200].events[-1]["text"].startswith("Okay! I am checking")
+    data = frames[-1].encode()
+    assert len(data) == 8 * (3 + 3 + 4 * s.skeleton.n_joints)
+    assert np.frombuffer(data, "<f8")[0] == frames[-1].k
+    hello = s.hello()
+    assert [t["issued"] for t in hello["tasks"]] == [True] and hello["state"] == "accept"
+    assert [h["kind"] for h in hello["history"]] == ["said", "command", "said"]
+    assert len(hello["skeleton"]["names"]) == s.skeleton.n_joints
+    s.close()
+    lines = [json.loads(x) for x in (tmp_path / "session.jsonl").read_text().splitlines()]
+    assert lines[0]["type"] == "session" and lines[0]["format"] == LOG_FORMAT
+    steps = [x for x in lines if x["type"] == "step"]
+    assert len(steps) == 210 and steps[0]["eye_contact"] in (True, False)
+    assert read_commands(tmp_path / "session.jsonl") == [cmd["t_s"]]
+    tl = run_scenario(AR_LAB, "fva", n_tasks=1, commands=[cmd["t_s"]])
+    assert [x["state"] for x in steps] == [tl.scenario.bfsm.names[i] for i in tl.columns[0]["state"][:210]]
+    assert np.abs(np.array([x["xy"] for x in steps]) - tl.columns[0]["xy"][:210]).max() < 1e-4
+
+
+def test_head_pose_is_checked_and_aimed_at(tmp_path):
+    s = _session(tmp_path)
+    assert not s.set_head([0.0, float("nan"), 1.2]) and not s.set_head([0, 0, 500.0]) and not s.set_head("x")
+    for _ in range(60):
+        s.tick()
+    assert s.set_head([1.0, -1.3, 0.9], seq=7)
+    for _ in range(30):
+        f = s.tick()
+    assert f.head_seq == 7
+    s.close()
+    last = [json.loads(x) for x in (tmp_path / "session.jsonl").read_text().splitlines()][-1]
+    assert last["head"] == [1.0, -1.3, 0.9] and last["eye_contact"] and last["gaze_error_deg"] < 2.0
+
+
+def test_server_protocol(tmp_path):
+    from aiohttp import WSMsgType
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from fva_blender.live.server import Hub, make_app
+
+    s = _session(tmp_path)
+    glb = tmp_path / "character.glb"
+    glb.write_bytes(b"glTF")                          # only its bytes are served here
+
+    async def run():
+        hub = Hub(s, glb, {"character": "model_a"})
+        async with TestClient(TestServer(make_app(hub))) as client:
+            page = await client.get("/")
+            assert page.status == 200 and "Enter AR" in await page.text()
+            assert (await (await client.get("/character.glb")).read()) == b"glTF"
+            ws = await client.ws_connect("/ws?role=viewer")
+            hello = await ws.receive_json()
+            assert hello["type"] == "hello" and hello["tasks"][0]["id"] == "A1"
+            await ws.send_json({"type": "head", "seq": 3, "p": [0.5, -1.3, 1.1]})
+            got_frame = got_cmd = False
+            await ws.send_json({"type": "command"})
+            for _ in range(200):
+                msg = await ws.receive(timeout=5)
+                if msg.type == WSMsgType.BINARY:
+                    a = np.frombuffer(msg.data, "<f8")
+                    got_frame = got_frame or a[2] == 3          # a frame aimed with our head pose
+                elif json.loads(msg.data)["type"] == "command":
+                    got_cmd = True
+                if got_frame and got_cmd:
+                    break
+            assert got_frame and got_cmd
+            status = await (await client.get("/status")).json()
+            assert status["pages"] == 1 and status["k"] > 0
+            await ws.close()
+
+    asyncio.run(run())
+    assert np.allclose(s.head, [0.5, -1.3, 1.1])

@@ -43,7 +43,7 @@ def test_session_steps_logs_and_replays(tmp_path):
     assert np.frombuffer(data, "<f8")[0] == frames[-1].k
     hello = s.hello()
     assert [t["issued"] for t in hello["tasks"]] == [True] and hello["state"] == "accept"
-    assert [h["kind"] for h in hello["history"]] == ["said", "command", "said"]
+    assert [(h["kind"], h.get("task")) for h in hello["history"]] == [("said", None), ("command", "A1"), ("said", "A1")]
     assert len(hello["skeleton"]["names"]) == s.skeleton.n_joints
     s.close()
     lines = [json.loads(x) for x in (tmp_path / "session.jsonl").read_text().splitlines()]

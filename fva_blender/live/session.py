@@ -128,10 +128,13 @@ class LiveSession:
         text = caption_texts(self.scenario, s.state[:1], s.task[:1])[0]
         if text != self.caption:
             self.caption = text
-            events.append({"type": "caption", "text": text, "task": self._task_id(task)})
-            self.log.write("caption", s.t_s, k=s.k, text=text, task=self._task_id(task))
+            say = self.scenario.bfsm.states[st].say if text is not None else None
+            # the introduction and "Bye Bye" belong to no task (the task index stays on the last one)
+            tid = self._task_id(task) if say in ("acceptance", "completion") else None
+            events.append({"type": "caption", "text": text, "task": tid, "say": say})
+            self.log.write("caption", s.t_s, k=s.k, text=text, task=tid, say=say)
             if text is not None:
-                self.history.append({"kind": "said", "text": text, "task": self._task_id(task), "t_s": s.t_s})
+                self.history.append({"kind": "said", "text": text, "task": tid, "say": say, "t_s": s.t_s})
         chunk = self.stream.push(s.state[:1], s.xy[:1], s.heading_rad[:1], s.gesture[:1], self.head)
         err, seeking = None, False
         if chunk.trace is not None:

@@ -317,6 +317,12 @@ function renderPanel() {
   $('variant').textContent = `${h.scenario} · ${h.variant}: ${h.description}`;
   const said = {};
   for (const e of h.history) if (e.kind === 'said' && e.task) (said[e.task] = said[e.task] || []).push(e.text);
+  const other = $('said-other');             // the introduction and the goodbye belong to no task
+  other.innerHTML = '';
+  for (const e of h.history) {
+    if (e.kind !== 'said' || e.task) continue;
+    const sp = document.createElement('div'); sp.className = 'said'; sp.textContent = `agent: ${e.text}`; other.appendChild(sp);
+  }
   const list = $('tasks');
   list.innerHTML = '';
   for (const t of h.tasks) {
@@ -391,7 +397,7 @@ function applyEvents(tDisplay) {
     if (e.type === 'state') { h.state = e.state; h.task = e.task; renderPanel(); }
     if (e.type === 'caption') {
       showCaption(e.text);
-      if (e.text) { h.history.push({ kind: 'said', text: e.text, task: e.task, t_s: e.t_s }); renderPanel(); }
+      if (e.text) { h.history.push({ kind: 'said', text: e.text, task: e.task, say: e.say, t_s: e.t_s }); renderPanel(); }
     }
     if (e.type === 'finished') h.finished = true;
   }

@@ -107,6 +107,19 @@ def forward_kinematics(
     n_frames, n_joints = rotations.shape[:2]
     # BVH skeletons have identity rest frames: skip a full (F, J) product.
     local = rotations if skeleton._identity_rest else rot.mul(skeleton.rest_rotations[None], rotations)
+    animated = None if translations is None else ~np.isnan(translations[0, :, 0])
+    if n_frames * n_joints <= 128 and animated is None:
+        # A frame or two (a live runtime): per-call overhead dominates, and rot's small-batch
+        # products (one matrix product each) beat the component-first layout below.
+        wq = np.empty_like(local)
+        wp = np.empty((n_frames, n_joints, 3))
+        wq[:, 0] = local[:, 0]
+        wp[:, 0] = root_positions
+        for js in skeleton.levels:
+            ps = skeleton.parents[js]
+            wq[:, js] = rot.mul(wq[:, ps], local[:, js])
+            wp[:, js] = wp[:, ps] + rot.rotate(wq[:, ps], skeleton.offsets[js][None])
+        return wp, wq
     # Work component-first, (4, J, F): every quaternion component of a tree level is then one
     # contiguous block, which makes the per-level products about 3x faster than on (F, J, 4).
     lq = np.ascontiguousarray(local.transpose(2, 1, 0))
@@ -114,7 +127,6 @@ def forward_kinematics(
     wp = np.empty((3, n_joints, n_frames))
     wq[:, 0] = lq[:, 0]
     wp[:, 0] = np.asarray(root_positions, float).T
-    animated = None if translations is None else ~np.isnan(translations[0, :, 0])
     for js in skeleton.levels:
         ps = skeleton.parents[js]
         pq = wq[:, ps]

@@ -75,6 +75,43 @@ def server_cost(steps: int, repeats: int) -> dict:
             "repeats_ms": [round(x, 3) for x in tick_ms]}
 
 
+def _fps(driver, seconds: float) -> list[int]:
+    out, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        time.sleep(1.0)
+        out.append(driver.execute_script("return window.fvaLive.metrics.fps"))
+    return out
+
+
+def page_modes(seconds: float) -> dict:
+    """Frame rate of the seated preview with the room drawn, without it, and in an emulated
+    immersive-ar session (iwer; the room is not drawn there: the real one is)."""
+    from live_driver import LiveServer, make_driver, wait_for
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for name, query in (("preview", ""), ("preview, room off", "?room=0"), ("emulated AR", "?xr=emulate")):
+            server = LiveServer(AR_LAB, "fva", tmp / "m.jsonl", tmp / "cache")
+            driver = make_driver(tmp / "profile", 640, 480)
+            try:
+                driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride",
+                                       {"width": 640, "height": 480, "deviceScaleFactor": 1, "mobile": False})
+                driver.get(server.url + query)
+                wait_for(driver, "window.fvaLive && window.fvaLive.probe && window.fvaLive.probe()", 90, "character")
+                if "xr" in query:
+                    wait_for(driver, "!document.getElementById('enter-ar').hidden", 20, "Enter AR")
+                    driver.find_element("id", "enter-ar").click()
+                    wait_for(driver, "window.fvaLive.xr && window.fvaLive.calibrated", 20, "the AR session")
+                time.sleep(2.0)
+                f = _fps(driver, seconds)
+                out[name] = {"median": st.median(f), "min": min(f), "n": len(f), "load": load()}
+            finally:
+                driver.quit()
+                server.stop()
+    return out
+
+
 def page_figures(seconds: float, sessions: int) -> dict:
     from live_driver import LiveServer, make_driver, wait_for
 
@@ -86,7 +123,8 @@ def page_figures(seconds: float, sessions: int) -> dict:
             server = LiveServer(AR_LAB, "fva", tmp / f"s{i}.jsonl", cache)
             driver = make_driver(tmp / f"profile{i}", 640, 480)
             try:
-                driver.set_window_size(640, 480)
+                driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride",
+                                       {"width": 640, "height": 480, "deviceScaleFactor": 1, "mobile": False})
                 driver.get(server.url)
                 wait_for(driver, "window.fvaLive && window.fvaLive.probe && window.fvaLive.probe()", 90, "character")
                 inner = driver.execute_script("return [innerWidth, innerHeight]")
@@ -96,10 +134,7 @@ def page_figures(seconds: float, sessions: int) -> dict:
                                        "window.fvaLive.metrics.commandLatencyMs", 10, "the command on screen")
                 cmd_ms.append(lat[0])
                 if i == 0:                       # the frame rate over the walk out and back
-                    end = time.monotonic() + seconds
-                    while time.monotonic() < end:
-                        time.sleep(1.0)
-                        fps.append(driver.execute_script("return window.fvaLive.metrics.fps"))
+                    fps += _fps(driver, seconds)
                 head_rt += driver.execute_script("return window.fvaLive.metrics.headRoundTripMs")
                 status = server.status()
                 if status["head_to_send_ms_median"] is not None:
@@ -138,6 +173,8 @@ def main() -> None:
               f"page sent -> frame received: median {page['head_page_round_trip_ms_median']} ms "
               f"({page['head_samples']} poses)")
         print("after page:", load())
+        for name, m in page_modes(args.seconds / 2).items():
+            print(f"{name}: {m['median']} fps median (min {m['min']}, {m['n']} samples; {m['load']})")
 
 
 if __name__ == "__main__":

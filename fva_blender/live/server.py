@@ -182,5 +182,10 @@ def serve(hub: Hub, host: str, port: int, ssl_context=None, echo=print) -> None:
     scheme = "https" if ssl_context else "http"
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
     echo(f"live: {scheme}://{shown}:{port}/  (operator panel only: {scheme}://{shown}:{port}/?role=operator)")
-    web.run_app(make_app(hub), host=host, port=port, ssl_context=ssl_context, print=None,
-                handle_signals=True, shutdown_timeout=2.0)
+    from fva_blender.errors import FVAError
+
+    try:
+        web.run_app(make_app(hub), host=host, port=port, ssl_context=ssl_context, print=None,
+                    handle_signals=True, shutdown_timeout=2.0)
+    except OSError as exc:            # the port is taken, or the address is not this machine's
+        raise FVAError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None

@@ -41,6 +41,7 @@ const room = new THREE.Object3D();
 room.quaternion.copy(C);
 scene.add(room);
 const roomDecor = new THREE.Group();           // walls and furniture: hidden in AR (the real room is there)
+roomDecor.visible = params.get('room') !== '0';  // ?room=0: the agent alone in the preview too
 room.add(roomDecor);
 window.addEventListener('resize', () => {
   camera.aspect = window.innerWidth / window.innerHeight;
@@ -423,7 +424,8 @@ async function setupXR() {
     $('recalibrate').hidden = false; btn.hidden = true;
     session.addEventListener('select', () => { live.calibrated = false; });
     session.addEventListener('end', () => {
-      live.xr = null; scene.background = background; roomDecor.visible = true; $('recalibrate').hidden = true;
+      live.xr = null; scene.background = background; roomDecor.visible = params.get('room') !== '0';
+      $('recalibrate').hidden = true;
       btn.hidden = false;
       room.position.set(0, 0, 0); room.quaternion.copy(C);
     });

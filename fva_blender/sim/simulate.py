@@ -69,9 +69,8 @@ class Record:
 
 @dataclass(frozen=True)
 class Sample:
-    """One step as the record keeps it: the state after B(t, E) and the position before moving.
-
-    All (N,) arrays (xy (N, 2)); ``k`` the step index, ``t_s = k / fps``.
+    """What the motion needs of one step, as the record keeps it: the state after B(t, E) and the
+    position before moving. All (N,) arrays (xy (N, 2)); ``k`` the step index, ``t_s = k / fps``.
     """
 
     t_s: float
@@ -79,7 +78,6 @@ class Sample:
     state: np.ndarray
     xy: np.ndarray
     heading_rad: np.ndarray
-    speed_m_s: np.ndarray
     gesture: np.ndarray
     task: np.ndarray
 
@@ -318,8 +316,8 @@ class Simulator:
             due = np.flatnonzero(self.walking[self.state])
             if len(due):
                 self._plan(due)
-        self.sample = Sample(t, self.k, self.state.copy(), self.xy.copy(), self.heading.copy(), self.speed.copy(),
-                             self.gesture.copy(), self.task.copy())
+        self.sample = Sample(t, self.k, self.state.copy(), self.xy.copy(), self.heading.copy(), self.gesture.copy(),
+                             self.task.copy())
         if self.record is not None and self.k < len(self.record.t_s):
             self._write(t)
         self._move()

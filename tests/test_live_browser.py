@@ -69,6 +69,14 @@ def head_error_deg(p: dict, viewer=None) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))
 
 
+def one_second_later(driver) -> dict:
+    """Wait until the page shows a frame 1 s of simulation after now (30 steps; a loaded machine
+    may run the clock late, a fixed sleep would then measure less), and probe it."""
+    k0 = driver.execute_script("return window.fvaLive.metrics.displayedK")
+    wait_for(driver, f"window.fvaLive.metrics.displayedK >= {k0 + 30}", 20, "1 s of simulation")
+    return driver.execute_script("return window.fvaLive.probe()")
+
+
 def _log(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
@@ -83,8 +91,7 @@ def test_fva_session_intro_task_eye_contact_and_replay(tmp_path, cache):
         # eye contact follows the head: moved 1 m sideways and 0.3 m down, measured 1 s later
         seated = head_error_deg(driver.execute_script("return window.fvaLive.probe()"))
         driver.execute_script("window.fvaLive.setHead(arguments[0])", MOVED.tolist())
-        time.sleep(1.0)
-        p = driver.execute_script("return window.fvaLive.probe()")
+        p = one_second_later(driver)
         assert np.allclose(p["viewer"], MOVED, atol=1e-6)
         moved = head_error_deg(p)
         driver.save_screenshot(str(tmp_path / "moved.png"))
@@ -144,8 +151,7 @@ def test_default_variant_makes_no_eye_contact(tmp_path, cache):
     try:
         wait_for(driver, "window.fvaLive.caption", 20, "the introduction")
         driver.execute_script("window.fvaLive.setHead(arguments[0])", MOVED.tolist())
-        time.sleep(1.0)
-        err = head_error_deg(driver.execute_script("return window.fvaLive.probe()"))
+        err = head_error_deg(one_second_later(driver))
         assert err > 15.0, err                  # the head stays straight ahead, ~37 degrees off
     finally:
         _close(server, driver)
@@ -163,11 +169,9 @@ def test_webxr_emulated_headset_eye_contact(tmp_path, cache):
         assert mode["mode"] == "immersive-ar" and mode["blend"] in ("alpha-blend", "additive"), mode
         start = np.array(wait_for(driver, "window.fvaLive.viewer()", 10, "a viewer pose"))
         assert np.allclose(start[:2], SEAT_EYE[:2], atol=1e-6)           # calibrated: the chair under the headset
-        time.sleep(1.0)
-        assert head_error_deg(driver.execute_script("return window.fvaLive.probe()")) < 2.0
+        assert head_error_deg(one_second_later(driver)) < 2.0
         driver.execute_script("const d = window.fvaLive.xrDevice.position; d.set(d.x + 1.0, d.y - 0.3, d.z)")
-        time.sleep(1.0)
-        p = driver.execute_script("return window.fvaLive.probe()")
+        p = one_second_later(driver)
         assert np.allclose(p["viewer"], start + [1.0, 0.0, -0.3], atol=1e-4) and p["xr"]
         assert head_error_deg(p) < 2.0
         driver.save_screenshot(str(tmp_path / "xr.png"))

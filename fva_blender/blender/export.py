@@ -51,10 +51,11 @@ def export_character(character, path: str | Path, fps: float, *, verbose: bool =
     return path.resolve()
 
 
-def _export_gltf(tmp: Path, animations: bool = True) -> None:
+def _export_gltf(tmp: Path, animations: bool = True, apply_modifiers: bool = False) -> None:
     # SCENE mode bakes what the scene evaluates (gait + layers) into a single animation.
     bpy.ops.export_scene.gltf(
         filepath=str(tmp), export_format="GLB", use_selection=True, export_animations=animations,
+        export_apply=apply_modifiers,
         export_animation_mode="SCENE", export_nla_strips_merged_animation_name="gait",
         export_force_sampling=True, export_frame_step=1, export_anim_slide_to_zero=True,
         export_optimize_animation_size=False, export_reset_pose_bones=True,
@@ -119,9 +120,14 @@ def import_for_check(path: str | Path, fps: float):
     return armatures[0]
 
 
-def export_rest_character(rig, out: str | Path, *, verbose: bool = False) -> dict:
+def export_rest_character(rig, out: str | Path, *, detail: float = 1.0, verbose: bool = False) -> dict:
     """The character ``rig`` in its rest pose, without animation, as ``.glb`` (for a live runtime
-    that poses the bones itself, ``fva scenario live``); returns facts about it (bones, seconds)."""
+    that poses the bones itself, ``fva scenario live``); returns facts about it (bones, seconds).
+
+    detail : fraction of the mesh's triangles to keep (Blender's collapse decimation, before the
+    armature so the skin weights follow); 1 keeps the mesh as it is. A software-rendered page
+    skins every vertex on the CPU, so the live page asks for a lighter mesh.
+    """
     import time
 
     from fva_blender.blender.character import build_character
@@ -129,17 +135,29 @@ def export_rest_character(rig, out: str | Path, *, verbose: bool = False) -> dic
     out = Path(out)
     if out.suffix.lower() != ".glb":
         raise FVAError(f"the live character is written as .glb, got '{out.suffix}'", path=out)
+    if not 0.0 < detail <= 1.0:
+        raise FVAError(f"detail must be in (0, 1], got {detail:g}")
     t0 = time.perf_counter()
     session.reset()
     character = build_character(rig, verbose=verbose)
     objects = [character.rig, *character.meshes]
+    triangles = 0
+    for mesh in character.meshes:
+        if detail < 1.0:
+            mod = mesh.modifiers.new("live_detail", "DECIMATE")
+            mod.ratio = detail
+            mod.use_collapse_triangulate = True
+            with bpy.context.temp_override(object=mesh):
+                bpy.ops.object.modifier_move_to_index(modifier=mod.name, index=0)
+        triangles += sum(len(p.vertices) - 2 for p in mesh.data.polygons)
     with atomic_path(out) as tmp, _scene_state(bpy.context.scene, objects), session.quiet(verbose):
         try:
-            _export_gltf(tmp, animations=False)
+            _export_gltf(tmp, animations=False, apply_modifiers=detail < 1.0)
         except RuntimeError as exc:
             raise FVAError(f"Blender could not export: {str(exc).strip()}", path=out) from None
     sk = character.skeleton
-    return {"file": str(out.resolve()), "character": character.name, "bones": list(sk.names),
+    return {"file": str(out.resolve()), "character": character.name, "detail": detail,
+            "source_triangles": triangles, "bones": list(sk.names),
             "parents": sk.parents.tolist(), "offsets": sk.offsets.tolist(),
             "rest_rotations": sk.rest_rotations.tolist(), "export_s": round(time.perf_counter() - t0, 3),
             "blender_version": bpy.app.version_string}

@@ -20,6 +20,9 @@ from fva_blender import __version__
 from fva_blender.errors import FVAError
 
 DEFAULT_CACHE = Path.home() / ".cache" / "fva_blender" / "live"
+# Fraction of the mesh's triangles the page gets: headsets have GPUs, but the preview in a
+# software-rendered browser (and the tests' SwiftShader) skins every vertex on the CPU.
+DETAIL = 0.3
 
 
 def cache_key(rig: str | Path) -> str:
@@ -27,7 +30,7 @@ def cache_key(rig: str | Path) -> str:
     from fva_blender.retarget.maps import definition_path
 
     path = definition_path(rig) or (Path(rig) if Path(rig).is_file() else None)
-    h = hashlib.sha256(f"{rig}|{__version__}".encode())
+    h = hashlib.sha256(f"{rig}|{__version__}|{DETAIL}".encode())
     if path is not None:
         h.update(Path(path).read_bytes())
     stem = Path(str(rig)).stem.replace(" ", "_") or "character"
@@ -63,7 +66,7 @@ def main(argv: list[str]) -> int:
     from fva_blender.io.atomic import write_text_atomic
 
     rig, out = argv
-    facts = export_rest_character(rig, out)
+    facts = export_rest_character(rig, out, detail=DETAIL)
     write_text_atomic(Path(out).with_suffix(".json"), json.dumps(facts))
     return 0
 

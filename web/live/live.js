@@ -29,6 +29,14 @@ renderer.setSize(window.innerWidth, window.innerHeight);
 renderer.xr.enabled = true;
 renderer.xr.setReferenceSpaceType('local-floor');
 $('view').appendChild(renderer.domElement);
+const glInfo = (() => {
+  const gl = renderer.getContext();
+  const ext = gl.getExtension('WEBGL_debug_renderer_info');
+  return ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
+})();
+const LIGHT_SHADING = params.get('shading') === 'light' ||
+  (params.get('shading') !== 'full' && /swiftshader|llvmpipe|software/i.test(glInfo));
+live.renderer = { gl: glInfo, lightShading: LIGHT_SHADING };
 const scene = new THREE.Scene();
 const background = new THREE.Color(0x3a3f45);
 scene.background = background;
@@ -83,7 +91,15 @@ async function loadCharacter(skel) {
   const model = gltf.scene;
   model.quaternion.copy(C).invert();              // the file is Y-up; inside `room` we want Z-up again
   room.add(model);
-  model.traverse((o) => { if (o.isMesh) o.frustumCulled = false; });
+  rig.model = model;
+  model.traverse((o) => {
+    if (!o.isMesh) return;
+    o.frustumCulled = false;
+    if (LIGHT_SHADING) {   // a software renderer: the file's PBR materials cost a third of the frame rate
+      const m = o.material;
+      o.material = new THREE.MeshLambertMaterial({ color: m.color, map: m.map || null });
+    }
+  });
   room.updateMatrixWorld(true);
   const roomInv = new THREE.Matrix4().copy(room.matrixWorld).invert();
   rig.names = skel.names;
@@ -199,7 +215,15 @@ function resetHead() {
   const p = live.hello && live.hello.participant;
   if (p) Object.assign(head, { x: p.eye_m[0], y: p.eye_m[1], z: p.eye_m[2], yaw: 0, pitch: 0 });
 }
-window.addEventListener('keydown', (e) => { keys.add(e.key.toLowerCase()); if (e.key.toLowerCase() === 'r') resetHead(); });
+window.addEventListener('keydown', (e) => {
+  const k = e.key.toLowerCase();
+  keys.add(k);
+  if (k === 'r') resetHead();
+  if (k === 'h' && !live.xr) roomDecor.visible = !roomDecor.visible;     // the agent alone
+});
+live.showRoom = (on) => { roomDecor.visible = !!on; };
+live.showAgent = (on) => { if (rig.model) rig.model.visible = !!on; };
+live.triangles = () => { let n = 0; rig.model.traverse((o) => { if (o.isMesh) n += o.geometry.index ? o.geometry.index.count / 3 : o.geometry.attributes.position.count / 3; }); return n; };
 window.addEventListener('keyup', (e) => keys.delete(e.key.toLowerCase()));
 let drag = null;
 renderer.domElement.addEventListener('pointerdown', (e) => { drag = [e.clientX, e.clientY]; });

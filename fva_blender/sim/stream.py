@@ -89,7 +89,11 @@ class AgentStream:
         self.walk_frames = 0
 
     def _floor_lift(self, found) -> float:
-        """Height that puts the lowest foot contact of the idle and of every stride on z = 0."""
+        """Height that puts the lowest foot contact of the idle and of every stride on z = 0.
+
+        Not the blends between them: on ``ar_lab`` that would float the standing feet ~5 cm to
+        spare 13 of 1056 frames a 1-3 cm dip while the agent starts or stops.
+        """
         stand = idle.idle(1.0, self.fps, leg_length_m=self.legs)
         world = [stand.world_rotations] + [c.world_rotations for c in self.cycles.values()]
         hips = [stand.hips_positions] + [c.offsets for c in self.cycles.values()]

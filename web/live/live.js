@@ -57,14 +57,28 @@ window.addEventListener('resize', () => {
   renderer.setSize(window.innerWidth, window.innerHeight);
 });
 
+// The room's faces are flat, so their lighting is one value per face: baked into vertex colours and
+// drawn unlit, which saves a lit full-screen pass (a third of the frame rate in SwiftShader).
+const ROOM_LIGHT = new THREE.Vector3(1, -2, 4).normalize();       // the sun, in room coordinates
+function shade(normal) {
+  return Math.min(1, 0.55 + 0.2 * normal.z + 0.35 * Math.max(0, normal.dot(ROOM_LIGHT)));
+}
+
 function buildRoom(r) {                // one merged mesh: each draw call costs milliseconds in SwiftShader
   roomDecor.clear();
   const parts = [];
+  const n = new THREE.Vector3();
   const add = (geo, colour, x, y, z) => {
+    geo = geo.toNonIndexed();
     geo.translate(x, y, z);
-    const c = new THREE.Color(colour), n = geo.attributes.position.count;
-    geo.setAttribute('color', new THREE.Float32BufferAttribute(new Array(n).fill(0).flatMap(() => [c.r, c.g, c.b]), 3));
-    parts.push(geo.index ? geo.toNonIndexed() : geo);
+    const c = new THREE.Color(colour), normals = geo.attributes.normal, cols = [];
+    for (let i = 0; i < normals.count; i++) {
+      const k = shade(n.fromBufferAttribute(normals, i));
+      cols.push(c.r * k, c.g * k, c.b * k);
+    }
+    geo.setAttribute('color', new THREE.Float32BufferAttribute(cols, 3));
+    geo.deleteAttribute('uv');
+    parts.push(geo);
   };
   for (const b of r.floor) {
     const w = b.max[0] - b.min[0], d = b.max[1] - b.min[1];
@@ -76,8 +90,7 @@ function buildRoom(r) {                // one merged mesh: each draw call costs 
     add(new THREE.BoxGeometry(w, d, h), colours[b.kind] || 0x999999, (b.min[0] + b.max[0]) / 2,
         (b.min[1] + b.max[1]) / 2, h / 2);
   }
-  const merged = mergeGeometries(parts.map((g) => { g.deleteAttribute('uv'); return g; }));
-  roomDecor.add(new THREE.Mesh(merged, new THREE.MeshLambertMaterial({ vertexColors: true })));
+  roomDecor.add(new THREE.Mesh(mergeGeometries(parts), new THREE.MeshBasicMaterial({ vertexColors: true })));
 }
 
 // ------------------------------------------------------------------ the character and its pose

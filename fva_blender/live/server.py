@@ -38,6 +38,7 @@ class Hub:
         self._head_at: float | None = None
         self._ids = 0
         self.started = asyncio.Event()           # the clock starts when the first page connects
+        self.wake = asyncio.Event()              # an operator command: step now, not at the next tick
 
     async def broadcast_json(self, msg: dict) -> None:
         text = json.dumps(msg)
@@ -53,9 +54,13 @@ class Hub:
         next_t = loop.time()
         while True:
             now = loop.time()
-            if now < next_t:
-                await asyncio.sleep(next_t - now)
+            if now < next_t and not self.wake.is_set():
+                try:
+                    await asyncio.wait_for(self.wake.wait(), next_t - now)
+                except asyncio.TimeoutError:
+                    pass
                 continue
+            self.wake.clear()
             if s.paused:
                 next_t = loop.time() + dt
                 await asyncio.sleep(dt)
@@ -113,6 +118,8 @@ class Hub:
                 self._head_at = time.perf_counter()
         elif kind == "command":
             rec = s.command(page["id"])
+            if rec is not None:
+                self.wake.set()           # its step runs at once (the clock then stays a step ahead)
             await self.broadcast_json({"type": "command", **rec} if rec else
                                       {"type": "notice", "text": "every task's command has been given"})
         elif kind == "pause":

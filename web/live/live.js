@@ -12,7 +12,7 @@ import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
 const params = new URLSearchParams(location.search);
 const ROLE = params.get('role') === 'operator' ? 'operator' : 'viewer';
-const DELAY_MS = 40;               // playout delay: interpolate between the two samples around now - delay
+const DELAY_MS = 30;               // playout delay: interpolate between the two samples around now - delay
 const $ = (id) => document.getElementById(id);
 if (ROLE === 'operator') document.body.classList.add('operator-only');
 

@@ -43,7 +43,7 @@ from fva_blender.retarget.maps import RigMap, normalize_name
 from fva_blender.retarget.solve import from_canonical, load_rig_skeleton, segment_directions
 
 FORWARD = np.array([0.0, -1.0, 0.0])        # the canonical facing direction
-_X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+_Z = np.array([0.0, 0.0, 1.0])
 _CHAIN = ("hips", "spine", "spine1", "spine2", "neck", "head")
 _I_NECK, _I_HEAD, _I_CHEST = CANONICAL_INDEX["neck"], CANONICAL_INDEX["head"], CANONICAL_INDEX[CANONICAL_PARENT["neck"]]
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,7 +63,7 @@ class AgentStream:
     scenario, cues : as simulated (``sim.pipeline.Prepared``); fps : the timeline's step rate.
     """
 
-    def __init__(self, scenario, cues, skeleton, rig_map, fps: float, *, agent: int = 0):
+    def __init__(self, scenario, cues, skeleton, rig_map, fps: float):
         self.scenario, self.cues, self.skeleton, self.rig_map = scenario, cues, skeleton, rig_map
         self.fps = float(fps)
         found = rig_map.resolve(skeleton)
@@ -203,7 +203,7 @@ def agent_motion(timeline, skeleton, rig_map, *, agent: int = 0, fps: float | No
     """
     col = timeline.columns[agent]
     sc = timeline.scenario
-    stream = AgentStream(sc, timeline.cues, skeleton, rig_map, timeline.fps, agent=agent)
+    stream = AgentStream(sc, timeline.cues, skeleton, rig_map, timeline.fps)
     eye = np.asarray(sc.participant.eye_m) if sc.participant is not None else np.array([0.0, 0.0, 1.6])
     chunk = stream.push(col["state"], col["xy"], col["heading_rad"], col["gesture"], eye)
     motion = Motion(skeleton, chunk.rotations, chunk.root, timeline.fps,

@@ -14,6 +14,7 @@ page: a page that reloads gets the whole session back in its ``hello``.
 from __future__ import annotations
 
 import asyncio
+import collections
 import json
 import time
 from pathlib import Path
@@ -24,6 +25,45 @@ from fva_blender.live.session import LiveSession
 
 WEB = Path(__file__).resolve().parents[2] / "web"
 MAX_BEHIND_S = 0.25           # further behind real time than this: resynchronise rather than burst
+QUEUE_FRAMES = 30             # a page that lags further behind loses its oldest frames, not the others' pace
+
+
+class Outbox:
+    """One page's messages, sent by its own task: a stalled page (a headset taking its time,
+    a slow network) never holds up the tick or the other pages. Frames beyond ``QUEUE_FRAMES``
+    are dropped oldest first; events are kept (a page that reconnects gets the state anyway)."""
+
+    def __init__(self, ws: web.WebSocketResponse):
+        self.ws, self.items, self.ready = ws, collections.deque(), asyncio.Event()
+        self.frames = 0
+        self.task = asyncio.create_task(self._run())
+
+    def put(self, item) -> None:
+        if isinstance(item, bytes):
+            self.frames += 1
+            if self.frames > QUEUE_FRAMES:
+                for i, old in enumerate(self.items):
+                    if isinstance(old, bytes):
+                        del self.items[i]
+                        self.frames -= 1
+                        break
+        self.items.append(item)
+        self.ready.set()
+
+    async def _run(self) -> None:
+        try:
+            while not self.ws.closed:
+                await self.ready.wait()
+                self.ready.clear()
+                while self.items and not self.ws.closed:
+                    item = self.items.popleft()
+                    if isinstance(item, bytes):
+                        self.frames -= 1
+                        await self.ws.send_bytes(item)
+                    else:
+                        await self.ws.send_str(item)
+        except (ConnectionError, RuntimeError):
+            pass                      # the page went away; its handler cleans up
 
 
 class Hub:
@@ -32,6 +72,7 @@ class Hub:
     def __init__(self, session: LiveSession, character: Path, character_facts: dict, echo=None):
         self.session, self.character, self.character_facts = session, character, character_facts
         self.pages: dict[web.WebSocketResponse, dict] = {}
+        self.outboxes: dict[web.WebSocketResponse, Outbox] = {}
         self.echo = echo or (lambda *_: None)
         self.sent = 0
         self.head_to_send_s: list[float] = []   # head pose received -> first frame using it sent
@@ -40,11 +81,10 @@ class Hub:
         self.started = asyncio.Event()           # the clock starts when the first page connects
         self.wake = asyncio.Event()              # an operator command: step now, not at the next tick
 
-    async def broadcast_json(self, msg: dict) -> None:
+    def broadcast_json(self, msg: dict) -> None:
         text = json.dumps(msg)
-        for ws in list(self.pages):
-            if not ws.closed:
-                await ws.send_str(text)
+        for box in self.outboxes.values():
+            box.put(text)
 
     async def tick_forever(self) -> None:
         s = self.session
@@ -67,14 +107,14 @@ class Hub:
                 continue
             frame = s.tick()
             data = frame.encode()
-            for ws in list(self.pages):
-                if not ws.closed:
-                    await ws.send_bytes(data)
+            for box in self.outboxes.values():
+                box.put(data)
             if self._head_at is not None:
                 self.head_to_send_s.append(time.perf_counter() - self._head_at)
                 self._head_at = None
             for ev in frame.events:
-                await self.broadcast_json({**ev, "k": frame.k, "t_s": frame.t_s})
+                self.broadcast_json({**ev, "k": frame.k, "t_s": frame.t_s})
+            await asyncio.sleep(0)            # let the outboxes send before the next step
             self.sent += 1
             next_t += dt
             if loop.time() - next_t > MAX_BEHIND_S:
@@ -92,19 +132,23 @@ class Hub:
         if not self.started.is_set():
             self.echo(f"{page['id']} ({page['role']}) connected from {page['peer']}: the session starts")
             self.started.set()
-        await ws.send_str(json.dumps({**s.hello(), "page": page["id"]}))
+        box = self.outboxes[ws] = Outbox(ws)
+        box.put(json.dumps({**s.hello(), "page": page["id"]}))
         if s.last_frame is not None:
-            await ws.send_bytes(s.last_frame.encode())
+            box.put(s.last_frame.encode())
         try:
             async for msg in ws:
                 if msg.type == WSMsgType.TEXT:
-                    await self._message(page, msg.data)
+                    self._message(page, msg.data)
         finally:
             self.pages.pop(ws, None)
+            self.outboxes.pop(ws, None)
+            box.ready.set()
+            box.task.cancel()
             s.log.write("client", s.t_s, event="disconnect", id=page["id"], role=page["role"])
         return ws
 
-    async def _message(self, page: dict, text: str) -> None:
+    def _message(self, page: dict, text: str) -> None:
         s = self.session
         try:
             msg = json.loads(text)
@@ -120,11 +164,11 @@ class Hub:
             rec = s.command(page["id"])
             if rec is not None:
                 self.wake.set()           # its step runs at once (the clock then stays a step ahead)
-            await self.broadcast_json({"type": "command", **rec} if rec else
-                                      {"type": "notice", "text": "every task's command has been given"})
+            self.broadcast_json({"type": "command", **rec} if rec else
+                                {"type": "notice", "text": "every task's command has been given"})
         elif kind == "pause":
             s.set_paused(bool(msg.get("paused")), page["id"])
-            await self.broadcast_json({"type": "pause", "paused": s.paused, "t_s": s.t_s})
+            self.broadcast_json({"type": "pause", "paused": s.paused, "t_s": s.t_s})
 
     def status(self) -> dict:
         import statistics as st

@@ -235,8 +235,7 @@ window.addEventListener('keydown', (e) => {
   if (k === 'h' && !live.xr) roomDecor.visible = !roomDecor.visible;     // the agent alone
 });
 live.showRoom = (on) => { roomDecor.visible = !!on; };
-live.showAgent = (on) => { if (rig.model) rig.model.visible = !!on; };
-live.triangles = () => { let n = 0; rig.model.traverse((o) => { if (o.isMesh) n += o.geometry.index ? o.geometry.index.count / 3 : o.geometry.attributes.position.count / 3; }); return n; };
+
 window.addEventListener('keyup', (e) => keys.delete(e.key.toLowerCase()));
 let drag = null;
 renderer.domElement.addEventListener('pointerdown', (e) => { drag = [e.clientX, e.clientY]; });

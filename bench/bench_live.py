@@ -21,15 +21,16 @@
 The machine is shared (2 cores, about six engineers): every figure is printed with the load
 average before and after.
 
-Measured 2026-12-19 on the shared 2-core machine, load average 6-10 throughout, three full runs
-(the last two after the page's room became one unlit mesh, the last after commands step at once):
-server per step 3.25 / 2.96 / 4.88 ms CPU = 9.8 / 8.9 / 14.6 % of a core at 30 Hz (bare
-simulation step 0.45 / 0.41 / 0.62 ms: the same x7.2-7.8 ratio, the machine's speed moved 1.5x);
-earlier in-process runs 2.8 and 3.0 ms. Page 640x480 (SwiftShader) during the walk: 23.0 / 22.5 /
-27.0 fps median; seated preview 21.5 / 23.5 / 28.5, without the room 36 / 28.5 / 30, emulated AR
-(iwer) 18 / 21 / 12. Command -> on screen, median of 5 sessions: 92 / 142 / 93 ms. Head pose
-received -> frame sent: 24.8 / 23.0 / 21.0 ms median; page sent -> frame received 31.6 / 29.7 /
-29.9 ms.
+Measured 2026-12-19 on the shared 2-core machine, load average 6-10 throughout, four full runs
+(the last three after the page's room became one unlit mesh, the last two after commands step at
+once, the last with per-page outboxes): server per step 3.25 / 2.96 / 4.88 / 4.24 ms CPU = 9.8 /
+8.9 / 14.6 / 12.7 % of a core at 30 Hz (bare simulation step 0.45 / 0.41 / 0.62 / 0.56 ms: the
+same x7.2-7.8 ratio, the machine's speed moved 1.5x); two more server-only runs 3.05, 4.08 ms;
+median of the six 3.67 ms = 11 %. Page 640x480 (SwiftShader) during the walk: 23.0 / 22.5 / 27.0
+/ 25.0 fps median; seated preview 21.5 / 23.5 / 28.5 / 28.0, without the room 36 / 28.5 / 30 /
+31, emulated AR (iwer) 18 / 21 / 12 / 22. Command -> on screen, median of 5 sessions: 92 / 142 /
+93 / 97 ms. Head pose received -> frame sent: 24.8 / 23.0 / 21.0 / 21.7 ms median; page sent ->
+frame received 31.6 / 29.7 / 29.9 / 30.0 ms.
 """
 from __future__ import annotations
 

@@ -40,6 +40,10 @@ from fva_blender.sim.scenario import GESTURES
 
 _Z = np.array([0.0, 0.0, 1.0])
 SPEED_TAU_FRAMES = 2.0        # the blend's speed: one-pole low-pass, time constant in steps
+# Gaze re-solves with the eyes where the turned head puts them. On ar_lab (FVA, model A) 2 passes
+# leave a mean error of 0.10 degrees (max 0.92) against 0.05 (max 1.00) for apply_gaze's default 3,
+# and cost a sixth less per frame, which a live runtime pays 30 times a second.
+GAZE_ITERATIONS = 2
 
 
 @dataclass(frozen=True)
@@ -83,7 +87,7 @@ class AgentStream:
         # carried from one push to the next
         self.frame, self.xy, self.dist, self.speed, self.heading = 0, None, 0.0, 0.0, None
         self.gesture, self.layers, self.started = 0, [], []
-        self.gaze_state, self.eye_state = GazeState("base"), eyes.EyeState()
+        self.gaze_state, self.eye_state = GazeState("base", GAZE_ITERATIONS), eyes.EyeState()
         self.last = None
         self.used: dict[str, dict] = {}
         self.walk_frames = 0

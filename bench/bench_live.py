@@ -21,16 +21,17 @@
 The machine is shared (2 cores, about six engineers): every figure is printed with the load
 average before and after.
 
-Measured 2026-12-19 on the shared 2-core machine, load average 6-10 throughout, four full runs
-(the last three after the page's room became one unlit mesh, the last two after commands step at
-once, the last with per-page outboxes): server per step 3.25 / 2.96 / 4.88 / 4.24 ms CPU = 9.8 /
-8.9 / 14.6 / 12.7 % of a core at 30 Hz (bare simulation step 0.45 / 0.41 / 0.62 / 0.56 ms: the
-same x7.2-7.8 ratio, the machine's speed moved 1.5x); two more server-only runs 3.05, 4.08 ms;
-median of the six 3.67 ms = 11 %. Page 640x480 (SwiftShader) during the walk: 23.0 / 22.5 / 27.0
-/ 25.0 fps median; seated preview 21.5 / 23.5 / 28.5 / 28.0, without the room 36 / 28.5 / 30 /
-31, emulated AR (iwer) 18 / 21 / 12 / 22. Command -> on screen, median of 5 sessions: 92 / 142 /
-93 / 97 ms. Head pose received -> frame sent: 24.8 / 23.0 / 21.0 / 21.7 ms median; page sent ->
-frame received 31.6 / 29.7 / 29.9 / 30.0 ms.
+Measured 2026-12-19 on the shared 2-core machine, five full runs (load average 6-10 for the
+first four, 4-5 for the fifth; the code improved between them: the room one unlit mesh from run 2,
+commands stepped at once from run 3, per-page outboxes from run 4, two gaze passes in run 5):
+server per step 3.25 / 2.96 / 4.88 / 4.24 / 2.42 ms CPU = 9.8 / 8.9 / 14.6 / 12.7 / 7.3 % of a
+core at 30 Hz (bare simulation step 0.45 / 0.41 / 0.62 / 0.56 / 0.36 ms; ratio 7.2-7.8, 6.7 with
+two gaze passes: the machine's own speed moved 1.7x). Page 640x480 (SwiftShader) during the walk:
+23.0 / 22.5 / 27.0 / 25.0 / 32.5 fps median; seated preview 21.5 / 23.5 / 28.5 / 28.0 / 30.0,
+without the room 36 / 28.5 / 30 / 31 / 35.5, emulated AR (iwer) 18 / 21 / 12 / 22 / 26. Command
+-> on screen, median of 5 sessions: 92 / 142 / 93 / 97 / 90 ms. Head pose received -> frame sent:
+24.8 / 23.0 / 21.0 / 21.7 / 17.9 ms median; page sent -> frame received 31.6 / 29.7 / 29.9 / 30.0
+/ 23.9 ms.
 """
 from __future__ import annotations
 

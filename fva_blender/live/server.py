@@ -75,7 +75,7 @@ class Hub:
         self.outboxes: dict[web.WebSocketResponse, Outbox] = {}
         self.echo = echo or (lambda *_: None)
         self.sent = 0
-        self.head_to_send_s: list[float] = []   # head pose received -> first frame using it sent
+        self.head_to_send_s = collections.deque(maxlen=900)   # head pose received -> first frame using it sent
         self._head_at: float | None = None
         self._ids = 0
         self.started = asyncio.Event()           # the clock starts when the first page connects
@@ -174,8 +174,7 @@ class Hub:
         import statistics as st
 
         s = self.session
-        ticks = s.tick_s[-600:]
-        h = self.head_to_send_s[-600:]
+        ticks, h = list(s.tick_s), list(self.head_to_send_s)
         return {"t_s": s.t_s, "k": s.sim.k, "paused": s.paused, "finished": s.finished, "pages": len(self.pages),
                 "state": None if s.state is None else s.scenario.bfsm.names[s.state],
                 "tick_cpu_ms_median": round(1000 * st.median(ticks), 3) if ticks else None,

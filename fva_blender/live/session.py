@@ -10,6 +10,7 @@ what was said, the current state and caption) is kept here, not in the page.
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 from dataclasses import dataclass, field
@@ -65,7 +66,7 @@ class LiveSession:
         self.history: list[dict] = []          # what was said and done, in order
         self.commands: list[dict] = []
         self.last_frame: Frame | None = None
-        self.tick_s: list[float] = []          # compute time per step (CPU of this process)
+        self.tick_s: collections.deque = collections.deque(maxlen=900)   # CPU per step, the last 30 s
         self.log = SessionLog(log, {"scenario": sc.name, "scene_file": str(sc.path), "variant": variant,
                                     "rig": str(rig), "fps": self.fps, "n_tasks": len(self.tasks)})
 

@@ -366,7 +366,9 @@ function renderPanel() {
     const li = document.createElement('li');
     li.dataset.task = t.id;
     li.className = (t.issued ? 'issued' : '') + (h.task === t.id ? ' current' : '');
-    li.innerHTML = `<b>${t.id}</b> ${t.description}: “${t.command}”`;
+    const id = document.createElement('b');
+    id.textContent = t.id;
+    li.append(id, ` ${t.description}: “${t.command}”`);     // text nodes: the scenario's words, never markup
     for (const s of said[t.id] || []) {
       const sp = document.createElement('span'); sp.className = 'said'; sp.textContent = `agent: ${s}`; li.appendChild(sp);
     }

@@ -15,7 +15,7 @@ from fva_blender.stimuli import batch
 from fva_blender.stimuli.expand import parse_shard, sha256_file, shard
 from fva_blender.behavior.agents import AgentSpec
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec
-from fva_blender.stimuli.manifest import CSV_HEADER, ManifestError, read_manifest, write_manifest
+from fva_blender.io.manifest import CSV_HEADER, ManifestError, read_manifest, write_manifest
 from fva_blender.stimuli.run import file_names, record_path
 from fva_blender.errors import SceneError
 
@@ -139,7 +139,7 @@ def test_read_manifest_errors_name_key(tmp_path):
     doc["stimuli"][0]["agents"][0]["side"] = "left"
     del doc["stimuli"][0]["sha256"]
     path.write_text(json.dumps(doc))
-    with pytest.raises(ManifestError, match=r"'stimuli\[0\]\.sha256' is missing"):
+    with pytest.raises(ManifestError, match=r"stimuli\[0\]\.sha256: missing"):
         read_manifest(path)
     with pytest.raises(ManifestError, match="format"):
         write_manifest(tmp_path, {"format": "x"})
@@ -253,3 +253,29 @@ def test_measured_sides_must_match_the_manifest():
     check_sides(job, {"agents": [{"label": "r1.0", "side": "left"}, {"label": "r1.1", "side": "right"}]})
     with pytest.raises(RenderError, match="should stand left but was rendered right"):
         check_sides(job, {"agents": [{"label": "r1.0", "side": "right"}]})
+
+
+def test_default_jobs_are_the_cores_this_process_may_use_within_memory(monkeypatch):
+    from fva_blender.stimuli import executors
+
+    monkeypatch.setattr(executors.os, "sched_getaffinity", lambda pid: {0, 3, 5})
+    monkeypatch.setattr(executors, "_available_memory", lambda: 64 << 30)
+    assert executors.default_workers() == 3                      # the allowed cores, not os.cpu_count()
+    monkeypatch.setattr(executors, "_available_memory", lambda: int(2.5 * (1 << 30)))
+    assert executors.default_workers() == 2                      # memory for two workers only
+    monkeypatch.setattr(executors, "_available_memory", lambda: 1 << 20)
+    assert executors.default_workers() == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--control", "inverted"], "--control inverted needs --style points and --engine fast"),
+    (["--style", "points", "--dots", "13", "--engine", "workbench"], "--dots 13 needs --style points and --engine fast"),
+])
+def test_point_light_controls_need_points_on_the_fast_engine(tmp_path, args, message):
+    (tmp_path / "walks").mkdir()
+    (tmp_path / "walks" / "a.bvh").write_bytes((REPO / "mocap" / "default_walk.bvh").read_bytes())
+    from fva_blender.cli import main
+
+    res = CliRunner().invoke(main, ["stimuli", "skeletons", str(tmp_path / "walks"), "-o", str(tmp_path / "out"), *args])
+    assert res.exit_code == 2 and message in res.output and res.output.count("\n") == 1
+    assert not (tmp_path / "out").exists()

@@ -165,6 +165,40 @@ def frame_differences(frames: np.ndarray) -> np.ndarray:
     return np.abs(np.diff(f, axis=0)).mean(axis=(1, 2, 3))
 
 
+class MotionEnergy:
+    """Motion energy of a clip: the mean absolute difference of consecutive frames' luma (0-255;
+    Y' = 0.299 R + 0.587 G + 0.114 B, the weights of OpenCV's grey and of the video's own Y'
+    plane), over every pixel and every pair of frames. Frames are fed one by one (``add``), so a
+    renderer measures what it draws without keeping the clip (~0.3 ms a 640x480 frame)."""
+
+    def __init__(self):
+        self._prev = None
+        self._total = 0.0
+        self.pairs = 0
+
+    def add(self, frame: np.ndarray, order: str = "rgb") -> None:
+        """One ``(H, W, 3) uint8`` frame, RGB (or ``order="bgr"``)."""
+        import cv2
+
+        y = cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_RGB2GRAY if order == "rgb" else cv2.COLOR_BGR2GRAY)
+        if self._prev is not None:
+            self._total += cv2.norm(y, self._prev, cv2.NORM_L1) / y.size
+            self.pairs += 1
+        self._prev = y
+
+    @property
+    def value(self) -> float:
+        return round(self._total / self.pairs, 4) if self.pairs else 0.0
+
+
+def motion_energy(path: str | Path) -> float:
+    """``MotionEnergy`` of every decoded frame of the video ``path``."""
+    energy = MotionEnergy()
+    for frame in iter_frames(path):
+        energy.add(frame)
+    return energy.value
+
+
 def sheet_path(video: str | Path) -> Path:
     """Where the contact sheet of ``video`` goes: ``walk.mp4`` -> ``walk.sheet.png`` beside it."""
     video = Path(video)

@@ -325,8 +325,13 @@ def main() -> None:
               f"analyze {cli['analyze_cli']:.3f} s; a process importing only scipy.stats "
               f"{cli['import_scipy_stats']:.3f} s")
         med.update(cli)
-    ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S and med["wide"] <= TARGET_S
-    print(f"target <= {TARGET_S:g} s each (validate, analyze, analyze wide): {'met' if ok else 'NOT met'}")
+    # The wide target is on the command (issue 19: "`study analyze` on 100,000 rows ... <= 2 s"). In
+    # this process the same work runs beside the bench's own large heap, whose garbage collections
+    # cost it 0.3-0.8 s more than a fresh `fva` process pays; without --cli that figure stands in.
+    wide = med.get("wide_cli", med["wide"])
+    ok = med["validate"] <= TARGET_S and med["analyze"] <= TARGET_S and wide <= TARGET_S
+    print(f"target <= {TARGET_S:g} s each (validate, analyze, analyze wide {'command' if 'wide_cli' in med else 'in this process'}"
+          f" {wide:.3f} s): {'met' if ok else 'NOT met'}")
     if args.json:
         print(json.dumps(med))
     sys.exit(0 if ok else 1)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from fractions import Fraction
 from pathlib import Path
 
@@ -119,26 +119,39 @@ def project(matrix: np.ndarray, points: np.ndarray, size: tuple[int, int]) -> tu
     return px, xh[..., 3]
 
 
-def _bgr(colour) -> tuple[int, int, int]:
+def _rgb8(colour) -> tuple[int, int, int]:
     r, g, b = (int(round(255 * float(c))) for c in colour)
-    return b, g, r
+    return r, g, b
+
+
+@lru_cache(maxsize=8)
+def _backdrop(size: tuple[int, int], background: tuple, floor: tuple | None, floor_row: int | None) -> np.ndarray:
+    """The empty frame (background, floor below ``floor_row``), made once and copied per frame:
+    filling 640x480 from a colour tuple costs milliseconds a frame, a copy microseconds."""
+    w, h = size
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = background
+    if floor is not None:
+        img[floor_row:] = floor
+    img.flags.writeable = False
+    return img
 
 
 def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px: float, size: tuple[int, int],
                colour, background, floor_colour=None, horizon_y: float | None = None) -> np.ndarray:
     """One ``(H, W, 3) uint8`` RGB frame: parts ``px (P, 2, 2)`` drawn far to near.
 
-    radii_m : (P,) world radii; a part's pixel radius is ``focal_px * r / depth``.
+    radii_m : (P,) world radii; a part's pixel radius is ``focal_px * r / depth``. OpenCV writes a
+    colour tuple's values into the channels in order, whatever it calls them, so drawing with RGB
+    tuples gives the RGB frame directly (no channel-flip copy per frame).
     """
     import cv2
 
     w, h = size
-    img = np.empty((h, w, 3), np.uint8)
-    img[:] = _bgr(background)
-    if floor_colour is not None and horizon_y is not None:
-        img[int(np.clip(np.ceil(horizon_y), 0, h)):] = _bgr(floor_colour)
+    floor_row = None if floor_colour is None or horizon_y is None else int(np.clip(np.ceil(horizon_y), 0, h))
+    img = _backdrop(size, _rgb8(background), None if floor_row is None else _rgb8(floor_colour), floor_row).copy()
     scale = 1 << SUBPIXEL_BITS
-    bgr = _bgr(colour)
+    rgb = _rgb8(colour)
     for p in np.argsort(-depth.mean(axis=1)):
         if np.any(depth[p] <= 0):
             continue
@@ -147,11 +160,11 @@ def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px:
         # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
         a, b = (np.round((px[p] - 0.5) * scale).astype(int))
         if np.array_equal(a, b):
-            cv2.circle(img, tuple(a), r_px, bgr, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+            cv2.circle(img, tuple(a), r_px, rgb, -1, cv2.LINE_AA, SUBPIXEL_BITS)
         else:
             thickness = max(1, int(round(2 * r_px / scale)))
-            cv2.line(img, tuple(a), tuple(b), bgr, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
-    return img[:, :, ::-1]
+            cv2.line(img, tuple(a), tuple(b), rgb, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
+    return img
 
 
 def encode_mp4(frames, out_mp4: str | Path, fps: float, size: tuple[int, int], keep: tuple[int, ...] = ()) -> dict:
@@ -227,8 +240,7 @@ def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, 
     def drawn():
         for k, (px, depth) in enumerate(projected):
             horizon = _horizon_row(mats[k], scene.camera, size) if floor_colour is not None else None
-            rgb = np.ascontiguousarray(draw_frame(px, depth, radii, focal[k], size, colour, background,
-                                                  floor_colour, horizon))
+            rgb = draw_frame(px, depth, radii, focal[k], size, colour, background, floor_colour, horizon)
             energy.add(rgb)
             yield rgb
 

@@ -66,6 +66,7 @@ def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: lis
     ob, cam = figure.objects[0], scene.camera
     w, h = scene.render.resolution_x, scene.render.resolution_y
     buf = np.empty(len(ob.data.vertices) * 3, np.float32)
+    averaging = _averaging(figure, len(ob.data.vertices))
     ends = np.empty((len(frames), len(figure.parts), 2, 3))
     cameras = np.empty((len(frames), 4, 4))
     reader = None if character is None else PoseReader(character)
@@ -75,7 +76,7 @@ def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: lis
             for k, f in enumerate(frames):
                 scene.frame_set(int(f))
                 depsgraph = bpy.context.evaluated_depsgraph_get()
-                ends[k] = _part_ends(ob.evaluated_get(depsgraph), figure, buf)
+                ends[k] = _part_ends(ob.evaluated_get(depsgraph), averaging, buf)
                 cameras[k] = np.array(cam.calc_matrix_camera(depsgraph, x=w, y=h)) @ np.array(cam.matrix_world.inverted())
                 if reader is not None:
                     t = time.perf_counter()
@@ -86,20 +87,27 @@ def evaluate(scene: bpy.types.Scene, figure: Figure, character=None, frames: lis
     return Evaluated(frames, ends, cameras, reader, time.perf_counter() - t0 - reading_s)
 
 
-def _part_ends(ev, figure: Figure, buf: np.ndarray) -> np.ndarray:
-    """``(P, 2, 3)`` world ends of the parts of the evaluated style mesh ``ev``."""
+def _averaging(figure: Figure, n_vertices: int) -> np.ndarray:
+    """``(2P, V)``: row ``2p`` averages part ``p``'s first end (a cylinder's first ring, a sphere's
+    vertices), row ``2p + 1`` its second (the other ring; a sphere's vertices again)."""
+    avg = np.zeros((2 * len(figure.parts), n_vertices))
+    for p, part in enumerate(figure.parts):
+        if part.kind == "cylinder":
+            mid = part.start + (part.stop - part.start) // 2
+            avg[2 * p, part.start:mid] = 1.0 / (mid - part.start)
+            avg[2 * p + 1, mid:part.stop] = 1.0 / (part.stop - mid)
+        else:
+            avg[2 * p:2 * p + 2, part.start:part.stop] = 1.0 / (part.stop - part.start)
+    return avg
+
+
+def _part_ends(ev, averaging: np.ndarray, buf: np.ndarray) -> np.ndarray:
+    """``(P, 2, 3)`` world ends of the parts of the evaluated style mesh ``ev`` (one product with
+    the ``_averaging`` matrix instead of a mean per part: a frame's 50 means cost 1.5 ms)."""
     ev.data.vertices.foreach_get("co", buf)
     mw = np.array(ev.matrix_world)
-    world = buf.reshape(-1, 3).astype(float) @ mw[:3, :3].T + mw[:3, 3]
-    out = np.empty((len(figure.parts), 2, 3))
-    for p, part in enumerate(figure.parts):
-        v = world[part.start:part.stop]
-        if part.kind == "cylinder":
-            half = len(v) // 2
-            out[p] = v[:half].mean(axis=0), v[half:].mean(axis=0)
-        else:
-            out[p] = v.mean(axis=0)
-    return out
+    local = averaging @ buf.reshape(-1, 3).astype(float)
+    return (local @ mw[:3, :3].T + mw[:3, 3]).reshape(-1, 2, 3)
 
 
 def part_positions(scene: bpy.types.Scene, figure: Figure, frames: list[int]) -> np.ndarray:

@@ -160,18 +160,22 @@ def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px:
     img = _backdrop(size, _rgb8(background), None if floor_row is None else _rgb8(floor_colour), floor_row).copy()
     scale = 1 << SUBPIXEL_BITS
     rgb = _rgb8(colour)
-    for p in np.argsort(-depth.mean(axis=1)):
-        if np.any(depth[p] <= 0):
-            continue
+    d_mean = depth.mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):     # parts behind the camera are skipped
         # LINE_AA grows a shape by about half a pixel; take it off so sizes match the render.
-        r_px = max(scale // 2, int(round(scale * (focal_px * radii_m[p] / depth[p].mean() - 0.5))))
-        # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
-        a, b = (np.round((px[p] - 0.5) * scale).astype(int))
-        if np.array_equal(a, b):
-            cv2.circle(img, tuple(a), r_px, rgb, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+        r_px = np.round(scale * (focal_px * radii_m / d_mean - 0.5))
+    # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
+    ends = np.round((px - 0.5) * scale).astype(int).tolist()
+    in_front = (depth > 0).all(axis=1).tolist()
+    for p in np.argsort(-d_mean).tolist():
+        if not in_front[p]:
+            continue
+        r = max(scale // 2, int(r_px[p]))
+        a, b = (tuple(e) for e in ends[p])
+        if a == b:
+            cv2.circle(img, a, r, rgb, -1, cv2.LINE_AA, SUBPIXEL_BITS)
         else:
-            thickness = max(1, int(round(2 * r_px / scale)))
-            cv2.line(img, tuple(a), tuple(b), rgb, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
+            cv2.line(img, a, b, rgb, max(1, int(round(2 * r / scale))), cv2.LINE_AA, SUBPIXEL_BITS)
     return img
 
 

@@ -249,9 +249,16 @@ def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, 
         dots, projected, radii = _point_light(figure, projected, radii, pointlight, seed)
     energy = MotionEnergy()
 
+    horizons: dict[bytes, float] = {}       # a still camera: one horizon for every frame
+
     def drawn():
         for k, (px, depth) in enumerate(projected):
-            horizon = _horizon_row(mats[k], scene.camera, size) if floor_colour is not None else None
+            horizon = None
+            if floor_colour is not None:
+                key = mats[k].tobytes()
+                if key not in horizons:
+                    horizons[key] = _horizon_row(mats[k], scene.camera, size)
+                horizon = horizons[key]
             rgb = draw_frame(px, depth, radii, focal[k], size, colour, background, floor_colour, horizon)
             energy.add(rgb)
             yield rgb

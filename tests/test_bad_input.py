@@ -450,3 +450,38 @@ def test_stature_of_a_head_outside_the_spine_names_the_file(cmu_dir):
     with pytest.raises(RigError, match="head joint 'Head' is not below the hips joint 'LeftUpLeg'") as exc:
         standing_height(m.skeleton, found, np.array([0.0, 1.0, 0.0]), where="walk.bvh")
     assert exc.value.path == "walk.bvh"
+
+
+# Options follow the project's number rule everywhere (ASCII digits, finite, in a named range):
+# click's own int/float/IntRange/FloatRange take `1_0`, Arabic-Indic digits and `nan`.
+@pytest.mark.parametrize("args, fragment", [
+    (["stimuli", "skeletons", "{d}", "-o", "{o}", "--seed", "-1"], "'--seed': '-1' is not a whole number in 0..2147483647"),
+    (["stimuli", "skeletons", "{d}", "-o", "{o}", "--fps", "nan"], "'--fps': 'nan' is not a number > 0"),
+    (["stimuli", "skeletons", "{d}", "-o", "{o}", "--duration", "nan"], "'--duration': 'nan' is not a number in [0.5, 120]"),
+    (["stimuli", "skeletons", "{d}", "-o", "{o}", "--jobs", "1_0"], "'--jobs': '1_0' is not a whole number in 1..256"),
+    (["stimuli", "render", "scenes/validation.toml", "-o", "{o}", "--frames", "1_0"], "'--frames': '1_0' is not a whole number"),
+    (["stimuli", "render", "scenes/validation.toml", "-o", "{o}", "--chunk", "\u0661"], "'--chunk'"),
+    (["scenario", "render", "scenes/ar_lab.toml", "-o", "{o}/x.mp4", "--fps", "inf"], "'--fps': 'inf' is not a number > 0"),
+    (["scenario", "live", "scenes/ar_lab.toml", "--port", "99999"], "'--port': '99999' is not a whole number in 1..65535"),
+    (["study", "validate", "r.csv", "--manifest", "m.json", "--tolerance", "nan"], "'--tolerance': 'nan' is not a number in [0, 1]"),
+    (["mocap", "check", "{w}", "--rig", "default", "-o", "{o}", "--frames", "+5"], "'--frames': '+5' is not a whole number"),
+    (["render", "group", "--agent", "action=nod", "-o", "{o}/g.mp4", "--duration", "-1"], "'--duration': -1 is not a number > 0"),
+])
+def test_options_follow_the_number_rule(tmp_path, out_dir, monkeypatch, args, fragment):
+    monkeypatch.chdir(REPO)
+    res = run(*[a.format(d=REPO / "mocap", o=out_dir, w=WALK) for a in args])
+    assert_one_error(res, fragment)
+    assert not any(out_dir.iterdir())
+
+
+@pytest.mark.parametrize("rig, fragment", [
+    ("default-c", "neither a built-in character (default, default-a, default-b, model_a, model_b)"),
+    ("/etc/passwd", "nor a path to a .glb, .gltf, .fbx, .toml file"),
+    ("{tmp}/missing.glb", "no such character file"),
+])
+def test_scenario_simulate_refuses_an_unknown_rig(tmp_path, rig, fragment):
+    """Simulation reads no imported character, but a mistyped one must not silently become the
+    stand-in measures (leg length of the gait's figure, 1.6 m eyes)."""
+    res = run("scenario", "simulate", REPO / "scenes" / "ar_lab.toml", "--tasks", "1", "--rig",
+              rig.format(tmp=tmp_path))
+    assert_one_error(res, fragment)

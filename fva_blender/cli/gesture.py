@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import DEGREES, METRES, SECONDS, FiniteFloat, rig_file
+from fva_blender.cli.params import DEGREES, METRES, SECONDS, FiniteFloat, WholeNumber, rig_file
 from fva_blender.cli.render import parse_resolution, render_options, render_outputs, report
 from fva_blender.errors import RenderError
 from fva_blender.io.checks import check_outputs
@@ -78,7 +78,7 @@ def _gesture_command(kind: str, doc: str, with_openness: bool = False):
                            help="Layer the gesture over this walk (legs keep walking) instead of standing.")(command)
     command = click.option("--in-place", is_flag=True, help="With --gait: remove the walk's travel.")(command)
     if kind != "folded-arms":
-        command = click.option("--repeats", type=click.IntRange(1, 100), default=None,
+        command = click.option("--repeats", type=WholeNumber(1, 100), default=None,
                                help="Number of strokes (default: 3 waves, 2 nods/shakes).")(command)
     if with_openness:
         command = click.option("--openness", type=click.Choice(("closed", "slight", "open")), default="open",

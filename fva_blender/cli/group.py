@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from fva_blender.cli.params import SECONDS
 from fva_blender.cli.render import parse_resolution, preflight, render_options, report
 from fva_blender.errors import SceneError
 
@@ -62,7 +63,7 @@ def parse_agent(text: str, k: int, default_rig: str):
 @click.option("--framing", type=click.Choice(("auto", "full", "upper")), default="auto", show_default=True,
               help="full = whole body; upper = mid-thigh up (head >= 1/6 of the frame); auto = upper for "
                    "standing head gestures and gaze.")
-@click.option("--duration", type=float, default=None, metavar="SECONDS",
+@click.option("--duration", type=SECONDS, default=None, metavar="SECONDS",
               help="Clip length (default: the longest action's own length, or 4 s).")
 def group(agents, framing, duration, rig, style, engine, quality, resolution, fps, camera, fixed_camera, out,
           blend, png_dir, frames, seed, verbose) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from fva_blender.cli.render import FEET_HELP, FEET_MODES
-from fva_blender.cli.params import FPS, rig_file
+from fva_blender.cli.params import FPS, WholeNumber, rig_file
 from fva_blender.io.checks import check_outputs
 
 
@@ -156,13 +156,13 @@ Example:
                    ".glb/.gltf/.fbx file. Repeat for several.")
 @click.option("-o", "--out-dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for check.png, check.csv and check.json (created if needed).")
-@click.option("--frames", type=click.IntRange(2, 100_000), default=90, show_default=True,
+@click.option("--frames", type=WholeNumber(2, 100_000), default=90, show_default=True,
               help="Check (and sample the sheet from) the first N frames of each clip, at --fps.")
 @click.option("--fps", type=FPS, default=30.0, show_default=True, help="Frame rate the clips are resampled to.")
 @click.option("--resolution", default="160x120", show_default=True, help="Size of each rendered frame on the sheet.")
-@click.option("--sheet-frames", type=click.IntRange(1, 6), default=3, show_default=True,
+@click.option("--sheet-frames", type=WholeNumber(1, 6), default=3, show_default=True,
               help="Frames of each pair shown side by side on the sheet.")
-@click.option("--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
+@click.option("--jobs", type=WholeNumber(1, 64), default=1, show_default=True,
               help="Blender processes working at once (each builds its characters once); 2 on a 2-core machine.")
 def check(motions: tuple[Path, ...], rigs: tuple[str, ...], out_dir: Path, frames: int, fps: float,
           resolution: str, sheet_frames: int, jobs: int) -> None:

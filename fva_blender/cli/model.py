@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 import fva_blender
+from fva_blender.cli.params import WholeNumber
 from fva_blender.io.checks import check_outputs
 
 DEFAULT_LIBRARY = Path(fva_blender.__file__).resolve().parents[1] / "mocap" / "gaits.toml"
@@ -101,10 +102,10 @@ def estimate(gaits_dir: Path, output: Path) -> None:
 @click.option("--library", "library_path", type=click.Path(dir_okay=False, path_type=Path),
               default=DEFAULT_LIBRARY, show_default="mocap/gaits.toml in the repo",
               help="Gait library whose f values the synthetic raters' latent levels follow.")
-@click.option("--participants", type=click.IntRange(1, 100000), default=68, show_default=True)
-@click.option("--per-participant", type=click.IntRange(1, 1000), default=10, show_default=True,
+@click.option("--participants", type=WholeNumber(1, 100000), default=68, show_default=True)
+@click.option("--per-participant", type=WholeNumber(1, 1000), default=10, show_default=True,
               help="Gaits each synthetic participant rates (a random subset, as in the paper).")
-@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True)
+@click.option("--seed", type=WholeNumber(0, 2**63 - 1), default=0, show_default=True)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path))
 def synth_ratings(library_path: Path, participants: int, per_participant: int, seed: int, output: Path) -> None:
     """Write a SYNTHETIC ratings CSV (random numbers, not perception data) for demos of `fit`."""

@@ -114,7 +114,7 @@ def pointlight_options(f):
         click.option("--dots", type=click.Choice(("15", "13")), default="15", show_default=True,
                      help="15 dots (head, neck, shoulders, elbows, wrists, pelvis, hips, knees, ankles) or Cutting's 13 "
                           "(no neck, no pelvis); 13 needs the fast engine."),
-        click.option("--lifetime", "lifetime_frames", type=click.IntRange(1, 1000), default=6, show_default=True,
+        click.option("--lifetime", "lifetime_frames", type=WholeNumber(1, 1000), default=6, show_default=True,
                      metavar="N", help="Frames a limited-lifetime dot stays at one place of the limbs."),
     ]):
         f = deco(f)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import FPS, pointlight_options, rig_file
+from fva_blender.cli.params import FPS, WholeNumber, pointlight_options, rig_file
 from fva_blender.errors import RenderError
 from fva_blender.io.checks import check_outputs, quote
 
@@ -92,8 +92,8 @@ def render_options(f):
         click.option("--blend", type=click.Path(dir_okay=False), metavar="OUT.blend", help="Also save the scene."),
         click.option("--png-dir", type=click.Path(file_okay=False), metavar="DIR",
                      help="Also write frame_0001.png ... (a second render pass)."),
-        click.option("--frames", type=click.IntRange(1), default=None, metavar="N", help="Render only the first N frames."),
-        click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+        click.option("--frames", type=WholeNumber(1, 1_000_000), default=None, metavar="N", help="Render only the first N frames."),
+        click.option("--seed", type=WholeNumber(0, 2**63 - 1), default=0, show_default=True,
                      help="Cycles sampling seed (recorded in the sidecar)."),
         click.option("--verbose", is_flag=True, help="Show Blender's own log output."),
     ]):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import WholeNumber
+from fva_blender.cli.params import FPS, WholeNumber
 from fva_blender.errors import SceneError
 
 VARIANTS = ("default", "fva")
@@ -113,10 +113,10 @@ def _print_summary(s: dict) -> None:
 @click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Folder for --all-variants.")
 @click.option("--resolution", default="640x480", show_default=True, metavar="WxH")
-@click.option("--fps", type=float, default=30.0, show_default=True, help="Video frame rate.")
+@click.option("--fps", type=FPS, default=30.0, show_default=True, help="Video frame rate.")
 @click.option("--engine", type=click.Choice(("workbench", "cycles", "eevee")), default="workbench", show_default=True)
 @click.option("--quality", type=click.Choice(("preview", "final")), default="preview", show_default=True)
-@click.option("--frames", type=int, default=None, metavar="N", help="Render only the first N frames.")
+@click.option("--frames", type=WholeNumber(1, 1_000_000), default=None, metavar="N", help="Render only the first N frames.")
 @click.option("--blend", type=click.Path(dir_okay=False), default=None, metavar="OUT.blend", help="Also save the scene.")
 @click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
 def render(scene, variant, rig, library, n_tasks, out, all_variants, out_dir, resolution, fps, engine, quality, frames,
@@ -160,7 +160,7 @@ def render(scene, variant, rig, library, n_tasks, out, all_variants, out_dir, re
 @_common
 @click.option("-o", "--out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               metavar="agent.glb|agent.fbx", help="Output file; the extension picks the format.")
-@click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate of the exported animation.")
+@click.option("--fps", type=FPS, default=30.0, show_default=True, help="Frame rate of the exported animation.")
 @click.option("--verbose", is_flag=True, help="Show Blender's own log output.")
 def export(scene, variant, rig, library, n_tasks, out, fps, verbose) -> None:
     """Export the agent with the scenario's whole animation (.glb/.fbx) plus OUT.timeline.json.
@@ -180,7 +180,7 @@ def export(scene, variant, rig, library, n_tasks, out, fps, verbose) -> None:
 
 @scenario.command()
 @_common
-@click.option("--port", type=int, default=8765, show_default=True, help="Port of the page and its WebSocket.")
+@click.option("--port", type=WholeNumber(1, 65535), default=8765, show_default=True, help="Port of the page and its WebSocket.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to listen on; 0.0.0.0 for a headset on the lab network (then use --cert/--key).")
 @click.option("--log", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="SESSION.jsonl",

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from fva_blender.cli.params import pointlight_options
+from fva_blender.cli.params import FPS, FiniteFloat, WholeNumber, pointlight_options
 from fva_blender.errors import SceneError
 
 
@@ -18,18 +18,18 @@ def executor_options(f):
     for deco in reversed([
         click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False), metavar="DIR",
                      help="Output folder (shared by every worker): videos, contact sheets, sidecars, manifest."),
-        click.option("--jobs", "jobs_n", type=click.IntRange(1, 256), default=None, metavar="N",
+        click.option("--jobs", "jobs_n", type=WholeNumber(1, 256), default=None, metavar="N",
                      help="Tasks run at once on this machine, each in a fresh worker interpreter (never forked) "
                           "[default: the cores this process may use, as far as memory allows (1 GB each)]."),
-        click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
+        click.option("--dask-local", type=WholeNumber(1, 256), default=None, metavar="N",
                      help="Start a Dask LocalCluster of N worker processes (1 thread each) and run on it."),
         click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
                      help="Submit to a running Dask scheduler; workers must see the output folder."),
         click.option("--shard", default=None, metavar="i/N",
                      help="Render only shard i of N (every N-th job), e.g. $SLURM_ARRAY_TASK_ID/N."),
-        click.option("--chunk", type=click.IntRange(1, 10000), default=None, metavar="K",
+        click.option("--chunk", type=WholeNumber(1, 10000), default=None, metavar="K",
                      help="Jobs per task (one interpreter start each); default: 2 tasks per worker."),
-        click.option("--frames", "max_frames", type=click.IntRange(1), default=None, metavar="N",
+        click.option("--frames", "max_frames", type=WholeNumber(1, 1_000_000), default=None, metavar="N",
                      help="Render only the first N frames of each video (quick checks)."),
     ]):
         f = deco(f)
@@ -112,7 +112,7 @@ def stimuli() -> None:
 @executor_options
 @click.option("--quality", type=click.Choice(("preview", "final")), default=None,
               help="preview (the set's default: Workbench 640x480) or final (Cycles).")
-@click.option("--duration", type=click.FloatRange(0.1, 600), default=None, metavar="S",
+@click.option("--duration", type=FiniteFloat(0.1, 600.0, unit="seconds"), default=None, metavar="S",
               help="Override every stimulus's duration (seconds).")
 @click.option("--library", "library", type=click.Path(dir_okay=False, exists=True), default=None, metavar="GAITS.toml",
               help="Gait library to pick gaits from instead of the set's [set] library, e.g. the one "
@@ -160,12 +160,12 @@ def _shown(path) -> str:
               help="skeleton = capsule bones (the paper's look); points = point-light display.")
 @click.option("--engine", type=click.Choice(("fast", "workbench")), default="fast", show_default=True,
               help="fast = OpenCV drawing (~10x Workbench); workbench = Blender's OpenGL renderer.")
-@click.option("--duration", type=click.FloatRange(0.5, 120), default=4.0, show_default=True, metavar="S",
+@click.option("--duration", type=FiniteFloat(0.5, 120.0, unit="seconds"), default=4.0, show_default=True, metavar="S",
               help="Every video's length: longer walks are trimmed, shorter ones looped stride by stride.")
 @click.option("--across", is_flag=True, help="Walk across the frame (fixed camera) instead of in place.")
 @click.option("--rig", default="default", show_default=True, help="Figure whose proportions the skeleton has.")
-@click.option("--fps", type=float, default=30.0, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--fps", type=FPS, default=30.0, show_default=True)
+@click.option("--seed", type=WholeNumber(0, 2**31 - 1), default=0, show_default=True,
               help="Seed of the set; each video's seed (a point-light control's randomness) derives from it and its id.")
 @pointlight_options
 def skeletons(bvh_dir, out, jobs_n, dask_local, scheduler, shard, chunk, max_frames, style, engine, duration,

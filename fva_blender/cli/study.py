@@ -98,13 +98,13 @@ def assign_cmd(manifest, k, m, participants, pids, spare, seed, output) -> None:
 @click.option("--redirect-url", help="URL opened at the end, {cc}/{pid} replaced (?redirect= overrides it).")
 @click.option("--download", type=click.Choice(["always", "fallback", "never"]), default="always",
               show_default=True, help="Save the ratings CSV as a download: always, or only if the POST failed.")
-@click.option("--attention-checks", type=click.IntRange(0, 100), default=1, show_default=True, metavar="N",
+@click.option("--attention-checks", type=WholeNumber(0, 100), default=1, show_default=True, metavar="N",
               help="Rating pages (of N videos spread over each participant's list) that include an instructed "
                    "statement (\"please choose Somewhat disagree here\"); the CSV's attention column says passed/failed.")
 @click.option("--no-attention-check", is_flag=True, help="The same as --attention-checks 0.")
 @click.option("--randomize-items", is_flag=True,
               help="Shuffle the order of the rating items per page, seeded per participant (the same on a reload).")
-@click.option("--video-width", type=int, help="Display width of the videos in pixels (default: native).")
+@click.option("--video-width", type=WholeNumber(16, 8192, unit="pixels"), help="Display width of the videos in pixels (default: native).")
 @click.option("--jatos", is_flag=True, help="Load jatos.js and submit results to JATOS.")
 @click.option("--web", "web_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Folder with package.json and node_modules (default: the repo's web/).")
@@ -213,7 +213,7 @@ def _copies(n: int) -> str:
 @click.argument("ratings", type=PATH)
 @click.option("--manifest", required=True, type=click.Path(path_type=Path),
               help="The stimulus set's manifest.json: f_pred per rated agent.")
-@click.option("--tolerance", type=float, default=0.1, show_default=True,
+@click.option("--tolerance", type=FiniteFloat(0.0, 1.0), default=0.1, show_default=True,
               help="A single-value f_pred holds when |f_obtained - f_pred| <= this.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
 @click.option("--plots", type=click.Path(file_okay=False, path_type=Path),

@@ -106,3 +106,24 @@ def test_read_commands_of_a_session_log(tmp_path):
     other.write_text(json.dumps(lines[2]) + "\n")
     with pytest.raises(SceneError, match="not a live session log"):
         read_commands(other)
+
+
+@pytest.mark.parametrize("rig", ["default", "default-b"])
+def test_feet_stay_on_the_floor_while_the_agent_starts_and_stops(rig):
+    """The idle/stride blend alone dipped a foot 2.5-2.9 cm below the floor for ~13 frames at each
+    start and stop of ar_lab's first task; the stream lifts those frames and lets go smoothly."""
+    from fva_blender.retarget.solve import foot_clearance
+    from fva_blender.sim.stream import LIFT_RELEASE_M_S, agent_motion
+
+    tl = run_scenario(AR_LAB, "fva", rig=rig, n_tasks=1)
+    sk, rm = rig_skeleton(rig)
+    motion, facts = agent_motion(tl, sk, rm)
+    clearance = foot_clearance(motion, rm.resolve(sk))
+    walking = tl.columns[0]["speed_m_s"] > 0.5
+    assert walking.any() and not walking.all()                    # it starts and stops in this clip
+    assert clearance.min() > -1e-6
+    standing = np.median(clearance[~walking])
+    assert standing < 0.01                                        # no floating feet at rest either
+    # letting go: the body never drops faster than the release rate plus the walk's own bounce
+    drop = -np.diff(motion.root_positions[:, 2])
+    assert drop.max() < LIFT_RELEASE_M_S / tl.fps + 0.025

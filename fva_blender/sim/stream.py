@@ -17,7 +17,8 @@ gives the frames that pushing the whole timeline at once gives (:func:`agent_mot
 
 The feet: the clip is lifted once by a constant measured at the start on the idle and the gait
 strides (the lowest foot contact on z = 0), not by the minimum over the whole clip, which a live
-runtime cannot know.
+runtime cannot know; a frame whose blend of idle and stride would still put a foot below the
+floor is lifted by that much (frame by frame, so still causal).
 """
 from __future__ import annotations
 
@@ -40,6 +41,7 @@ from fva_blender.sim.scenario import GESTURES
 
 _Z = np.array([0.0, 0.0, 1.0])
 SPEED_TAU_FRAMES = 2.0        # the blend's speed: one-pole low-pass, time constant in steps
+LIFT_RELEASE_M_S = 0.3         # a blend's floor lift gives way this fast (1 cm a frame at 30 fps)
 # Gaze re-solves with the eyes where the turned head puts them. On ar_lab (FVA, model A) 2 passes
 # leave a mean error of 0.10 degrees (max 0.92) against 0.05 (max 1.00) for apply_gaze's default 3,
 # and cost a sixth less per frame, which a live runtime pays 30 times a second.
@@ -82,12 +84,14 @@ class AgentStream:
         self.gaze = scenario.participant is not None and bool(np.asarray(cues.xi).any())
         self.geometry = HeadGeometry.from_rig(skeleton, rig_map) if self.gaze else None
         self.obstacles = synthesis.sight_obstacles(scenario)
+        self.found = found
         self.lift = self._floor_lift(found)
         self.alpha = 1.0 - math.exp(-1.0 / SPEED_TAU_FRAMES)
         # carried from one push to the next
         self.frame, self.xy, self.dist, self.speed, self.heading = 0, None, 0.0, 0.0, None
         self.gesture, self.layers, self.started = 0, [], []
         self.gaze_state, self.eye_state = GazeState("base", GAZE_ITERATIONS), eyes.EyeState()
+        self.dip_lift = 0.0
         self.last = None
         self.used: dict[str, dict] = {}
         self.walk_frames = 0
@@ -96,7 +100,8 @@ class AgentStream:
         """Height that puts the lowest foot contact of the idle and of every stride on z = 0.
 
         Not the blends between them: on ``ar_lab`` that would float the standing feet ~5 cm to
-        spare 13 of 1056 frames a 1-3 cm dip while the agent starts or stops.
+        spare 13 of 1056 frames a 1-3 cm dip while the agent starts or stops (``push`` lifts
+        those frames alone).
         """
         stand = idle.idle(1.0, self.fps, leg_length_m=self.legs)
         world = [stand.world_rotations] + [c.world_rotations for c in self.cycles.values()]
@@ -183,6 +188,21 @@ class AgentStream:
                                       hips_world_m=hips_world, state=self.gaze_state)
         motion = from_canonical(canon, self.skeleton, self.rig_map, floor=False)
         motion = Motion(self.skeleton, motion.rotations, hips_world, self.fps)
+        # A blend between idle and stride can reach below the strides' own lowest contact (1-3 cm
+        # for a few frames as the agent starts or stops): lift those frames, frame by frame.
+        # The lift rises at once (no foot goes through the floor) and gives way at
+        # LIFT_RELEASE_M_S (no drop of the body in one frame when the blend is done).
+        dip = -foot_clearance(motion, self.found)
+        if (dip > 0).any() or self.dip_lift > 0:
+            release, held = LIFT_RELEASE_M_S / self.fps, self.dip_lift
+            lift = np.empty(n)
+            for i, d in enumerate(dip.tolist()):
+                held = max(d, held - release, 0.0)
+                lift[i] = held
+            self.dip_lift = held
+            hips_world = hips_world.copy()
+            hips_world[:, 2] += lift
+            motion = Motion(self.skeleton, motion.rotations, hips_world, self.fps)
         if trace is not None:
             motion, _ = eyes.aim_eyes(motion, self.rig_map, target, trace.active, state=self.eye_state)
         rotations = rot.make_continuous(motion.rotations, before=self.last)

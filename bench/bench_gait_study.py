@@ -15,6 +15,12 @@ The whole gait-study loop (tests/test_gait_study_loop.py) prints its own wall ti
 
     .venv/bin/python bench/bench_gait_study.py [--repeats 3]
 
+Measured 2026-12-19 22:59-23:01 on the quiet machine (load average 2.2 at the start, after a
+benchmark), before the fast path's per-frame savings of 23:05-23:20: 49 skeleton videos 68.5 s
+wall; limited lifetime 54.6 s (x0.80); study bundle 2.64 s (target <= 5 s; a copy 0.036 s);
+motion energy 9.7 ms per video (0.5 %). After those savings bench_stimuli.py measured the same 49
+videos at 37.9-39.0 s (target <= 40 s), x0.58 of the code before that day's work.
+
 Measured 2026-12-19 22:20-22:22 on the shared 2-core machine (load average 4.0 at the start, 4.7 at
 the end; no idle window that day): 49 skeleton videos 75.2 s wall with the default --jobs (2);
 point-light limited lifetime 40.9 s (x0.54); study bundle of the 49 videos 1.68 s (median of 3;

@@ -18,6 +18,16 @@ skeletons <= 60 s, overhead <= 10 %.
     .venv/bin/python bench/bench_stimuli.py --frames 20       # a shorter validation pass
     .venv/bin/python bench/bench_stimuli.py --skip-validation # only the 49-gait skeleton set
 
+Measured 2026-12-19 23:00-23:20, 49-gait skeleton set only, this tree against a worktree of the
+commit before that day's work (ca149b7), each run in turn (PYTHONPATH=<tree>), load average 1-4:
+after the fast path's per-frame savings (the empty frame copied, not filled; frames drawn in RGB;
+part ends from one matrix product; a frame's parts sized at once; the horizon once per camera;
+all byte-identical on the ten CMU fixtures, skeleton and points, in place and --across):
+37.9 / 39.0 s wall (drawing+encoding 48.9 / 50.6 s, overhead 35 %) against ca149b7's 65.8 / 67.5 s
+(101-103 s, 23 %): x0.58. Before those savings the two trees were level (54.7 / 52.5 s against
+55.4 / 52.2 s). This machine is slower at this set than the one of 2026-12-15 below (ca149b7 took
+35.6 s there), so the ratio is the figure to compare.
+
 Measured 2026-12-15 18:47-18:57, a whole run of this script on the otherwise idle machine (load
 average 0.8 at the start), after the fast path's single evaluation pass, the contact sheet from
 the encoder's pictures, x264 on one thread, figure reuse and thread-slot executors:

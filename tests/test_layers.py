@@ -40,9 +40,11 @@ def all_modules(root: Path = PKG) -> dict[str, Path]:
     return {module_name(p, root): p for p in sorted(root.rglob("*.py"))}
 
 
-def imports_of(path: Path, name: str, known: set[str]) -> list[tuple[str, int]]:
-    """(imported fva_blender module, line) for every import in the file, at any depth."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+def imports_of(path: Path, name: str, known: set[str], text: str | None = None) -> list[tuple[str, int]]:
+    """(imported fva_blender module, line) for every import in the file (or ``text`` given for
+    it), at any depth."""
+    text = path.read_text(encoding="utf-8") if text is None else text
+    tree = ast.parse(text, filename=str(path))
     is_pkg = path.name == "__init__.py"
     here = name.split(".") if is_pkg else name.split(".")[:-1]
     found: list[tuple[str, int]] = []
@@ -162,49 +164,41 @@ def test_every_package_has_a_layer():
     assert packages <= set(RANK), f"packages without a layer: {sorted(packages - set(RANK))}"
 
 
-def test_imports_only_look_down():
-    mods, graph = import_graph()
+@pytest.fixture(scope="module")
+def tree():
+    return import_graph()
+
+
+def test_imports_only_look_down(tree):
+    mods, graph = tree
     bad = layer_violations(mods, graph)
     assert not bad, "imports from a lower layer into a higher one:\n" + "\n".join(bad)
 
 
-def test_no_import_cycles():
-    mods, graph = import_graph()
+def test_no_import_cycles(tree):
+    mods, graph = tree
     found = cycles(graph)
     assert not found, "\n".join(describe_cycle(c, mods, graph) for c in found)
 
 
-# The checker itself must be able to fail: the arrows that issue 20 removed, written back into a
-# copy of the tree, are each caught and named.
-def _tree_with(tmp_path: Path, extra: dict[str, str]) -> Path:
-    root = tmp_path / "fva_blender"
-    for mod, path in all_modules().items():
-        dest = root / path.relative_to(PKG)
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        dest.write_text(path.read_text(encoding="utf-8"), encoding="utf-8")
-    for rel, line in extra.items():
-        with open(root / rel, "a", encoding="utf-8") as f:
-            f.write(f"\n\ndef _injected():\n    {line}\n")
-    return root
-
-
+# The checker itself must be able to fail: the arrows that issue 20 removed, written back into
+# their module's text (the rest of the tree as it is), are each caught and named.
 @pytest.mark.parametrize("rel, line, kind", [
     ("sim/pipeline.py", "from fva_blender.blender.scenario_job import render_scenario", "layer"),
     ("retarget/maps.py", "from fva_blender.retarget.automap import infer_map", "cycle"),
     ("retarget/stature.py", "from fva_blender.retarget.solve import retarget", "cycle"),
+    ("sim/scenario.py", "from fva_blender.sim.validate import validate", "cycle"),
     ("sim/geometry.py", "from fva_blender.sim.simulate import simulate", "cycle"),
     ("core/motion.py", "from fva_blender.io.bvh import read_bvh", "layer"),
     ("study/bundle.py", "from fva_blender.sim.load import load_scenario", "layer"),
 ])
-def test_the_checker_catches_a_bad_arrow(tmp_path, rel, line, kind):
-    root = _tree_with(tmp_path, {rel: line})
-    mods = all_modules(root)
-    known = set(mods)
-    graph = {m: imports_of(p, m, known) for m, p in mods.items()}
+def test_the_checker_catches_a_bad_arrow(tree, rel, line, kind):
+    mods, graph = tree
+    name = "fva_blender." + rel[:-3].replace("/", ".")
+    text = mods[name].read_text(encoding="utf-8") + f"\n\ndef _injected():\n    {line}\n"
+    graph = dict(graph, **{name: imports_of(mods[name], name, set(mods), text)})
     if kind == "layer":
         bad = layer_violations(mods, graph)
         assert any(rel in b for b in bad), bad
     else:
-        found = cycles(graph)
-        src = "fva_blender." + rel[:-3].replace("/", ".")
-        assert any(src in c for c in found), found
+        assert any(name in c for c in cycles(graph)), cycles(graph)

@@ -2,7 +2,7 @@
 (target: at most 5 % more than without them).
 
 The two sides are the same loading code with and without the checks: this tree, and the tree of
-git revision ``--base`` (default: the merge-base with main, i.e. the project before this branch),
+git revision ``--base`` (default: df77a61, main just before issue 19's readers were merged),
 exported with ``git archive`` into a temporary folder. Both run in fresh interpreters, alternated
 round by round so they see the same machine load; each process warms up once, then times
 ``--loads`` loads of each input and reports the median. Timed, per input:
@@ -160,6 +160,9 @@ def scenario_parse_on_off(base_tree: Path, loads: int, rounds: int) -> dict[str,
     return {"parse_s": parse, "parse_before_s": old, "load_s": load, "ratio": load / (load - (parse - old))}
 
 
+BEFORE_CHECKS = "df77a61"      # main before the merge of issue 19's branch (the merge-base is HEAD once merged)
+
+
 def export_tree(rev: str, folder: Path) -> Path:
     """The project at ``rev`` (its tracked files) in ``folder``."""
     archive = folder / "base.tar"
@@ -178,13 +181,14 @@ def run_side(tree: Path, loads: int) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", help="git revision without the checks (default: merge-base of HEAD and main)")
+    ap.add_argument("--base", default=BEFORE_CHECKS,
+                    help=f"git revision without the checks (default: {BEFORE_CHECKS}, main just before issue 19's "
+                         "readers were merged)")
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--loads", type=int, default=40)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    base = args.base or subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], check=True,
-                                       capture_output=True, text=True).stdout.strip()
+    base = args.base
     with tempfile.TemporaryDirectory() as tmp:
         old_tree = export_tree(base, Path(tmp))
         runs: dict[str, list[dict[str, float]]] = {"checks": [], "base": []}

@@ -149,3 +149,23 @@ def test_chi2_sf_matches_scipy(dof):
 
     for x in (0.0, 1e-6, 0.3, 1.0, 3.841, 4.0, 6.125, 10.0, 30.0, 80.0, 300.0):
         assert chi2_sf(x, dof) == pytest.approx(stats.chi2.sf(x, dof), rel=1e-9, abs=1e-300)
+
+
+def test_plots_of_many_measures_and_conditions_draw_the_first_and_say_so(tmp_path):
+    """The wide layout of ../shared/fuzz_repro/study/make_responses_wide.py (a measure per row, many
+    conditions) with --plots: the chart keeps its first measures and conditions, the table all."""
+    from fva_blender.study.plots import MAX_PLOTTED_CONDITIONS, MAX_PLOTTED_MEASURES
+
+    rows, k = 3 * MAX_PLOTTED_MEASURES, 2 * MAX_PLOTTED_CONDITIONS
+    csv = tmp_path / "wide.csv"
+    csv.write_text(HEADER + "".join(f"p{i},M,C{i % k},m{i},{1 + i % 7}\n" for i in range(rows)))
+    runner = CliRunner()
+    res = runner.invoke(main, ["study", "analyze", str(csv), "--plots", str(tmp_path / "plots")])
+    assert res.exit_code == 0, res.output
+    assert (f"the chart shows the first {MAX_PLOTTED_MEASURES} of {rows} measures and the first "
+            f"{MAX_PLOTTED_CONDITIONS} of {k} conditions") in res.output
+    assert f"m{rows - 1} " in res.output                       # the table keeps every measure
+    svg = (tmp_path / "plots" / "measures.svg").read_text()
+    assert f"first {MAX_PLOTTED_MEASURES} of {rows} measures, first {MAX_PLOTTED_CONDITIONS} of {k} conditions" in svg
+    helptext = " ".join(runner.invoke(main, ["study", "analyze", "--help"]).output.split())
+    assert f"{MAX_PLOTTED_MEASURES} measures and {MAX_PLOTTED_CONDITIONS} conditions" in helptext

@@ -135,3 +135,24 @@ def test_validation_plot_shows_hits_green_and_misses_red(manifest, tmp_path):
     png_bad = plot_validation(strict, tmp_path / "bad")[0]
     assert _pixels_near(png_ok, HIT) > 300 and _pixels_near(png_ok, MISS) == 0
     assert _pixels_near(png_bad, MISS) > _pixels_near(png_bad, HIT) > 0            # 5 misses, 2 hits
+
+
+def test_plots_of_a_large_set_draw_the_first_agents_and_say_so(tmp_path):
+    """A chart holds at most MAX_PLOTTED_AGENTS columns: a set of thousands of videos must not make a
+    figure thousands of inches wide (matplotlib refuses past 2**16 px, with a traceback)."""
+    from fva_blender.study.plots import MAX_PLOTTED_AGENTS
+
+    n = MAX_PLOTTED_AGENTS + 5
+    manifest = tiny_set(tmp_path / "set", n_single=n, pair=False)
+    csv = tmp_path / "ratings.csv"
+    csv.write_text(synthetic_ratings_csv({f"g{i}": 0.1 + 0.8 * i / (n - 1) for i in range(n)},
+                                         n_participants=6, per_participant=n, seed=1))
+    res = CliRunner().invoke(main, ["study", "validate", str(csv), "--manifest", str(manifest),
+                                    "--plots", str(tmp_path / "plots")])
+    assert res.exit_code == 0, res.output
+    assert f"each chart shows the first {MAX_PLOTTED_AGENTS} of {n} agents" in res.output
+    assert f"g{n - 1} " in res.output                       # the table keeps every agent
+    svg = (tmp_path / "plots" / "validation.svg").read_text()
+    assert f"first {MAX_PLOTTED_AGENTS} of {n} agents" in svg and f"(n=" in svg
+    assert svg.count("(n=") == MAX_PLOTTED_AGENTS           # one tick label per drawn agent
+    assert str(MAX_PLOTTED_AGENTS) in CliRunner().invoke(main, ["study", "validate", "--help"]).output

@@ -217,7 +217,8 @@ def _copies(n: int) -> str:
               help="A single-value f_pred holds when |f_obtained - f_pred| <= this.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
 @click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
-              help="Write validation.png/.svg and f_distribution.png/.svg into this folder.")
+              help="Write validation.png/.svg and f_distribution.png/.svg into this folder "
+                   "(at most 60 agents a chart).")
 def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
     """The validation table: per rated agent, f_obtained (Eq 1-2) against f_pred, as predicted or not.
 
@@ -232,10 +233,13 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
     v = validate(read_ratings_fast(ratings), read_stimulus_set(manifest), tolerance)
     click.echo(json.dumps(validation_json(v), indent=2) if as_json else validation_table(v))
     if plots:
-        from fva_blender.study.plots import plot_f_distribution, plot_validation
+        from fva_blender.study.plots import MAX_PLOTTED_AGENTS, plot_f_distribution, plot_validation
 
         written = plot_validation(v, plots / "validation") + plot_f_distribution(v, plots / "f_distribution")
         click.echo(f"plots: {', '.join(str(p) for p in written)}", err=as_json)
+        if len(v.rows) > MAX_PLOTTED_AGENTS:
+            click.echo(f"plots: each chart shows the first {MAX_PLOTTED_AGENTS} of {len(v.rows)} agents (in its "
+                       "order: by f_pred, by f_obtained); the table has every one", err=True)
 
 
 @study.command("analyze")
@@ -248,7 +252,7 @@ def validate_cmd(ratings, manifest, tolerance, as_json, plots) -> None:
 @click.option("--scale-max", type=FiniteFloat(-1e6, 1e6), default=7.0, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: measure, mean, sd, improvement_pct, chi2, p_value.")
 @click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
-              help="Write measures.png/.svg into this folder.")
+              help="Write measures.png/.svg into this folder (at most 40 measures and 5 conditions drawn).")
 def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_json, plots) -> None:
     """Compare conditions per measure, as in the paper's AR study (Tables 3-4).
 
@@ -270,7 +274,12 @@ def analyze_cmd(responses, block, baseline, treatment, scale_min, scale_max, as_
     else:
         click.echo(analysis_table(results, scale))
     if plots:
-        from fva_blender.study.plots import plot_measures
+        from fva_blender.study.plots import plot_measures, plotted_share
 
         written = plot_measures(results, plots / "measures", scale)
         click.echo(f"plots: {', '.join(str(p) for p in written)}", err=as_json)
+        n_measures, all_measures, n_conds, all_conds = plotted_share(results)
+        if (n_measures, n_conds) != (all_measures, all_conds):
+            click.echo(f"plots: the chart shows the first {n_measures} of {all_measures} measures and the first "
+                       f"{n_conds} of {all_conds} conditions (in the file's order); the table has every one",
+                       err=True)

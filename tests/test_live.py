@@ -108,3 +108,43 @@ def test_server_protocol(tmp_path):
 
     asyncio.run(run())
     assert np.allclose(s.head, [0.5, -1.3, 1.1])
+
+
+def test_replay_takes_the_logs_variant_rig_and_tasks_and_refuses_others(tmp_path):
+    """`fva scenario simulate --commands LOG` replays the session the log records: the command times
+    alone on another variant, rig or task list would not give the same steps, so it takes the log's
+    and refuses a different one typed on the command line."""
+    from click.testing import CliRunner
+
+    from fva_blender.cli import main
+
+    s = _session(tmp_path, variant="default")
+    steps = [s.tick() for _ in range(150)]
+    s.command("page1")
+    steps += [s.tick() for _ in range(60)]
+    s.close()
+    log = tmp_path / "session.jsonl"
+    runner = CliRunner()
+    res = runner.invoke(main, ["scenario", "simulate", str(AR_LAB), "--commands", str(log), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    assert doc["variant"]["name"] == "default" and doc["rig"] == "default"
+    assert [t["id"] for t in doc["summary"]["tasks"]] == ["A1"]
+    logged = [x for x in map(json.loads, log.read_text().splitlines()) if x["type"] == "step"]
+    assert [x["state"] for x in logged] == [st["state"] for st in doc["agents"][0]["steps"][:210]]
+    for typed, message in ((["--variant", "fva"], "the session ran --variant 'default', this replay asks for 'fva'"),
+                           (["--tasks", "2"], "the session ran --tasks 1, this replay asks for 2"),
+                           (["--rig", "default-b"], "the session ran --rig 'default', this replay asks for 'default-b'")):
+        res = runner.invoke(main, ["scenario", "simulate", str(AR_LAB), "--commands", str(log), *typed])
+        assert res.exit_code == 2 and res.output.count("\n") == 1, res.output
+        assert f"{log}: line 1: {message}" in res.output
+    same = runner.invoke(main, ["scenario", "simulate", str(AR_LAB), "--commands", str(log), "--variant", "default"])
+    assert same.exit_code == 0, same.output
+    lines = log.read_text().splitlines()
+    head = json.loads(lines[0])
+    for key, value, message in (("scenario", "other_lab", "the session ran scenario 'other_lab'"),
+                                ("fps", 60, "the session ran at 60 steps/s"),
+                                ("n_tasks", 99, "'n_tasks' must be a whole number in 0..")):
+        (tmp_path / "edited.jsonl").write_text("\n".join([json.dumps({**head, key: value}), *lines[1:]]) + "\n")
+        res = runner.invoke(main, ["scenario", "simulate", str(AR_LAB), "--commands", str(tmp_path / "edited.jsonl")])
+        assert res.exit_code == 2 and message in res.output, res.output

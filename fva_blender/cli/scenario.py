@@ -55,7 +55,8 @@ def scenario() -> None:
               help="Also write the top-down trajectory plot.")
 @click.option("--commands", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="SESSION.jsonl",
               help="Replay the operator's command times of a live session's log (fva scenario live --log) "
-                   "instead of the script's schedule: the same states at the same steps.")
+                   "instead of the script's schedule: the same states at the same steps. The variant, rig "
+                   "and --tasks are the log's; a different one typed here is refused.")
 def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot, commands) -> None:
     """Simulate SCENE.toml without rendering and report the timeline.
 
@@ -70,9 +71,16 @@ def simulate(scene, variant, rig, library, n_tasks, as_json, out, plot, commands
 
     times = None
     if commands is not None:
-        from fva_blender.sim.commands import read_commands
+        from fva_blender.sim.commands import read_session, replay_settings
+        from fva_blender.sim.load import load_scenario
 
-        times = read_commands(commands)
+        ctx = click.get_current_context()
+        given = {opt for opt, name in (("--variant", "variant"), ("--rig", "rig"), ("--tasks", "n_tasks"))
+                 if ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE}
+        session = read_session(commands)
+        scene = load_scenario(scene)
+        chosen = replay_settings(session, scene, {"--variant": variant, "--rig": rig, "--tasks": n_tasks}, given)
+        variant, rig, n_tasks, times = chosen["--variant"], chosen["--rig"], chosen["--tasks"], session.times
     tl = run_scenario(scene, variant, rig=rig, library=library, n_tasks=n_tasks, commands=times)
     if plot is not None:
         from fva_blender.sim.plot import trajectory_plot

@@ -26,9 +26,7 @@ from fva_blender.retarget import facing
 from fva_blender.core.skeleton import Skeleton, bone_matrix, skeleton_from_bones
 from fva_blender.errors import FVAError, RigError
 from fva_blender.io import gltf_skin
-from fva_blender.retarget.maps import RigMap, load_map, normalize_name
-
-IMPORT_EXTENSIONS = (".glb", ".gltf", ".fbx")
+from fva_blender.retarget.maps import IMPORT_EXTENSIONS, RigMap, load_map, normalize_name
 # Bones a rig may lack without harm (the motion never needs them): matched on the normalised name.
 OPTIONAL_BONE_HINTS = ("eye", "thumb", "index", "middle", "ring", "pinky", "toeend", "headtopend")
 

@@ -34,9 +34,8 @@ from fva_blender.io import grid
 from fva_blender.io.atomic import check_writable_dir, write_text_atomic
 from fva_blender.io.bvh import read_bvh
 from fva_blender.io.video import write_png
+from fva_blender.retarget.maps import BUILTIN, IMPORT_EXTENSIONS
 
-IMPORT_EXTENSIONS = (".glb", ".gltf", ".fbx")      # blender.character's, kept here so no bpy is needed
-BUILTINS = ("default", "default-b")
 MAX_SHEET_FRAMES = 6
 CSV_COLUMNS = ("motion", "character", "ok", "failed", "reason", "frames", "left_stays_left", "upright_deg",
                "facing_travel_deg", "travel_m", "rest_height_m", "rendered_height_m", "floor_within_share",
@@ -97,7 +96,7 @@ def check_inputs(motions, rigs, out_dir, options) -> tuple[list[Path], list[str]
     for r in rigs:
         r = str(r)
         p = Path(r).expanduser()
-        if r in BUILTINS or p.suffix.lower() == ".toml":
+        if r in BUILTIN or p.suffix.lower() == ".toml":
             if p.suffix and not p.is_file():
                 raise FVAError("character file not found", path=p)
             out.append(str(p.resolve()) if p.suffix else r)
@@ -192,7 +191,7 @@ def run_check(motions, rigs, out_dir, options, jobs: int = 1) -> CheckReport:
     if jobs < 1:
         raise FVAError(f"--jobs must be at least 1, got {jobs}")
     rows = _labels([p.stem for p in motion_paths])
-    cols = _labels([r if r in BUILTINS else Path(r).name for r in rig_ids])
+    cols = _labels([r if r in BUILTIN else Path(r).name for r in rig_ids])
     pairs = [{"key": f"m{i:03d}_c{j:03d}", "motion": str(m), "rig": rig}
              for j, rig in enumerate(rig_ids) for i, m in enumerate(motion_paths)]
     tile_dir = Path(tempfile.mkdtemp(prefix=".fva-check-", dir=out_dir))

@@ -13,6 +13,7 @@ import click
 
 from fva_blender.cli.params import DEGREES, METRES, SECONDS, FiniteFloat, WholeNumber, rig_file
 from fva_blender.cli.render import parse_resolution, render_options, render_outputs, report
+from fva_blender.retarget.maps import IMPORT_EXTENSIONS
 from fva_blender.errors import RenderError
 from fva_blender.io.checks import check_outputs
 
@@ -40,7 +41,7 @@ def _run(build, *, rig, style, engine, quality, resolution, fps, camera, fixed_c
     if frames is not None:
         motion = motion.slice(0, frames)
     facts["rig"] = str(rig)
-    inputs = {"rig": Path(rig)} if Path(str(rig)).suffix.lower() in (".glb", ".gltf", ".fbx") else {}
+    inputs = {"rig": Path(rig)} if Path(str(rig)).suffix.lower() in IMPORT_EXTENSIONS else {}
     report(render_motion(character, motion, options, outputs, inputs=inputs, facts=facts))
 
 

@@ -34,8 +34,7 @@ from fva_blender.core import rotations as rot
 from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import RigError
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, REQUIRED_JOINTS
-from fva_blender.retarget.maps import REST_POSED, TIP_END, TIP_PARENT, RigMap, normalize_name
-from fva_blender.retarget.rest import SIGNED_AXES
+from fva_blender.retarget.maps import REST_POSED, SIGNED_AXES, TIP_END, TIP_PARENT, RigMap, normalize_name
 from fva_blender.retarget.stature import infer_unit, standing_height, unit_name
 
 INFERRED = "inferred"

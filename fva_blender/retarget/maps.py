@@ -23,7 +23,8 @@ TIP_PARENT = "parent"  # the direction continues the parent -> joint segment
 TIP_REST = "rest"      # no usable tip: the joint's rest frame already is the canonical T-pose's
 REST_ZERO = "zero"     # [rig] rest_pose: the zero pose (every rotation channel 0) is a standing figure
 REST_POSED = "posed"   # ... it is not: the rest is read from the motion's posed frames (retarget.posed)
-_SIGNED_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")   # as retarget.rest.SIGNED_AXES (which imports this)
+# Signed file axes, as a map's [rig] up / forward name them (retarget.rest and automap read them).
+SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 MAX_MAP_CHAIN = 8      # `map =` borrowing: a -> b -> ... at most this deep (and never a cycle)
 _RIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
 
@@ -112,6 +113,9 @@ class RigMap:
 # The built-in characters' names (``--rig default``) and their definitions under rigs/.
 BUILTIN = {"default": "model_a", "default-a": "model_a", "model_a": "model_a",
            "default-b": "model_b", "model_b": "model_b"}
+BUILTIN_NAMES = ("default", "default-b")          # the names files and commands use (BUILTIN: also aliases)
+IMPORT_EXTENSIONS = (".glb", ".gltf", ".fbx")     # character files Blender imports (blender.character)
+CHARACTER_SUFFIXES = IMPORT_EXTENSIONS + (".toml",)   # ... and character definitions
 
 
 def definition_path(rig: str | Path) -> Path | None:
@@ -173,7 +177,7 @@ def rig_table(data: dict, path: Path) -> dict:
     if rig.get("rest_pose") == REST_POSED:
         # The rest is then turned to face [rig] forward with [rig] up up: both must be there.
         axes = [rig.get(k) for k in ("up", "forward")]
-        if not all(a in _SIGNED_AXES for a in axes) or axes[0][1] == axes[1][1]:
+        if not all(a in SIGNED_AXES for a in axes) or axes[0][1] == axes[1][1]:
             raise RigError(f"[rig] rest_pose = \"{REST_POSED}\" needs [rig] up and forward, two different signed "
                            f"file axes such as \"+y\" and \"+z\"; found up = {quote(axes[0])}, forward = "
                            f"{quote(axes[1])}", path=path)

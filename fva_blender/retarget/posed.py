@@ -37,15 +37,14 @@ from fva_blender.core.motion import Motion, with_rest_frames
 from fva_blender.core.skeleton import forward_kinematics, skeleton_with_rest_frames
 from fva_blender.errors import RigError
 from fva_blender.retarget.automap import Inference, LimbEnds, infer_map, limb_ends
-from fva_blender.retarget.maps import RigMap
-from fva_blender.retarget.rest import SIGNED_AXES
+from fva_blender.retarget.maps import SIGNED_AXES, RigMap
 
 MAX_FRAMES = 480           # frames read for the reference (evenly spread over longer clips)
 STAND_COS = 0.5            # head above / feet below the hips: within 60 deg of up
 STANCE_HEIGHT_LEGS = 0.05  # a foot in stance: within 5 % of a leg length of its lowest point...
 STANCE_SPEED_LEGS_S = 0.5  # ... and moving slower than half a leg length per second
-_AXES = np.vstack([np.eye(3), -np.eye(3)])
-_AXIS_NAMES = ("+x", "+y", "+z", "-x", "-y", "-z")
+_AXIS_NAMES = ("+x", "+y", "+z", "-x", "-y", "-z")        # the order ties are broken in
+_AXES = np.array([SIGNED_AXES[a] for a in _AXIS_NAMES], float)
 
 
 @dataclass(frozen=True)

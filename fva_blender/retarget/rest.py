@@ -8,7 +8,7 @@ import numpy as np
 
 from fva_blender.core.motion import BVH_TO_WORLD
 from fva_blender.core.skeleton import Skeleton
-from fva_blender.retarget.maps import RigMap
+from fva_blender.retarget.maps import SIGNED_AXES, RigMap
 
 # Common mocap units, metres per unit: metre, centimetre, inch, cgspeed MB (inch / 0.45), millimetre.
 KNOWN_UNITS_M = (1.0, 0.01, 0.0254, 0.0254 / 0.45, 0.001)
@@ -29,9 +29,6 @@ def leg_length(skeleton: Skeleton, found: dict[str, int], rest_pos: np.ndarray) 
         hip, knee, ankle = (rest_pos[found[f"{side}_{p}"]] for p in ("upleg", "leg", "foot"))
         total.append(np.linalg.norm(knee - hip) + np.linalg.norm(ankle - knee))
     return float(np.mean(total))
-
-
-SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
 
 def file_to_world(rig_map: RigMap, meta: dict) -> np.ndarray:

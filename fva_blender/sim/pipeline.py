@@ -26,22 +26,21 @@ DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"
 FALLBACK_EYE_M = 1.6
 
 
-CHARACTER_FILES = (".glb", ".gltf", ".fbx", ".toml")
 
 
 def rig_skeleton(rig: str | Path):
     """(Skeleton, RigMap) of a built-in character or character TOML, else None (an imported file,
     which only Blender reads). A name that is no built-in, another file type or a missing file is
     a ``SceneError`` here, not a silent fallback to the stand-in measures."""
-    from fva_blender.retarget.maps import BUILTIN, definition_path
+    from fva_blender.retarget.maps import BUILTIN, CHARACTER_SUFFIXES, definition_path
     from fva_blender.retarget.solve import load_rig_skeleton
 
     path = definition_path(rig)
     if path is None:
         p = Path(str(rig)).expanduser()
-        if p.suffix.lower() not in CHARACTER_FILES:
+        if p.suffix.lower() not in CHARACTER_SUFFIXES:
             raise SceneError(f"--rig {str(rig)!r}: neither a built-in character ({', '.join(sorted(BUILTIN))}) "
-                             f"nor a path to a {', '.join(CHARACTER_FILES)} file")
+                             f"nor a path to a {', '.join(CHARACTER_SUFFIXES)} file")
         if not p.is_file():
             raise SceneError(f"--rig: no such character file {str(p)!r}")
         path = p if p.suffix.lower() == ".toml" else None

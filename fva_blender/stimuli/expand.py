@@ -20,6 +20,7 @@ from fva_blender.io.checks import input_file, read_head
 from fva_blender.io.digest import sha256_file
 from fva_blender.friendliness.library import GaitLibrary, load_library
 from fva_blender.friendliness.model import CueDecision, HandGesture, HeadGesture, decide
+from fva_blender.retarget.maps import BUILTIN_NAMES
 from fva_blender.stimuli.job import AgentJob, Job, RenderSpec, derive_seed
 from fva_blender.stimuli.scenes import AgentDecl, SetDecl, StimulusDecl
 
@@ -112,7 +113,7 @@ def _agent_job(a: AgentDecl, st: StimulusDecl, s: SetDecl, lib: GaitLibrary, x: 
         bvh = a.bvh or gait_file
         inputs[f"motion:{a.rating_id}" if len(st.agents) > 1 else "motion"] = bvh
     rig = a.rig or st.rig or s.rig
-    if rig not in ("default", "default-b"):
+    if rig not in BUILTIN_NAMES:
         inputs[f"rig:{a.rating_id}" if len(st.agents) > 1 else "rig"] = rig
     look = a.look_at_m
     if look is not None and not (action == "gaze" and not extra["contact"]):

@@ -18,6 +18,7 @@ from pathlib import Path
 from fva_blender.errors import FVAError, SceneError
 from fva_blender.io import sniff
 from fva_blender.io.checks import input_file, load_toml, path_text, quote, read_head
+from fva_blender.retarget.maps import BUILTIN_NAMES, CHARACTER_SUFFIXES
 
 FORMAT_VERSION = 1
 ACTIONS = ("walk", "idle", "wave", "nod", "shake", "folded-arms", "gaze", "answer")
@@ -30,8 +31,8 @@ QUALITIES = ("preview", "final")
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
 DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"   # as `fva model pick`
-BUILTIN_RIGS = ("default", "default-b")
-RIG_SUFFIXES = (".glb", ".gltf", ".fbx", ".toml")
+BUILTIN_RIGS = BUILTIN_NAMES
+RIG_SUFFIXES = CHARACTER_SUFFIXES
 # An id becomes file names (<id>.mp4, <id>.sheet.png, <id>_lr...): no separator, no leading dot.
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
 # Limits no real study reaches; beyond them a value is a typo (or a fuzzer), named in the error.

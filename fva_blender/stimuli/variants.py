@@ -19,8 +19,9 @@ from fva_blender.io import manifest
 from fva_blender.io.atomic import write_text_atomic
 from fva_blender.io.digest import sha256_file as sha256_of
 from fva_blender.io.manifest import FORMAT
+from fva_blender.retarget.maps import BUILTIN_NAMES
 
-BUILTIN_RIGS = ("default", "default-b")
+BUILTIN_RIGS = BUILTIN_NAMES
 
 
 def job_hash(job: dict) -> str:

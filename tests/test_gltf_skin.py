@@ -80,3 +80,24 @@ def test_rigid_fit_recovers_a_turn_and_a_shift():
     np.testing.assert_allclose(t_fit, [0.1, -0.2, 0.05], atol=1e-9)
     assert residual < 1e-9
     assert rigid_fit(moved + rng.normal(scale=0.01, size=moved.shape), pts)[2] > 0.005
+
+
+def test_a_buffer_file_named_by_a_percent_encoded_uri_is_read(tmp_path):
+    """A glTF ``uri`` is a URI: ``my%20body.bin`` names the file ``my body.bin`` (as Blender reads it)."""
+    doc = json.loads(_two_joint_gltf(tmp_path).read_text())
+    (tmp_path / "my body.bin").write_bytes(base64.b64decode(doc["buffers"][0]["uri"].split(",", 1)[1]))
+    doc["buffers"][0]["uri"] = "my%20body.bin"
+    path = tmp_path / "external.gltf"
+    path.write_text(json.dumps(doc))
+    np.testing.assert_allclose(bind_positions(path)["Head"], [0.0, -0.2, 1.5], atol=1e-6)
+
+
+def test_a_singular_bind_matrix_is_a_rig_error(tmp_path):
+    """character.stand_on_bind_pose leaves a file it cannot read as Blender imported it: the reader
+    must fail only with RigError (never LinAlgError) for that to hold."""
+    doc = json.loads(_two_joint_gltf(tmp_path).read_text())
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(b"\0" * 128).decode()
+    path = tmp_path / "singular.gltf"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(RigError, match="singular.gltf.*skin cannot be read"):
+        bind_positions(path)

@@ -252,7 +252,10 @@ def stand_on_bind_pose(rig, meshes, path: Path) -> dict:
     is then the bind pose moved rigidly by the saved hips' offset. Undoing that move (about the
     world origin, the rig and its meshes together) makes every rest measurement the bind pose's.
     """
-    bind = gltf_skin.bind_positions(path)
+    try:
+        bind = gltf_skin.bind_positions(path)
+    except RigError as exc:         # Blender imported the file: a skin we cannot read leaves it as imported
+        return {"moved": False, "reason": exc.message}
     names, _, heads, _ = world_rest(rig)
     common = [k for k, n in enumerate(names) if n in bind]
     if len(common) < 3:

@@ -16,16 +16,18 @@ import base64
 import json
 import struct
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
+from fva_blender.core.motion import BVH_TO_WORLD
 from fva_blender.errors import RigError
 
 GLB_MAGIC = b"glTF"
 CHUNK_JSON, CHUNK_BIN = 0x4E4F534A, 0x004E4942
 FLOAT = 5126
 MAX_JSON_BYTES = 64_000_000
-Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+Y_UP_TO_Z_UP = BVH_TO_WORLD        # (x, y, z) -> (x, -z, y), as for a Y-up BVH
 
 
 def _glb_chunks(data: bytes, path: Path) -> tuple[dict, bytes | None]:
@@ -73,7 +75,7 @@ def _buffer(doc: dict, index: int, binary: bytes | None, path: Path) -> bytes:
         return binary
     if uri.startswith("data:"):
         return base64.b64decode(uri.split(",", 1)[1])
-    target = (path.parent / uri).resolve()
+    target = (path.parent / unquote(uri)).resolve()      # a URI: "my%20body.bin" names "my body.bin"
     try:
         return target.read_bytes()
     except OSError as exc:

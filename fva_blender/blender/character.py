@@ -409,14 +409,20 @@ def skeleton_of(rig) -> Skeleton:
     return skeleton_from_bones(names, parents, heads, rests)
 
 
-def evaluated_vertices(ob, depsgraph) -> np.ndarray:
-    """(V, 3) world positions (metres) of mesh object ``ob`` as ``depsgraph`` evaluates it (skinned).
-    Read from the evaluated object's own mesh: no copy (``to_mesh``) is made."""
+def evaluated_coords(ob, depsgraph) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, 3)`` float32 object-space vertices of mesh object ``ob`` as ``depsgraph`` evaluates it
+    (skinned) and its ``(4, 4)`` world matrix. Read from the evaluated object's own mesh: no copy
+    (``to_mesh``) is made."""
     ev = ob.evaluated_get(depsgraph)
     co = np.empty(3 * len(ev.data.vertices), np.float32)
     ev.data.vertices.foreach_get("co", co)
-    mw = np.array(ev.matrix_world)
-    return co.reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+    return co.reshape(-1, 3), np.array(ev.matrix_world)
+
+
+def evaluated_vertices(ob, depsgraph) -> np.ndarray:
+    """(V, 3) world positions (metres) of mesh object ``ob`` as ``depsgraph`` evaluates it (skinned)."""
+    co, mw = evaluated_coords(ob, depsgraph)
+    return co @ mw[:3, :3].T + mw[:3, 3]
 
 
 def _height(rig, meshes) -> float:
@@ -426,11 +432,9 @@ def _height(rig, meshes) -> float:
     dg = bpy.context.evaluated_depsgraph_get()
     zs = []
     for ob in meshes:
-        ev = ob.evaluated_get(dg)
-        co = np.empty(3 * len(ev.data.vertices), np.float32)
-        ev.data.vertices.foreach_get("co", co)
+        co, mw = evaluated_coords(ob, dg)
         # homogeneous, in float64: for an unrotated object the same sums the mesh's box corners gave
-        local = np.c_[co.reshape(-1, 3).astype(float), np.ones(len(co) // 3)]
-        zs.append(local @ np.array(ev.matrix_world)[2])
+        local = np.c_[co.astype(float), np.ones(len(co))]
+        zs.append(local @ mw[2])
     zs = np.concatenate(zs) if zs else world_rest(rig)[2][:, 2]
     return float(zs.max() - zs.min())

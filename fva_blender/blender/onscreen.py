@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from fva_blender.blender.animation import sample_world_pose
+from fva_blender.blender.character import evaluated_vertices
 from fva_blender.blender.fastpath import project
 from fva_blender.blender.scene import projection_matrices
 
@@ -68,16 +69,6 @@ def _share(vertex_groups, groups: set[int]) -> float:
     return sum(g.weight for g in vertex_groups if g.group in groups) / total if total > 0 else 0.0
 
 
-def mesh_points(ob, depsgraph) -> np.ndarray:
-    """World vertex positions ``(V, 3)`` of ``ob`` as evaluated (deformed)."""
-    ev = ob.evaluated_get(depsgraph)
-    n = len(ev.data.vertices)
-    buf = np.empty(n * 3, np.float32)
-    ev.data.vertices.foreach_get("co", buf)
-    mw = np.array(ev.matrix_world)
-    return buf.reshape(-1, 3).astype(float) @ mw[:3, :3].T + mw[:3, 3]
-
-
 def _bone_head_points(character, frame: int) -> np.ndarray:
     sk, rig_map = character.skeleton, character.rig_map
     head = rig_map.resolve(sk)["head"]
@@ -111,12 +102,12 @@ def measure(scene, characters, frames: list[int] | None = None, meshes: list[lis
         scene.frame_set(f)
         depsgraph = bpy.context.evaluated_depsgraph_get()
         for k, c in enumerate(characters):
-            pts = np.vstack([mesh_points(ob, depsgraph) for ob in meshes[k]]) if meshes[k] else None
+            pts = np.vstack([evaluated_vertices(ob, depsgraph) for ob in meshes[k]]) if meshes[k] else None
             if pts is not None:
                 px, _ = project(mats[f], pts, (w, h))
                 boxes[k].append(np.r_[px.min(axis=0), px.max(axis=0)])
             if f == mid and heads[k]:
-                hp = np.vstack([mesh_points(ob, depsgraph)[idx] for ob, idx in heads[k]])
+                hp = np.vstack([evaluated_vertices(ob, depsgraph)[idx] for ob, idx in heads[k]])
                 head_px[k] = ("mesh", float(np.ptp(project(mats[mid], hp, (w, h))[0][:, 1])))
     scene.frame_set(keep)
     for k, c in enumerate(characters):

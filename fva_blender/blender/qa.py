@@ -26,7 +26,7 @@ import bpy
 import numpy as np
 
 from fva_blender.blender.animation import root_locations, sample_world_pose
-from fva_blender.blender.character import evaluated_vertices
+from fva_blender.blender.character import evaluated_coords, evaluated_vertices
 from fva_blender.core import rotations as rot
 from fva_blender.retarget import quality as qm
 from fva_blender.retarget.maps import normalize_name
@@ -199,11 +199,9 @@ def body_extent(character) -> tuple[float, float]:
     dg = bpy.context.evaluated_depsgraph_get()
     lo, hi = np.inf, -np.inf
     for ob in character.meshes:
-        ev = ob.evaluated_get(dg)
-        co = np.empty(3 * len(ev.data.vertices), np.float32)
-        ev.data.vertices.foreach_get("co", co)
-        row = np.array(ev.matrix_world)[2]
-        z = co.reshape(-1, 3) @ row[:3] + row[3]          # world heights only: one column of the transform
+        co, mw = evaluated_coords(ob, dg)
+        row = mw[2]
+        z = co @ row[:3] + row[3]          # world heights only: one row of the transform
         lo, hi = min(lo, float(z.min())), max(hi, float(z.max()))
     return lo, hi
 

@@ -123,3 +123,29 @@ def test_shares_keep_characters_whole_unless_there_are_too_few():
     one = _units(pairs[:4], 2)
     assert [len(s) for s in one] == [2, 2] and {p["key"] for s in one for p in s} == {"a0", "a1", "a2", "a3"}
     assert len(_units(pairs[:1], 4)) == 1
+
+
+def test_a_worker_that_cannot_start_or_dies_gives_its_pairs_a_reason(monkeypatch, tmp_path):
+    """Every pair of a share comes back, with why, whether the worker could not be started, died
+    while reading its input, or left without answering (no traceback from the thread, no KeyError)."""
+    import subprocess
+
+    from fva_blender.blender import check_matrix
+    from fva_blender.retarget.pair_checks import CheckOptions
+
+    share = [{"key": "m000_c000", "motion": "x.bvh", "rig": "default"}, {"key": "m001_c000", "motion": "y.bvh",
+                                                                          "rig": "default"}]
+
+    def no_python(*a, **k):
+        raise FileNotFoundError(2, "No such file or directory", "python")
+    monkeypatch.setattr(subprocess, "Popen", no_python)
+    got = check_matrix._run_children([share], CheckOptions(), tmp_path, lambda r: None)
+    assert sorted(r["key"] for r in got) == ["m000_c000", "m001_c000"]
+    assert all("the worker stopped: FileNotFoundError" in r["checks"]["retargeted"]["reason"] for r in got)
+    monkeypatch.undo()
+
+    real = subprocess.Popen
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: real([sys.executable, "-c", "import sys; sys.exit(3)"],
+                                                                  **{**k, "stdin": subprocess.PIPE}))
+    got = check_matrix._run_children([share], CheckOptions(), tmp_path, lambda r: None)
+    assert [r["checks"]["retargeted"]["reason"] for r in got] == ["the worker stopped: exit status 3"] * 2

@@ -138,17 +138,37 @@ def _run_children(shares: list[list[dict]], options, tile_dir: Path, on_result) 
     lock = threading.Lock()
 
     def run(share: list[dict]) -> None:
+        err: list[str] = []
+        got: set[str] = set()
+        status = "no result"
+        try:
+            status = f"exit status {_run_child(share, err, got)}"
+        except (OSError, ValueError) as exc:     # no interpreter, or it died as its input was written
+            err.append(f"{type(exc).__name__}: {exc}")
+        tail = next((e.strip() for e in reversed(err) if e.strip()), status)
+        for p in share:
+            if p["key"] not in got:
+                r = {"key": p["key"], "ok": False, "failed": ["retargeted"], "frames": 0, "tiles": [],
+                     "checks": {"retargeted": {"ok": False, "reason": f"the worker stopped: {tail}"}}}
+                with lock:
+                    results.append(r)
+                    on_result(r)
+
+    def _run_child(share: list[dict], err: list[str], got: set[str]) -> int:
+        """One worker for ``share``: its stderr lines into ``err``, the keys it answered into
+        ``got`` (each result passed on as it arrives); returns its exit status."""
         payload = json.dumps({"pairs": share, "options": options.as_dict(), "tiles": str(tile_dir)})
         proc = subprocess.Popen([sys.executable, "-m", "fva_blender.blender.check", "-"], stdin=subprocess.PIPE,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=dict(os.environ, FVA_NO_PROGRESS="1"))
-        err: list[str] = []
         keys = {p["key"] for p in share}
         drain = threading.Thread(target=lambda: err.extend(proc.stderr), daemon=True)
         drain.start()
-        proc.stdin.write(payload)
-        proc.stdin.close()
-        got = set()
+        try:
+            proc.stdin.write(payload)
+            proc.stdin.close()
+        except BrokenPipeError:
+            err.append("the worker closed its input")
         for line in proc.stdout:
             try:            # Blender may print on stdout too: only the worker's own lines count
                 r = json.loads(line) if line.startswith('{"') else None
@@ -161,14 +181,7 @@ def _run_children(shares: list[list[dict]], options, tile_dir: Path, on_result) 
                     on_result(r)
         proc.wait()
         drain.join()
-        tail = next((e.strip() for e in reversed(err) if e.strip()), f"exit status {proc.returncode}")
-        for p in share:
-            if p["key"] not in got:
-                r = {"key": p["key"], "ok": False, "failed": ["retargeted"], "frames": 0, "tiles": [],
-                     "checks": {"retargeted": {"ok": False, "reason": f"the worker stopped: {tail}"}}}
-                with lock:
-                    results.append(r)
-                    on_result(r)
+        return proc.returncode
 
     threads = [threading.Thread(target=run, args=(s,)) for s in shares]
     for t in threads:

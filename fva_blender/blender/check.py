@@ -36,7 +36,7 @@ from fva_blender.io.bvh import read_bvh
 from fva_blender.retarget import pair_checks as pc
 from fva_blender.retarget.pair_checks import CheckOptions
 from fva_blender.retarget.footskate import levelled_reference
-from fva_blender.retarget.solve import retarget
+from fva_blender.retarget.solve import retarget_with_reference
 
 
 def _evaluate(character, n: int, with_pose: bool):
@@ -78,8 +78,7 @@ def _pair(character, rig: str, sole, head: dict, source, options: CheckOptions, 
     """Every check of one motion on ``character`` (see the module doc)."""
     sk, rig_map = character.skeleton, character.rig_map
     try:
-        lock = retarget(source, sk, target_map=rig_map, fps=options.fps, feet="lock", sole=sole)
-        off = retarget(source, sk, target_map=rig_map, fps=options.fps)
+        lock, off = retarget_with_reference(source, sk, target_map=rig_map, fps=options.fps, feet="lock", sole=sole)
     except FVAError as exc:         # the table names the motion already: the message without its path
         why = exc.message if exc.path == source.meta.get("path") else str(exc)
         return {"checks": {"retargeted": {"ok": False, "reason": why}}, "frames": 0, "tiles": []}

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
+import numpy as np
 
 from fva_blender.errors import FVAError
 from fva_blender.io.atomic import atomic_path
@@ -149,7 +150,9 @@ def export_rest_character(rig, out: str | Path, *, detail: float = 1.0, verbose:
             mod.use_collapse_triangulate = True
             with bpy.context.temp_override(object=mesh):
                 bpy.ops.object.modifier_move_to_index(modifier=mod.name, index=0)
-        triangles += sum(len(p.vertices) - 2 for p in mesh.data.polygons)
+        corners = np.empty(len(mesh.data.polygons), np.int64)
+        mesh.data.polygons.foreach_get("loop_total", corners)
+        triangles += int((corners - 2).sum())
     with atomic_path(out) as tmp, _scene_state(bpy.context.scene, objects), session.quiet(verbose):
         try:
             _export_gltf(tmp, animations=False, apply_modifiers=detail < 1.0)
@@ -190,7 +193,7 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     from fva_blender.blender.character import build_character
     from fva_blender.io.atomic import check_writable_dir
     from fva_blender.io.bvh import read_bvh
-    from fva_blender.retarget.solve import retarget
+    from fva_blender.retarget.solve import retarget_with_reference
 
     out = Path(out)
     if out.suffix.lower() not in EXPORT_EXTENSIONS:
@@ -203,11 +206,9 @@ def export_bvh(src: str | Path, rig: str | Path, out: str | Path, *, fps: float 
     session.reset()
     character = build_character(rig, verbose=verbose)
     sole = character_sole(character) if feet != "off" else None
-    motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place,
-                      feet=feet, sole=sole)
-    reference = None if feet == "off" else levelled_reference(
-        retarget(source, character.skeleton, target_map=character.rig_map, fps=fps, in_place=in_place),
-        motion.meta["feet"])
+    motion, off = retarget_with_reference(source, character.skeleton, target_map=character.rig_map, fps=fps,
+                                          in_place=in_place, feet=feet, sole=sole)
+    reference = None if off is None else levelled_reference(off, motion.meta["feet"])
     apply_motion(character, motion)
     from fva_blender.blender import qa
     facts = {"job": "export", "character": {"name": character.name, "source": character.source}}

@@ -170,7 +170,7 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     """
     from fva_blender.blender.soles import character_sole
     from fva_blender.retarget.footskate import check_mode, levelled_reference, report_for_frames
-    from fva_blender.retarget.solve import retarget
+    from fva_blender.retarget.solve import retarget_with_reference
 
     options = RenderOptions(style=style, engine=engine, quality=quality, resolution=tuple(resolution),
                             fps=float(fps), camera=camera, follow=follow, eye_m=eye_m, seed=seed,
@@ -184,12 +184,10 @@ def render_gait(src_bvh: str | Path, *, rig: str | Path = "default", style: str 
     character = build_character(rig)
     sole = character_sole(character) if feet != "off" else None
     t1 = time.perf_counter()
-    motion = retarget(source, character.skeleton, target_map=character.rig_map, fps=options.fps,
-                      in_place=in_place, feet=feet, sole=sole)
-    reference = None
-    if feet != "off":       # the posture check's yardstick: the same clip without the cleanup
-        reference = levelled_reference(retarget(source, character.skeleton, target_map=character.rig_map,
-                                                fps=options.fps, in_place=in_place), motion.meta["feet"])
+    motion, off = retarget_with_reference(source, character.skeleton, target_map=character.rig_map, fps=options.fps,
+                                          in_place=in_place, feet=feet, sole=sole)
+    # the posture check's yardstick: the same clip without the cleanup, on the floor it levelled
+    reference = None if off is None else levelled_reference(off, motion.meta["feet"])
     if options.max_frames is not None:
         motion = motion.slice(0, options.max_frames)
     inputs = {"motion": Path(src_bvh)}

@@ -27,7 +27,8 @@ from fva_blender.retarget.humanoid import (
     CanonicalMotion,
 )
 from fva_blender.retarget.bones import read_bones
-from fva_blender.retarget.detect import detect_map, source_map
+from fva_blender.retarget import detect
+from fva_blender.retarget.detect import detect_map
 from fva_blender.retarget.maps import TIP_END, TIP_PARENT, TIP_REST, RigMap, load_map, read_rig_toml
 from fva_blender.retarget.rest import file_to_world, leg_length, plausible_unit_scale
 
@@ -81,7 +82,7 @@ def segment_directions(skeleton: Skeleton, rig_map: RigMap, found: dict[str, int
 def to_canonical(motion: Motion, rig_map: RigMap | None = None) -> CanonicalMotion:
     """Express ``motion`` on the canonical humanoid (Z-up; hips in leg lengths)."""
     where = motion.meta.get("path", "")
-    motion, rig_map = source_map(motion, rig_map, where=where)
+    motion, rig_map = detect.source_map(motion, rig_map, where=where)   # (retarget's source_map is a RigMap)
     sk = motion.skeleton
     found = rig_map.resolve(sk, where=where)
     pos, quat = motion.fk()
@@ -248,6 +249,21 @@ def retarget(source: Motion, target: Skeleton, *, source_map: RigMap | None = No
     canon = to_canonical(source, source_map)
     target_map = target_map or detect_map(target)
     return from_canonical(canon, target, target_map, in_place=in_place, floor=floor, feet=feet, sole=sole)
+
+
+def retarget_with_reference(source: Motion, target: Skeleton, *, target_map: RigMap | None = None,
+                            fps: float | None = None, in_place: bool = False, feet: str = "off",
+                            sole=None) -> tuple[Motion, Motion | None]:
+    """``retarget(..., feet=feet)`` and, when the feet are cleaned, the same clip with ``feet="off"``
+    (None otherwise): the yardstick of the posture checks (``footskate.levelled_reference``). Both
+    come from one canonical motion, so the source is resampled and read once."""
+    if fps is not None and abs(fps - source.fps) > 1e-9:
+        source = resample(source, fps)
+    canon = to_canonical(source)
+    target_map = target_map or detect_map(target)
+    motion = from_canonical(canon, target, target_map, in_place=in_place, feet=feet, sole=sole)
+    off = None if feet == "off" else from_canonical(canon, target, target_map, in_place=in_place)
+    return motion, off
 
 
 def load_rig_skeleton(name_or_path: str | Path) -> tuple[Skeleton, RigMap]:

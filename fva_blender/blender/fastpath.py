@@ -164,8 +164,8 @@ def draw_frame(px: np.ndarray, depth: np.ndarray, radii_m: np.ndarray, focal_px:
     with np.errstate(divide="ignore", invalid="ignore"):     # parts behind the camera are skipped
         # LINE_AA grows a shape by about half a pixel; take it off so sizes match the render.
         r_px = np.round(scale * (focal_px * radii_m / d_mean - 0.5))
-    # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
-    ends = np.round((px - 0.5) * scale).astype(int).tolist()
+        # Pixel centres sit at +0.5 in the projection; cv2 puts pixel centres on integers.
+        ends = np.round((px - 0.5) * scale).astype(int).tolist()
     in_front = (depth > 0).all(axis=1).tolist()
     for p in np.argsort(-d_mean).tolist():
         if not in_front[p]:

@@ -19,7 +19,7 @@ from fva_blender.core.motion import Motion
 from fva_blender.core.skeleton import Skeleton, forward_kinematics
 from fva_blender.errors import BVHError
 from fva_blender.io.atomic import atomic_path
-from fva_blender.io.checks import parse_count, parse_float
+from fva_blender.io.checks import parse_count, parse_float, universal_newlines
 
 ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -187,10 +187,10 @@ def _read_values(body: str, first_lineno: int, n_frames: int, n_channels: int, p
         return np.zeros((n_frames, 0))
     values = _load_table(body)
     if values is None and "\r" in body:     # lone CRs (old Mac files): the C reader wants LF or CRLF
-        values = _load_table(body.replace("\r\n", "\n").replace("\r", "\n"))
+        values = _load_table(universal_newlines(body))
     if values is not None and values.shape == (n_frames, n_channels) and _in_range(values):
         return values
-    _diagnose_values(body.replace("\r\n", "\n").replace("\r", "\n").split("\n"), first_lineno, n_frames,
+    _diagnose_values(universal_newlines(body).split("\n"), first_lineno, n_frames,
                      n_channels, path)
     raise BVHError("motion data could not be read", path=path, line=first_lineno)  # pragma: no cover
 
@@ -336,7 +336,7 @@ def read_bvh(path: str | Path, *, keep_tpose: bool = False) -> Motion:
         text = head.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = head.decode("latin-1")
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    lines = universal_newlines(text).split("\n")
     m = _find_motion_line(lines, path)
     hier = _parse_hierarchy(lines[:m], path)
     if len(lines) < m + 3:

@@ -26,6 +26,18 @@ def _session(tmp_path, variant="fva", **kw) -> LiveSession:
                        log=tmp_path / "session.jsonl", **kw)
 
 
+def _served(s: LiveSession, tmp_path):
+    """The hub and a client of the real app on a real socket (aiohttp's TestServer)."""
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from fva_blender.live.server import Hub, make_app
+
+    glb = tmp_path / "character.glb"
+    glb.write_bytes(b"glTF")                          # only its bytes are served here
+    hub = Hub(s, glb, {"character": "model_a"})
+    return hub, TestClient(TestServer(make_app(hub)))
+
+
 def test_session_steps_logs_and_replays(tmp_path):
     s = _session(tmp_path)
     frames = [s.tick() for _ in range(200)]
@@ -72,17 +84,12 @@ def test_head_pose_is_checked_and_aimed_at(tmp_path):
 
 def test_server_protocol(tmp_path):
     from aiohttp import WSMsgType
-    from aiohttp.test_utils import TestClient, TestServer
-
-    from fva_blender.live.server import Hub, make_app
 
     s = _session(tmp_path)
-    glb = tmp_path / "character.glb"
-    glb.write_bytes(b"glTF")                          # only its bytes are served here
 
     async def run():
-        hub = Hub(s, glb, {"character": "model_a"})
-        async with TestClient(TestServer(make_app(hub))) as client:
+        _, client = _served(s, tmp_path)
+        async with client:
             page = await client.get("/")
             assert page.status == 200 and "Enter AR" in await page.text()
             assert (await (await client.get("/character.glb")).read()) == b"glTF"
@@ -108,6 +115,47 @@ def test_server_protocol(tmp_path):
 
     asyncio.run(run())
     assert np.allclose(s.head, [0.5, -1.3, 1.1])
+
+
+def test_malformed_messages_are_ignored_and_the_connection_stays(tmp_path):
+    """A bad head pose (quaternion of the wrong size or type, a seq or coordinate beyond float) or a
+    message nested past Python's recursion limit is ignored: nothing of it is applied, the page stays
+    connected and its next good message counts."""
+    from aiohttp import WSMsgType
+
+    s = _session(tmp_path)
+    seat = s.head.copy()
+    huge = int("1" + "0" * 400)                      # valid JSON, no float holds it
+    for q, seq in (([1, 2], None), ("abcd", None), ({}, None), ([1.0, 0.0, 0.0, float("nan")], None),
+                   (None, huge)):
+        assert not s.set_head([1.0, -1.3, 0.9], q, seq), (q, seq)
+    assert not s.set_head([huge, 0, 0])
+    assert np.array_equal(s.head, seat) and s.head_seq == 0          # nothing half-applied
+    bad = [json.dumps({"type": "head", "p": [1.0, -1.3, 0.9], "q": q}) for q in ([1, 2], "abcd", {})]
+    bad += [json.dumps({"type": "head", "p": [1.0, -1.3, 0.9], "seq": huge}),
+            json.dumps({"type": "head", "p": [huge, 0, 0]}), "[" * 60000, "not JSON", "[1, 2]"]
+
+    async def run():
+        _, client = _served(s, tmp_path)
+        async with client:
+            ws = await client.ws_connect("/ws?role=viewer")
+            assert (await ws.receive_json())["type"] == "hello"
+            for text in bad:
+                await ws.send_str(text)
+            await ws.send_json({"type": "head", "seq": 9, "p": [0.5, -1.3, 1.1], "q": [1.0, 0.0, 0.0, 0.0]})
+            for _ in range(300):
+                msg = await ws.receive(timeout=5)
+                assert msg.type in (WSMsgType.BINARY, WSMsgType.TEXT), msg       # not closed
+                if msg.type == WSMsgType.BINARY and np.frombuffer(msg.data, "<f8")[2] == 9:
+                    break
+            else:
+                pytest.fail("no frame aimed with the good head pose after the bad messages")
+            assert not ws.closed
+            await ws.close()
+
+    asyncio.run(run())
+    assert np.allclose(s.head, [0.5, -1.3, 1.1])
+    s.close()
 
 
 def test_replay_takes_the_logs_variant_rig_and_tasks_and_refuses_others(tmp_path):

@@ -152,13 +152,13 @@ class Hub:
         s = self.session
         try:
             msg = json.loads(text)
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):      # not JSON; or 64 KB of '[' nested past Python's limit
             return
         if not isinstance(msg, dict):
             return
         kind = msg.get("type")
         if kind == "head" and page["role"] != "operator":
-            if s.set_head(msg.get("p"), msg.get("q"), msg.get("seq"), page["id"]):
+            if s.set_head(msg.get("p"), msg.get("q"), msg.get("seq")):
                 self._head_at = time.perf_counter()
         elif kind == "command":
             rec = s.command(page["id"])

@@ -59,8 +59,7 @@ class LiveSession:
         self.stream = AgentStream(sc, prep.cues, skeleton, rig_map, sc.simulation.fps)
         self.skeleton, self.fps = skeleton, sc.simulation.fps
         self.head = np.asarray(sc.participant.eye_m, float)
-        self.head_q = None
-        self.head_seq, self.head_from = 0, None
+        self.head_seq = 0
         self.paused, self.finished = False, False
         self.state, self.caption, self.task = None, None, -1
         self.history: list[dict] = []          # what was said and done, in order
@@ -79,18 +78,21 @@ class LiveSession:
         return self.sim.k / self.fps
 
     # ------------------------------------------------------------------ inputs
-    def set_head(self, position, quaternion=None, seq: int | None = None, client: str | None = None) -> bool:
-        """The viewer's eye in room coordinates (metres, Z-up); False for a malformed pose."""
+    def set_head(self, position, quaternion=None, seq: int | None = None) -> bool:
+        """The viewer's eye in room coordinates (metres, Z-up); False, and nothing changed, for a
+        malformed pose (a page's bad message is ignored, never the end of its connection)."""
         try:
             p = np.asarray(position, float).reshape(3)
-        except (TypeError, ValueError):
+            # the gaze needs only the eye; a quaternion, when sent, must still be one
+            q = None if quaternion is None else np.asarray(quaternion, float).reshape(4)
+            new_seq = int(seq) if isinstance(seq, (int, float)) and math.isfinite(seq) else self.head_seq + 1
+        except (TypeError, ValueError, OverflowError):     # OverflowError: an integer beyond float
             return False
         if not np.all(np.isfinite(p)) or np.abs(p).max() > HEAD_LIMIT_M:
             return False
-        self.head = p
-        self.head_q = None if quaternion is None else [float(x) for x in np.asarray(quaternion, float).reshape(4)]
-        self.head_seq = int(seq) if isinstance(seq, (int, float)) and math.isfinite(seq) else self.head_seq + 1
-        self.head_from = client
+        if q is not None and not np.all(np.isfinite(q)):
+            return False
+        self.head, self.head_seq = p, new_seq
         return True
 
     def command(self, client: str | None = None) -> dict | None:

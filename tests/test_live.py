@@ -158,6 +158,120 @@ def test_malformed_messages_are_ignored_and_the_connection_stays(tmp_path):
     s.close()
 
 
+def test_a_failing_step_stops_the_session_and_says_so(tmp_path, monkeypatch, capsys):
+    """An exception in a step used to freeze the session silently (the task's exception went
+    uncollected, the pages stayed "connected"): now stderr, the log and every page say why, the pages
+    are closed and the server is told to stop; a page connecting afterwards is told too."""
+    from aiohttp import WSMsgType
+
+    s = _session(tmp_path)
+    real = LiveSession.tick
+
+    def tick(self):
+        if self.sim.k == 5:
+            raise RuntimeError("boom in a step")
+        return real(self)
+
+    monkeypatch.setattr(LiveSession, "tick", tick)
+    stopped = []
+
+    async def run():
+        hub, client = _served(s, tmp_path)
+        hub.on_failure = lambda: stopped.append(hub.failed)
+        async with client:
+            ws = await client.ws_connect("/ws?role=viewer")
+            assert (await ws.receive_json())["type"] == "hello"
+            said, frames = [], 0
+            for _ in range(100):
+                msg = await ws.receive(timeout=5)
+                if msg.type == WSMsgType.BINARY:
+                    frames += 1
+                elif msg.type == WSMsgType.TEXT:
+                    said.append(json.loads(msg.data))
+                else:
+                    break
+            assert msg.type == WSMsgType.CLOSE and ws.close_code == 1011, msg
+            assert frames == 5
+            errors = [m["text"] for m in said if m["type"] == "error"]
+            assert errors == ["the session stopped at step 5 (0.17 s): RuntimeError: boom in a step"]
+            assert stopped == errors
+            late = await client.ws_connect("/ws?role=operator")
+            assert (await late.receive_json()) == {"type": "error", "text": errors[0]}
+            assert (await late.receive(timeout=5)).type == WSMsgType.CLOSE
+
+    asyncio.run(run())
+    err = capsys.readouterr().err
+    assert "error: the session stopped at step 5 (0.17 s): RuntimeError: boom in a step\n" in err
+    assert "Traceback (most recent call last)" in err and "in tick" in err
+    lines = [json.loads(x) for x in (tmp_path / "session.jsonl").read_text().splitlines()]
+    kinds = [x["type"] for x in lines]
+    assert kinds.count("error") == 1 and kinds.count("step") == 5
+    error = lines[kinds.index("error")]
+    assert error["k"] == 5 and error["error"] == "RuntimeError: boom in a step"
+    assert set(kinds[kinds.index("error") + 1:]) <= {"client"}      # then only the pages leaving
+
+
+SERVE_FAILING = """
+import sys
+from pathlib import Path
+from fva_blender.live.server import Hub, serve
+from fva_blender.live.session import LiveSession
+from fva_blender.sim.pipeline import rig_skeleton
+
+real = LiveSession.tick
+def tick(self):
+    if self.sim.k == 5:
+        raise RuntimeError("boom in a step")
+    return real(self)
+LiveSession.tick = tick
+sk, rm = rig_skeleton("default")
+out = Path(sys.argv[2])
+s = LiveSession(sys.argv[3], "fva", rig="default", skeleton=sk, rig_map=rm, n_tasks=1, log=out / "session.jsonl")
+(out / "character.glb").write_bytes(b"glTF")
+serve(Hub(s, out / "character.glb", {}), "127.0.0.1", int(sys.argv[1]))
+"""
+
+
+def test_serve_stops_with_status_1_when_the_session_fails(tmp_path):
+    """``serve`` (what ``fva scenario live`` runs): after a failing step the server stops by itself,
+    as for Ctrl-C (the log closed), with exit status 1 and the error on stderr."""
+    import os
+    import subprocess
+    import sys
+
+    import aiohttp
+
+    from live_driver import free_port
+
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-c", SERVE_FAILING, str(port), str(tmp_path), str(AR_LAB)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    async def page():
+        async with aiohttp.ClientSession() as http:
+            for _ in range(300):
+                try:
+                    ws = await http.ws_connect(f"http://127.0.0.1:{port}/ws")
+                    break
+                except aiohttp.ClientConnectionError:
+                    await asyncio.sleep(0.05)
+            said = [json.loads(m.data)["type"] async for m in ws if m.type == aiohttp.WSMsgType.TEXT]
+            return said, ws.close_code
+
+    try:
+        said, code = asyncio.run(asyncio.wait_for(page(), 60))
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert said[0] == "hello" and said[-1] == "error" and code == 1011
+    assert proc.returncode == 1, err
+    assert err.startswith("error: the session stopped at step 5 (0.17 s): RuntimeError: boom in a step\n"), err
+    assert err.rstrip().endswith("RuntimeError: boom in a step")
+    assert [json.loads(x)["type"] for x in (tmp_path / "session.jsonl").read_text().splitlines()][-2:] == \
+        ["error", "client"]
+
+
 def test_replay_takes_the_logs_variant_rig_and_tasks_and_refuses_others(tmp_path):
     """`fva scenario simulate --commands LOG` replays the session the log records: the command times
     alone on another variant, rig or task list would not give the same steps, so it takes the log's

@@ -6,7 +6,8 @@ variant, rig, fps, start time), ``state`` (a BFSM state change), ``command`` (th
 task": the step it arrived at, which ``fva scenario simulate --commands`` replays), ``caption``
 (text shown, or null when it is cleared), ``step`` (every simulation step: position, heading,
 state, the viewer's head used for gaze, the gaze error and whether eye contact was sought),
-``pause``, ``client`` (a page connected or left), ``finished``.
+``pause``, ``client`` (a page connected or left), ``finished``, ``error`` (a step failed: the
+session stopped there).
 """
 from __future__ import annotations
 

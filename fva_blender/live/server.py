@@ -8,24 +8,30 @@ scripts, ``/vendor/three/*`` and ``/vendor/iwer/*`` the pinned npm packages from
 The tick task steps the session at the scenario's rate (30 Hz for ``ar_lab``) against the
 monotonic clock and sends each frame to every page as one binary message (``Frame.encode``),
 events (state, caption, command, pause) as JSON. A page sends ``head`` (the viewer's eye in room
-coordinates, every display frame), ``command`` ("next task"), ``pause``. Nothing lives only in a
-page: a page that reloads gets the whole session back in its ``hello``.
+coordinates, every display frame), ``command`` ("next task"), ``pause``; a malformed message is
+ignored. Nothing lives only in a page: a page that reloads gets the whole session back in its ``hello``.
+An exception in a step stops the session: an ``error:`` line and the traceback on stderr, an ``error``
+line in the log, an ``error`` message to every page (which shows it), then the server stops (exit 1).
 """
 from __future__ import annotations
 
 import asyncio
 import collections
 import json
+import sys
 import time
+import traceback
 from pathlib import Path
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from fva_blender.live.session import LiveSession
 
 WEB = Path(__file__).resolve().parents[2] / "web"
 MAX_BEHIND_S = 0.25           # further behind real time than this: resynchronise rather than burst
 QUEUE_FRAMES = 30             # a page that lags further behind loses its oldest frames, not the others' pace
+FAREWELL_S = 1.0              # after a failure: how long the pages' outboxes get to send the error
+TICKER = web.AppKey("ticker", asyncio.Task)
 
 
 class Outbox:
@@ -80,6 +86,8 @@ class Hub:
         self._ids = 0
         self.started = asyncio.Event()           # the clock starts when the first page connects
         self.wake = asyncio.Event()              # an operator command: step now, not at the next tick
+        self.failed: str | None = None           # why the tick loop stopped, once it has
+        self.on_failure = lambda: None           # then called (serve: stop the server)
 
     def broadcast_json(self, msg: dict) -> None:
         text = json.dumps(msg)
@@ -87,6 +95,29 @@ class Hub:
             box.put(text)
 
     async def tick_forever(self) -> None:
+        """Step the session in real time; an exception stops it loudly (:meth:`_fail`), never silently."""
+        try:
+            await self._tick_loop()
+        except Exception as exc:          # noqa: BLE001 -- a bug; said everywhere it can be seen, then stop
+            await self._fail(exc)
+
+    async def _fail(self, exc: Exception) -> None:
+        """Say why the session stopped (stderr with the traceback, the log, every page), close the pages."""
+        s = self.session
+        self.failed = f"the session stopped at step {s.sim.k} ({s.t_s:.2f} s): {type(exc).__name__}: {exc}"
+        print(f"error: {self.failed}", file=sys.stderr)
+        traceback.print_exception(exc, file=sys.stderr)
+        sys.stderr.flush()
+        s.log.write("error", s.t_s, k=s.sim.k, error=f"{type(exc).__name__}: {exc}")
+        self.broadcast_json({"type": "error", "text": self.failed, "t_s": s.t_s})
+        end = time.monotonic() + FAREWELL_S
+        while any(box.items for box in self.outboxes.values()) and time.monotonic() < end:
+            await asyncio.sleep(0.01)
+        for ws in list(self.outboxes):
+            await ws.close(code=WSCloseCode.INTERNAL_ERROR, message=b"the session stopped")
+        self.on_failure()
+
+    async def _tick_loop(self) -> None:
         s = self.session
         dt = 1.0 / s.fps
         loop = asyncio.get_running_loop()
@@ -123,6 +154,10 @@ class Hub:
     async def handle(self, request: web.Request) -> web.WebSocketResponse:
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=1 << 16)
         await ws.prepare(request)
+        if self.failed:                   # the session is over: say why rather than show it frozen
+            await ws.send_json({"type": "error", "text": self.failed})
+            await ws.close(code=WSCloseCode.INTERNAL_ERROR, message=b"the session stopped")
+            return ws
         self._ids += 1
         page = {"id": f"page{self._ids}", "role": request.query.get("role", "viewer"),
                 "peer": request.remote}
@@ -206,10 +241,10 @@ def make_app(hub: Hub) -> web.Application:
             app.router.add_static(prefix, folder)
 
     async def start(app_):
-        app_["ticker"] = asyncio.create_task(hub.tick_forever())
+        app_[TICKER] = asyncio.create_task(hub.tick_forever())
 
     async def stop(app_):
-        app_["ticker"].cancel()
+        app_[TICKER].cancel()
         hub.session.close()
 
     app.on_startup.append(start)
@@ -228,14 +263,20 @@ def check_web() -> None:
 
 
 def serve(hub: Hub, host: str, port: int, ssl_context=None, echo=print) -> None:
-    """Run until interrupted (Ctrl-C)."""
+    """Run until interrupted (Ctrl-C), or until the session fails (then exit status 1)."""
     scheme = "https" if ssl_context else "http"
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
     echo(f"live: {scheme}://{shown}:{port}/  (operator panel only: {scheme}://{shown}:{port}/?role=operator)")
     from fva_blender.errors import FVAError
 
+    def stop_app():                   # what Ctrl-C does: run_app catches GracefulExit and cleans up
+        raise web.GracefulExit
+
+    hub.on_failure = lambda: asyncio.get_running_loop().call_soon(stop_app)
     try:
         web.run_app(make_app(hub), host=host, port=port, ssl_context=ssl_context, print=None,
                     handle_signals=True, shutdown_timeout=2.0)
     except OSError as exc:            # the port is taken, or the address is not this machine's
         raise FVAError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    if hub.failed:
+        raise SystemExit(1)           # a bug, already said on stderr with its traceback (Hub._fail)

@@ -392,9 +392,14 @@ function connect() {
   ws.onmessage = async (ev) => {
     if (typeof ev.data !== 'string') { onFrame(ev.data); return; }
     const msg = JSON.parse(ev.data);
+    if (msg.type === 'error') {           // the session stopped on the server: say so, not "connected"
+      live.failed = msg.text; live.connected = false;
+      setStatus(`error: ${msg.text}`, 'bad');
+      return;
+    }
     if (msg.type === 'hello') {
       live.hello = msg;
-      live.connected = true;
+      live.connected = true; live.failed = null;
       frames.length = 0; offsets = []; pendingEvents = [];
       setStatus('connected', '');
       buildRoom(msg.room);
@@ -420,7 +425,8 @@ function connect() {
   };
   ws.onclose = () => {
     live.connected = false;
-    setStatus(`disconnected: reconnecting in ${(retry / 1000).toFixed(1)} s`, 'bad');
+    const why = live.failed ? `error: ${live.failed} · ` : 'disconnected: ';
+    setStatus(`${why}reconnecting in ${(retry / 1000).toFixed(1)} s`, 'bad');
     setTimeout(connect, retry);
     retry = Math.min(4000, retry * 2);
   };

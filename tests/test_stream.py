@@ -108,6 +108,21 @@ def test_read_commands_of_a_session_log(tmp_path):
         read_commands(other)
 
 
+def test_a_log_holding_two_sessions_is_refused(tmp_path):
+    """The live server appends to --log: two runs on one file used to replay as one (the second
+    run's commands out of order after the first's, or silently merged with them)."""
+    one = [{"type": "session", "format": LOG_FORMAT}, {"type": "command", "t_s": 6.5, "task": "A1"}]
+    log = tmp_path / "session.jsonl"
+    for second in ([{"type": "command", "t_s": 3.0, "task": "A1"}], [{"type": "command", "t_s": 9.0, "task": "A1"}]):
+        log.write_text("\n".join(json.dumps(x) for x in one + one[:1] + second) + "\n")
+        with pytest.raises(SceneError, match=r"session\.jsonl: line 3: a second session starts here \(the log "
+                                             r"holds several sessions\); give each session its own --log file, "
+                                             r"or keep only one session's lines"):
+            read_commands(log)
+    log.write_text("\n".join(json.dumps(x) for x in one) + "\n")
+    assert read_commands(log) == [6.5]                                 # one session: as before
+
+
 @pytest.mark.parametrize("rig", ["default", "default-b"])
 def test_feet_stay_on_the_floor_while_the_agent_starts_and_stops(rig):
     """The idle/stride blend alone dipped a foot 2.5-2.9 cm below the floor for ~13 frames at each

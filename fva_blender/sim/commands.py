@@ -43,7 +43,8 @@ def read_session(path: str | Path) -> LoggedSession:
     """The header and the command times (seconds of simulation time, in order) logged in ``path``.
 
     Raises ``SceneError`` naming the file and line for a line that is not JSON, a command without a
-    finite ``t_s``, commands out of order, or a file that is not a live session log.
+    finite ``t_s``, commands out of order, a second ``session`` line (two sessions appended to one
+    log), or a file that is not a live session log.
     """
     path = Path(path)
     try:
@@ -52,6 +53,7 @@ def read_session(path: str | Path) -> LoggedSession:
         raise SceneError(f"cannot read the session log: {exc}", path=path) from None
     times: list[float] = []
     header: dict | None = None
+    session_seen = False
     for no, line in enumerate(lines, 1):
         if not line.strip():
             continue
@@ -64,8 +66,15 @@ def read_session(path: str | Path) -> LoggedSession:
             raise SceneError(f"line {no}: not JSON ({exc.msg})", path=path) from None
         if not isinstance(rec, dict):
             raise SceneError(f"line {no}: expected a JSON object", path=path)
-        if rec.get("type") == "session" and rec.get("format") == LOG_FORMAT and header is None:
-            header = rec
+        if rec.get("type") == "session":
+            # the live server appends: a second run on the same --log adds a second session, whose
+            # commands are not this session's (taken together they are out of order, or merged)
+            if session_seen:
+                raise SceneError(f"line {no}: a second session starts here (the log holds several sessions); "
+                                 "give each session its own --log file, or keep only one session's lines", path=path)
+            session_seen = True
+            if rec.get("format") == LOG_FORMAT:
+                header = rec
         if rec.get("type") != COMMAND:
             continue
         t = rec.get("t_s")

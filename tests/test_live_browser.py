@@ -159,6 +159,33 @@ def test_default_variant_makes_no_eye_contact(tmp_path, cache):
     assert steps and not any(s["eye_contact"] for s in steps)
 
 
+def test_operator_page_shows_the_state_and_captions(tmp_path, cache):
+    """``?role=operator`` loads no character; its state, captions, clock and the "finished" badge
+    used to wait for a pose that never came (the events piled up unshown)."""
+    server = LiveServer(AR_LAB, "fva", tmp_path / "operator.jsonl", cache)
+    driver = make_driver(tmp_path / "profile", 900, 640)
+    text = "return document.getElementById(arguments[0]).textContent"
+    try:
+        driver.get(server.url + "?role=operator")
+        intro = wait_for(driver, "window.fvaLive && window.fvaLive.caption", 30, "the introduction")
+        assert intro.startswith("Hello! I am your lab assistant")
+        wait_for(driver, "document.getElementById('said-other').textContent.includes('agent: Hello! I am')", 5,
+                 "the introduction in the panel")
+        wait_for(driver, "document.getElementById('state').textContent === 'await_command'", 20,
+                 "waiting for a command")
+        assert float(driver.execute_script(text, "clock").split()[0]) > 1.0       # the clock runs
+        driver.execute_script("window.fvaLive.next()")
+        accept = wait_for(driver, "window.fvaLive.caption && window.fvaLive.caption.startsWith('Okay') "
+                                  "&& window.fvaLive.caption", 5, "the acceptance")
+        assert accept == "Okay! I am checking if anyone is in the adjacent room right now."
+        wait_for(driver, "document.querySelector('#tasks li[data-task=A1]').textContent.includes('agent: Okay!')",
+                 5, "the acceptance under its task")
+        assert driver.execute_script(text, "state") != "await_command"
+        assert driver.execute_script("return window.fvaLive.probe()") is None      # no character here
+    finally:
+        _close(server, driver)
+
+
 def test_webxr_emulated_headset_eye_contact(tmp_path, cache):
     server, driver, log = _session(tmp_path, cache, "fva", "?xr=emulate")
     try:

@@ -212,6 +212,12 @@ function sampleAt(tDisplay) {
   return { k: u < 1 ? f0.k : f1.k, kNext: f1.k, t: tDisplay, root, rot };
 }
 
+function shownTime(tDisplay) {        // the time sampleAt(tDisplay) would show, without posing anything
+  if (!frames.length) return null;
+  const last = frames[frames.length - 1].t;
+  return tDisplay >= last ? last : Math.max(frames[0].t, tDisplay);
+}
+
 function displayTime(now) {
   if (!offsets.length) return frames.length ? frames[frames.length - 1].t : 0;
   let base = Infinity;
@@ -491,14 +497,18 @@ renderer.setAnimationLoop((now, frame) => {
   if (!live.xr) previewCamera(dt);
   const tDisplay = displayTime(performance.now());
   const s = rig.loaded ? sampleAt(tDisplay) : null;
-  if (s) {
-    applyPose(s.root, s.rot);
-    metrics.displayedK = s.k;
-    applyEvents(s.t);
-    if (pendingCommand && pendingCommand.t !== undefined && s.t >= pendingCommand.t - 1e-9) {
+  // the operator page has no character: its state, captions and clock follow the same display clock
+  const tShown = s ? s.t : (ROLE === 'operator' ? shownTime(tDisplay) : null);
+  if (tShown !== null) {
+    applyEvents(tShown);
+    if (pendingCommand && pendingCommand.t !== undefined && tShown >= pendingCommand.t - 1e-9) {
       metrics.commandLatencyMs.push(performance.now() - pendingCommand.clicked);
       pendingCommand = null;
     }
+  }
+  if (s) {
+    applyPose(s.root, s.rot);
+    metrics.displayedK = s.k;
     if (caption3d.mesh.visible && rig.head) {        // the card under the agent's head, facing the viewer
       rig.head.getWorldPosition(caption3d.mesh.position);
       caption3d.mesh.position.y -= 0.55;
@@ -507,7 +517,7 @@ renderer.setAnimationLoop((now, frame) => {
     }
   }
   if (live.hello) {
-    const clock = `${(s ? s.t : live.hello.t_s).toFixed(1)} s`;
+    const clock = `${(tShown !== null ? tShown : live.hello.t_s).toFixed(1)} s`;
     if (clock !== shownClock) { shownClock = clock; $('clock').textContent = clock; }
     if (live.connected) setStatus(live.hello.paused ? 'connected · paused' : (live.hello.finished ? 'connected · finished' : 'connected'),
       live.hello.paused ? 'warn' : '');

@@ -206,3 +206,30 @@ def test_webxr_emulated_headset_eye_contact(tmp_path, cache):
         _close(server, driver)
     heads = [s["head"] for s in _log(log) if s["type"] == "step"]
     assert np.allclose(heads[-1], start + [1.0, 0.0, -0.3], atol=1e-3)   # the server aimed at the moved headset
+
+
+def test_webxr_caption_card_follows_entering_and_leaving_ar(tmp_path, cache):
+    """The 3-D caption card (what a headset shows instead of the DOM caption) is shown in AR only; its
+    visibility used to be set only when the caption changed, so entering or leaving AR mid-caption
+    left it stale. The session is paused on the acceptance so the caption stays put meanwhile."""
+    server, driver, _ = _session(tmp_path, cache, "fva", "?xr=emulate")
+    card = "return window.fvaLive.probe()"
+    try:
+        wait_for(driver, "!document.getElementById('enter-ar').hidden", 20, "the Enter AR button")
+        wait_for(driver, "window.fvaLive.hello.state === 'await_command'", 30, "waiting for a command")
+        driver.execute_script("window.fvaLive.next()")
+        wait_for(driver, "window.fvaLive.caption && window.fvaLive.caption.startsWith('Okay')", 5, "the acceptance")
+        driver.execute_script("document.getElementById('pause').click()")
+        wait_for(driver, "window.fvaLive.hello.paused", 5, "the pause")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and not p["caption3d"] and not p["xr"]
+        driver.find_element("id", "enter-ar").click()
+        wait_for(driver, "window.fvaLive.xr", 20, "the immersive-ar session")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and p["caption3d"], p        # entered mid-caption: shown
+        driver.execute_script("window.fvaLive.xr.end()")
+        wait_for(driver, "!window.fvaLive.xr", 10, "the end of the AR session")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and not p["caption3d"], p    # left mid-caption: hidden
+    finally:
+        _close(server, driver)

@@ -469,12 +469,14 @@ async function setupXR() {
     const session = await navigator.xr.requestSession('immersive-ar', { requiredFeatures: ['local-floor'] });
     await renderer.xr.setSession(session);
     live.xr = session; live.calibrated = false;
+    caption3d.set(live.caption);                   // the card's visibility depends on being in AR
     live.xrMode = { mode: 'immersive-ar', blend: session.environmentBlendMode };
     scene.background = null; roomDecor.visible = false;
     $('recalibrate').hidden = false; btn.hidden = true;
     session.addEventListener('select', () => { live.calibrated = false; });
     session.addEventListener('end', () => {
       live.xr = null; scene.background = background; roomDecor.visible = params.get('room') !== '0';
+      caption3d.set(live.caption);
       $('recalibrate').hidden = true;
       btn.hidden = false;
       room.position.set(0, 0, 0); room.quaternion.copy(C);
@@ -546,7 +548,8 @@ live.probe = () => {
   return { head: rig.head.matrixWorld.toArray(), headRestRoom: rig.restRoom[rig.headIndex].toArray(),
            eyes: rig.eyes.map((b) => b.getWorldPosition(new THREE.Vector3()).toArray()),
            room: room.matrixWorld.toArray(), viewer: live.viewer(), displayedK: metrics.displayedK,
-           caption: live.caption, state: live.hello && live.hello.state, xr: !!live.xr };
+           caption: live.caption, caption3d: caption3d.mesh.visible, state: live.hello && live.hello.state,
+           xr: !!live.xr };
 };
 
 setupXR();

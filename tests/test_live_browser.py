@@ -233,3 +233,48 @@ def test_webxr_caption_card_follows_entering_and_leaving_ar(tmp_path, cache):
         assert p["caption"].startswith("Okay") and not p["caption3d"], p    # left mid-caption: hidden
     finally:
         _close(server, driver)
+
+
+# Before the page's scripts: keep its WebSockets (to drop one, as a network would) and hold the
+# character's download until the test releases it (a reconnect's hello then comes mid-load).
+HOLD_CHARACTER = """
+window.__sockets = [];
+const NativeSocket = window.WebSocket;
+window.WebSocket = class extends NativeSocket {
+  constructor(...args) { super(...args); window.__sockets.push(this); }
+};
+let release;
+const held = new Promise((resolve) => { release = resolve; });
+window.__releaseCharacter = release;
+window.__characterAsked = 0;
+const nativeFetch = window.fetch;
+window.fetch = async (input, init) => {
+  if (String(input.url || input).includes('character.glb')) { window.__characterAsked++; await held; }
+  return nativeFetch(input, init);
+};
+"""
+
+
+def test_a_reconnect_builds_one_room_and_one_character(tmp_path, cache):
+    """A second hello (the socket dropped and reconnected) while the character loads used to load a
+    second model; and every hello left the previous room's geometry undisposed."""
+    server = LiveServer(AR_LAB, "fva", tmp_path / "reconnect.jsonl", cache)
+    driver = make_driver(tmp_path / "profile", 900, 640)
+    try:
+        driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": HOLD_CHARACTER})
+        driver.get(server.url)
+        wait_for(driver, "window.fvaLive && window.fvaLive.hello && window.__characterAsked === 1", 30,
+                 "the hello, the character asked for")
+        driver.execute_script("window.__sockets[0].close()")
+        wait_for(driver, "window.__sockets.length === 2 && window.fvaLive.connected", 10, "the second hello")
+        driver.execute_script("window.__releaseCharacter()")
+        p = wait_for(driver, "window.fvaLive.probe()", 90, "the character")
+        assert p["models"] == 1 and driver.execute_script("return window.__characterAsked") == 1
+        one_second_later(driver)
+        before = driver.execute_script("return window.fvaLive.probe().geometries")
+        driver.execute_script("window.__sockets[1].close()")
+        wait_for(driver, "window.__sockets.length === 3 && window.fvaLive.connected", 10, "the third hello")
+        p = one_second_later(driver)                   # drawn since: the new room is uploaded
+        assert p["models"] == 1 and p["geometries"] == before, (before, p["geometries"])
+    finally:
+        _close(server, driver)

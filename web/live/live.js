@@ -65,6 +65,7 @@ function shade(normal) {
 }
 
 function buildRoom(r) {                // one merged mesh: each draw call costs milliseconds in SwiftShader
+  for (const o of roomDecor.children) { o.geometry.dispose(); o.material.dispose(); }   // a reconnect's hello
   roomDecor.clear();
   const parts = [];
   const n = new THREE.Vector3();
@@ -411,7 +412,10 @@ function connect() {
       buildRoom(msg.room);
       if (!rig.loaded && ROLE !== 'operator') {
         if (!live.moved) { resetHead(); live.moved = true; }
-        try { await loadCharacter(msg.skeleton); } catch (err) { setStatus(`character: ${err.message}`, 'bad'); throw err; }
+        // one model: a hello that comes (a reconnect) while the character loads waits for the same load
+        rig.loading = rig.loading || loadCharacter(msg.skeleton);
+        try { await rig.loading; } catch (err) { rig.loading = null; setStatus(`character: ${err.message}`, 'bad'); throw err; }
+        if (live.hello !== msg) return;            // a newer hello took over while this one waited
       }
       showCaption(msg.caption);
       renderPanel();
@@ -549,7 +553,8 @@ live.probe = () => {
            eyes: rig.eyes.map((b) => b.getWorldPosition(new THREE.Vector3()).toArray()),
            room: room.matrixWorld.toArray(), viewer: live.viewer(), displayedK: metrics.displayedK,
            caption: live.caption, caption3d: caption3d.mesh.visible, state: live.hello && live.hello.state,
-           xr: !!live.xr };
+           xr: !!live.xr, models: room.children.filter((o) => o !== roomDecor).length,
+           geometries: renderer.info.memory.geometries };
 };
 
 setupXR();

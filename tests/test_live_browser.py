@@ -159,6 +159,33 @@ def test_default_variant_makes_no_eye_contact(tmp_path, cache):
     assert steps and not any(s["eye_contact"] for s in steps)
 
 
+def test_operator_page_shows_the_state_and_captions(tmp_path, cache):
+    """``?role=operator`` loads no character; its state, captions, clock and the "finished" badge
+    used to wait for a pose that never came (the events piled up unshown)."""
+    server = LiveServer(AR_LAB, "fva", tmp_path / "operator.jsonl", cache)
+    driver = make_driver(tmp_path / "profile", 900, 640)
+    text = "return document.getElementById(arguments[0]).textContent"
+    try:
+        driver.get(server.url + "?role=operator")
+        intro = wait_for(driver, "window.fvaLive && window.fvaLive.caption", 30, "the introduction")
+        assert intro.startswith("Hello! I am your lab assistant")
+        wait_for(driver, "document.getElementById('said-other').textContent.includes('agent: Hello! I am')", 5,
+                 "the introduction in the panel")
+        wait_for(driver, "document.getElementById('state').textContent === 'await_command'", 20,
+                 "waiting for a command")
+        assert float(driver.execute_script(text, "clock").split()[0]) > 1.0       # the clock runs
+        driver.execute_script("window.fvaLive.next()")
+        accept = wait_for(driver, "window.fvaLive.caption && window.fvaLive.caption.startsWith('Okay') "
+                                  "&& window.fvaLive.caption", 5, "the acceptance")
+        assert accept == "Okay! I am checking if anyone is in the adjacent room right now."
+        wait_for(driver, "document.querySelector('#tasks li[data-task=A1]').textContent.includes('agent: Okay!')",
+                 5, "the acceptance under its task")
+        assert driver.execute_script(text, "state") != "await_command"
+        assert driver.execute_script("return window.fvaLive.probe()") is None      # no character here
+    finally:
+        _close(server, driver)
+
+
 def test_webxr_emulated_headset_eye_contact(tmp_path, cache):
     server, driver, log = _session(tmp_path, cache, "fva", "?xr=emulate")
     try:
@@ -179,3 +206,75 @@ def test_webxr_emulated_headset_eye_contact(tmp_path, cache):
         _close(server, driver)
     heads = [s["head"] for s in _log(log) if s["type"] == "step"]
     assert np.allclose(heads[-1], start + [1.0, 0.0, -0.3], atol=1e-3)   # the server aimed at the moved headset
+
+
+def test_webxr_caption_card_follows_entering_and_leaving_ar(tmp_path, cache):
+    """The 3-D caption card (what a headset shows instead of the DOM caption) is shown in AR only; its
+    visibility used to be set only when the caption changed, so entering or leaving AR mid-caption
+    left it stale. The session is paused on the acceptance so the caption stays put meanwhile."""
+    server, driver, _ = _session(tmp_path, cache, "fva", "?xr=emulate")
+    card = "return window.fvaLive.probe()"
+    try:
+        wait_for(driver, "!document.getElementById('enter-ar').hidden", 20, "the Enter AR button")
+        wait_for(driver, "window.fvaLive.hello.state === 'await_command'", 30, "waiting for a command")
+        driver.execute_script("window.fvaLive.next()")
+        wait_for(driver, "window.fvaLive.caption && window.fvaLive.caption.startsWith('Okay')", 5, "the acceptance")
+        driver.execute_script("document.getElementById('pause').click()")
+        wait_for(driver, "window.fvaLive.hello.paused", 5, "the pause")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and not p["caption3d"] and not p["xr"]
+        driver.find_element("id", "enter-ar").click()
+        wait_for(driver, "window.fvaLive.xr", 20, "the immersive-ar session")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and p["caption3d"], p        # entered mid-caption: shown
+        driver.execute_script("window.fvaLive.xr.end()")
+        wait_for(driver, "!window.fvaLive.xr", 10, "the end of the AR session")
+        p = driver.execute_script(card)
+        assert p["caption"].startswith("Okay") and not p["caption3d"], p    # left mid-caption: hidden
+    finally:
+        _close(server, driver)
+
+
+# Before the page's scripts: keep its WebSockets (to drop one, as a network would) and hold the
+# character's download until the test releases it (a reconnect's hello then comes mid-load).
+HOLD_CHARACTER = """
+window.__sockets = [];
+const NativeSocket = window.WebSocket;
+window.WebSocket = class extends NativeSocket {
+  constructor(...args) { super(...args); window.__sockets.push(this); }
+};
+let release;
+const held = new Promise((resolve) => { release = resolve; });
+window.__releaseCharacter = release;
+window.__characterAsked = 0;
+const nativeFetch = window.fetch;
+window.fetch = async (input, init) => {
+  if (String(input.url || input).includes('character.glb')) { window.__characterAsked++; await held; }
+  return nativeFetch(input, init);
+};
+"""
+
+
+def test_a_reconnect_builds_one_room_and_one_character(tmp_path, cache):
+    """A second hello (the socket dropped and reconnected) while the character loads used to load a
+    second model; and every hello left the previous room's geometry undisposed."""
+    server = LiveServer(AR_LAB, "fva", tmp_path / "reconnect.jsonl", cache)
+    driver = make_driver(tmp_path / "profile", 900, 640)
+    try:
+        driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": HOLD_CHARACTER})
+        driver.get(server.url)
+        wait_for(driver, "window.fvaLive && window.fvaLive.hello && window.__characterAsked === 1", 30,
+                 "the hello, the character asked for")
+        driver.execute_script("window.__sockets[0].close()")
+        wait_for(driver, "window.__sockets.length === 2 && window.fvaLive.connected", 10, "the second hello")
+        driver.execute_script("window.__releaseCharacter()")
+        p = wait_for(driver, "window.fvaLive.probe()", 90, "the character")
+        assert p["models"] == 1 and driver.execute_script("return window.__characterAsked") == 1
+        one_second_later(driver)
+        before = driver.execute_script("return window.fvaLive.probe().geometries")
+        driver.execute_script("window.__sockets[1].close()")
+        wait_for(driver, "window.__sockets.length === 3 && window.fvaLive.connected", 10, "the third hello")
+        p = one_second_later(driver)                   # drawn since: the new room is uploaded
+        assert p["models"] == 1 and p["geometries"] == before, (before, p["geometries"])
+    finally:
+        _close(server, driver)

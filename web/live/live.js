@@ -65,6 +65,7 @@ function shade(normal) {
 }
 
 function buildRoom(r) {                // one merged mesh: each draw call costs milliseconds in SwiftShader
+  for (const o of roomDecor.children) { o.geometry.dispose(); o.material.dispose(); }   // a reconnect's hello
   roomDecor.clear();
   const parts = [];
   const n = new THREE.Vector3();
@@ -210,6 +211,12 @@ function sampleAt(tDisplay) {
   }
   const root = f0.root.map((v, i) => v + u * (f1.root[i] - v));
   return { k: u < 1 ? f0.k : f1.k, kNext: f1.k, t: tDisplay, root, rot };
+}
+
+function shownTime(tDisplay) {        // the time sampleAt(tDisplay) would show, without posing anything
+  if (!frames.length) return null;
+  const last = frames[frames.length - 1].t;
+  return tDisplay >= last ? last : Math.max(frames[0].t, tDisplay);
 }
 
 function displayTime(now) {
@@ -392,15 +399,23 @@ function connect() {
   ws.onmessage = async (ev) => {
     if (typeof ev.data !== 'string') { onFrame(ev.data); return; }
     const msg = JSON.parse(ev.data);
+    if (msg.type === 'error') {           // the session stopped on the server: say so, not "connected"
+      live.failed = msg.text; live.connected = false;
+      setStatus(`error: ${msg.text}`, 'bad');
+      return;
+    }
     if (msg.type === 'hello') {
       live.hello = msg;
-      live.connected = true;
+      live.connected = true; live.failed = null;
       frames.length = 0; offsets = []; pendingEvents = [];
       setStatus('connected', '');
       buildRoom(msg.room);
       if (!rig.loaded && ROLE !== 'operator') {
         if (!live.moved) { resetHead(); live.moved = true; }
-        try { await loadCharacter(msg.skeleton); } catch (err) { setStatus(`character: ${err.message}`, 'bad'); throw err; }
+        // one model: a hello that comes (a reconnect) while the character loads waits for the same load
+        rig.loading = rig.loading || loadCharacter(msg.skeleton);
+        try { await rig.loading; } catch (err) { rig.loading = null; setStatus(`character: ${err.message}`, 'bad'); throw err; }
+        if (live.hello !== msg) return;            // a newer hello took over while this one waited
       }
       showCaption(msg.caption);
       renderPanel();
@@ -420,7 +435,8 @@ function connect() {
   };
   ws.onclose = () => {
     live.connected = false;
-    setStatus(`disconnected: reconnecting in ${(retry / 1000).toFixed(1)} s`, 'bad');
+    const why = live.failed ? `error: ${live.failed} · ` : 'disconnected: ';
+    setStatus(`${why}reconnecting in ${(retry / 1000).toFixed(1)} s`, 'bad');
     setTimeout(connect, retry);
     retry = Math.min(4000, retry * 2);
   };
@@ -457,12 +473,14 @@ async function setupXR() {
     const session = await navigator.xr.requestSession('immersive-ar', { requiredFeatures: ['local-floor'] });
     await renderer.xr.setSession(session);
     live.xr = session; live.calibrated = false;
+    caption3d.set(live.caption);                   // the card's visibility depends on being in AR
     live.xrMode = { mode: 'immersive-ar', blend: session.environmentBlendMode };
     scene.background = null; roomDecor.visible = false;
     $('recalibrate').hidden = false; btn.hidden = true;
     session.addEventListener('select', () => { live.calibrated = false; });
     session.addEventListener('end', () => {
       live.xr = null; scene.background = background; roomDecor.visible = params.get('room') !== '0';
+      caption3d.set(live.caption);
       $('recalibrate').hidden = true;
       btn.hidden = false;
       room.position.set(0, 0, 0); room.quaternion.copy(C);
@@ -485,14 +503,18 @@ renderer.setAnimationLoop((now, frame) => {
   if (!live.xr) previewCamera(dt);
   const tDisplay = displayTime(performance.now());
   const s = rig.loaded ? sampleAt(tDisplay) : null;
-  if (s) {
-    applyPose(s.root, s.rot);
-    metrics.displayedK = s.k;
-    applyEvents(s.t);
-    if (pendingCommand && pendingCommand.t !== undefined && s.t >= pendingCommand.t - 1e-9) {
+  // the operator page has no character: its state, captions and clock follow the same display clock
+  const tShown = s ? s.t : (ROLE === 'operator' ? shownTime(tDisplay) : null);
+  if (tShown !== null) {
+    applyEvents(tShown);
+    if (pendingCommand && pendingCommand.t !== undefined && tShown >= pendingCommand.t - 1e-9) {
       metrics.commandLatencyMs.push(performance.now() - pendingCommand.clicked);
       pendingCommand = null;
     }
+  }
+  if (s) {
+    applyPose(s.root, s.rot);
+    metrics.displayedK = s.k;
     if (caption3d.mesh.visible && rig.head) {        // the card under the agent's head, facing the viewer
       rig.head.getWorldPosition(caption3d.mesh.position);
       caption3d.mesh.position.y -= 0.55;
@@ -501,7 +523,7 @@ renderer.setAnimationLoop((now, frame) => {
     }
   }
   if (live.hello) {
-    const clock = `${(s ? s.t : live.hello.t_s).toFixed(1)} s`;
+    const clock = `${(tShown !== null ? tShown : live.hello.t_s).toFixed(1)} s`;
     if (clock !== shownClock) { shownClock = clock; $('clock').textContent = clock; }
     if (live.connected) setStatus(live.hello.paused ? 'connected · paused' : (live.hello.finished ? 'connected · finished' : 'connected'),
       live.hello.paused ? 'warn' : '');
@@ -530,7 +552,9 @@ live.probe = () => {
   return { head: rig.head.matrixWorld.toArray(), headRestRoom: rig.restRoom[rig.headIndex].toArray(),
            eyes: rig.eyes.map((b) => b.getWorldPosition(new THREE.Vector3()).toArray()),
            room: room.matrixWorld.toArray(), viewer: live.viewer(), displayedK: metrics.displayedK,
-           caption: live.caption, state: live.hello && live.hello.state, xr: !!live.xr };
+           caption: live.caption, caption3d: caption3d.mesh.visible, state: live.hello && live.hello.state,
+           xr: !!live.xr, models: room.children.filter((o) => o !== roomDecor).length,
+           geometries: renderer.info.memory.geometries };
 };
 
 setupXR();

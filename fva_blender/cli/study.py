@@ -8,7 +8,7 @@ import click
 
 from fva_blender.cli.params import FiniteFloat, WholeNumber
 from fva_blender.errors import StudyError
-from fva_blender.io.checks import decode_utf8, read_bytes
+from fva_blender.io.checks import MAX_CSV_BYTES, decode_utf8, read_bytes
 
 PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -51,7 +51,8 @@ def _assignment(stimuli, k, m, participants, pids, spare, seed):
 
     ids = None
     if pids is not None:
-        text = decode_utf8(read_bytes(pids, error=StudyError, what="participant-id file"), error=StudyError, path=pids)
+        raw = read_bytes(pids, error=StudyError, limit=MAX_CSV_BYTES, what="participant-id file")
+        text = decode_utf8(raw, error=StudyError, path=pids)
         ids = [ln.strip() for ln in text.splitlines() if ln.strip()]
     return assign(stimuli, per_participant=k, min_responses=m, seed=seed, pids=ids,
                   participants=participants, spare=spare)

@@ -33,6 +33,7 @@ _FLOAT = re.compile(r"[+-]?(?:[0-9]{1,400}\.?[0-9]{0,400}|\.[0-9]{1,400})(?:[eE]
 INT64_MAX = 2 ** 63 - 1
 MAX_NAME_CHARS = 200         # names (joints, bones, rigs, keys) longer than this are not names
 MAX_TOML_BYTES = 10_000_000  # a rig or library TOML is a few kB
+MAX_CSV_BYTES = 2_000_000_000  # a CSV (ratings, responses, manifest.csv) of tens of millions of rows
 MAX_PATH_CHARS = 4096        # Linux's PATH_MAX
 MAX_FILE_NAME_BYTES = 255    # one path component, on every common file system
 
@@ -80,16 +81,32 @@ def parse_float(text: str, what: str, *, error: Error, path=None, line=None, lim
 # ---------------------------------------------------------------- files
 
 
-def read_bytes(path: str | Path, *, error: Error, what: str = "file") -> bytes:
-    """The bytes of ``path``; ``error`` for a missing file, a folder, a bad name or a read failure."""
+def read_bytes(path: str | Path, *, error: Error, limit: int, what: str = "file") -> bytes:
+    """The bytes of ``path``, at most ``limit`` of them; ``error`` for a missing file, a folder, a
+    device or FIFO (reading ``/dev/zero`` would never end), a bad name, a file larger than
+    ``limit`` bytes or a read failure. Never reads more than ``limit + 1`` bytes."""
     try:
-        return Path(path).read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
         raise error(f"{what} not found", path=path) from None
+    except (OSError, ValueError) as exc:        # a part is a file, a link loop, a NUL in the name
+        raise error(f"cannot read {what}: {getattr(exc, 'strerror', None) or exc}", path=path) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"is a folder; expected a {what}", path=path)
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"is not a regular file (a device or pipe); expected a {what}", path=path)
+    if st.st_size > limit:
+        raise error(f"{st.st_size} bytes is too large for a {what} (at most {limit})", path=path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(limit + 1)
     except IsADirectoryError:
         raise error(f"is a folder; expected a {what}", path=path) from None
     except OSError as exc:
         raise error(f"cannot read {what}: {exc.strerror or exc}", path=path) from None
+    if len(raw) > limit:                        # it grew after the stat
+        raise error(f"more than {limit} bytes is too large for a {what} (at most {limit})", path=path)
+    return raw
 
 
 def path_text(value: object, key: str, *, error: Error, path=None) -> str:
@@ -163,8 +180,8 @@ def universal_newlines(text: str) -> str:
 
 def read_csv_text(path: str | Path, *, error: Error, what: str = "CSV file") -> str:
     """The text of a CSV file, read by the one rule every CSV reader uses: the file checked
-    (``read_bytes``), no NUL bytes (a UTF-16 export), UTF-8 with a BOM dropped, universal line ends."""
-    raw = read_bytes(path, error=error, what=what)
+    (``read_bytes``, at most ``MAX_CSV_BYTES``), no NUL bytes (a UTF-16 export), UTF-8 with a BOM dropped, universal line ends."""
+    raw = read_bytes(path, error=error, limit=MAX_CSV_BYTES, what=what)
     if b"\x00" in raw:
         at = raw.index(b"\x00")
         raise error("the file contains NUL bytes (UTF-16 text?); save it as UTF-8 CSV", path=path,
@@ -174,9 +191,7 @@ def read_csv_text(path: str | Path, *, error: Error, what: str = "CSV file") -> 
 
 def load_toml(path: str | Path, *, error: Error, what: str = "TOML file") -> dict:
     """Parse a TOML file; every failure (bytes, syntax, huge or deep values) is ``error``."""
-    raw = read_bytes(path, error=error, what=what)
-    if len(raw) > MAX_TOML_BYTES:
-        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_TOML_BYTES})", path=path)
+    raw = read_bytes(path, error=error, limit=MAX_TOML_BYTES, what=what)
     text = decode_utf8(raw, error=error, path=path)
     try:
         data = tomllib.loads(text)
@@ -246,9 +261,7 @@ def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> obj
     """
     import json
 
-    raw = read_bytes(path, error=error, what=what)
-    if len(raw) > MAX_JSON_BYTES:
-        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_JSON_BYTES})", path=path)
+    raw = read_bytes(path, error=error, limit=MAX_JSON_BYTES, what=what)
     text = decode_utf8(raw, error=error, path=path)
     try:
         doc = json.loads(text, parse_constant=_NotANumber, parse_int=_json_int, parse_float=_json_float)

@@ -265,6 +265,10 @@ def test_default_jobs_are_the_cores_this_process_may_use_within_memory(monkeypat
     assert executors.default_workers() == 2                      # memory for two workers only
     monkeypatch.setattr(executors, "_available_memory", lambda: 1 << 20)
     assert executors.default_workers() == 1
+    monkeypatch.delattr(executors.os, "sched_getaffinity")         # macOS: the machine's cores
+    monkeypatch.setattr(executors.os, "cpu_count", lambda: 5)
+    monkeypatch.setattr(executors, "_available_memory", lambda: 64 << 30)
+    assert executors.default_workers() == 5
 
 
 @pytest.mark.parametrize("args, message", [

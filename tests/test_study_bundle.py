@@ -91,6 +91,23 @@ def test_bundle_contents(manifest, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]            # no temp folders left
 
 
+def test_videos_copy_where_there_is_no_sched_getaffinity(manifest, tmp_path, monkeypatch):
+    import os
+
+    from fva_blender.io.machine import usable_cores
+    from fva_blender.study.bundle import _copy_media
+
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)          # macOS, Windows
+    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    assert usable_cores() == 3
+    stimuli = read_stimulus_set(manifest)
+    pages = _copy_media(stimuli, tmp_path)
+    assert sorted(pages) == sorted(s.id for s in stimuli.stimuli)
+    assert all((tmp_path / p["video"]).is_file() and (tmp_path / p["poster"]).is_file() for p in pages.values())
+    monkeypatch.setattr(os, "cpu_count", lambda: None)                   # "cannot tell"
+    assert usable_cores() == 1
+
+
 def test_without_node_modules_says_what_to_install(manifest, tmp_path):
     web = tmp_path / "web"
     web.mkdir()

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 from fva_blender.errors import FVAError
+from fva_blender.io.machine import usable_cores
 
 _ONE_RENDER_AT_A_TIME = threading.Lock()     # per process: a Dask worker with several threads renders one task at a time
 _CHILDREN: set[subprocess.Popen] = set()     # the worker children this process runs now (stopped on Ctrl-C)
@@ -32,13 +33,9 @@ class ExecutorError(FVAError):
 
 def default_workers() -> int:
     """Workers to run at once on this machine by default: the cores this process may use
-    (``os.sched_getaffinity``: a taskset, cgroup cpuset or SLURM allocation, not the whole
+    (``io.machine.usable_cores``: a taskset, cgroup cpuset or SLURM allocation, not the whole
     machine), no more than the available memory holds at ``WORKER_MEMORY_BYTES`` each."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):              # not Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, _available_memory() // WORKER_MEMORY_BYTES))
+    return max(1, min(usable_cores(), _available_memory() // WORKER_MEMORY_BYTES))
 
 
 def _available_memory() -> int:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import fva_blender
 from fva_blender.errors import StudyError
+from fva_blender.io.machine import usable_cores
 from fva_blender.study.assign import Assignment
 from fva_blender.study.exports import (psychopy_conditions, readme_text, timeline_variables, write_poster)
 from fva_blender.io.manifest import StimulusSet
@@ -171,12 +172,11 @@ def _copy_media(stimuli: StimulusSet, root: Path) -> dict:
     A thread per usable core: a poster decodes from the keyframe to the middle of the clip
     (~50 ms a 4 s video), and OpenCV and hashlib release the GIL while they work.
     """
-    import os
     from concurrent.futures import ThreadPoolExecutor
 
     (root / "videos").mkdir()
     (root / "posters").mkdir()
-    with ThreadPoolExecutor(max_workers=max(1, min(8, len(os.sched_getaffinity(0))))) as pool:
+    with ThreadPoolExecutor(max_workers=min(8, usable_cores())) as pool:
         pages = list(pool.map(lambda s: _copy_one(stimuli, s, root), stimuli.stimuli))
     return {p["id"]: p for p in pages}
 

@@ -283,3 +283,56 @@ def test_point_light_controls_need_points_on_the_fast_engine(tmp_path, args, mes
     res = CliRunner().invoke(main, ["stimuli", "skeletons", str(tmp_path / "walks"), "-o", str(tmp_path / "out"), *args])
     assert res.exit_code == 2 and message in res.output and res.output.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_confound_without_value_is_null_in_the_manifest_and_reads_back(tmp_path, monkeypatch):
+    """A one-frame BVH has no walking speed (NaN): the entry stores null, which the manifest
+    (JSON, no NaN) holds and every reader takes; confounds.csv leaves the cell empty."""
+    from types import SimpleNamespace
+
+    from fva_blender.io.manifest import read_stimulus_set
+    from fva_blender.retarget.features import walking_speed_m_s
+    from fva_blender.stimuli import confounds, run
+
+    nan = walking_speed_m_s(np.zeros((1, 3)), 30.0)
+    assert np.isnan(nan)
+    job = make_job(0, tmp_path)
+    job = replace(job, agents=(replace(job.agents[0], spec=AgentSpec(action="walk", bvh="one_frame.bvh")),))
+    monkeypatch.setattr(confounds, "sheet_confounds", lambda *a, **k: {
+        "figure_height_px": 300.0, "figure_height_frac": 0.625, "mean_luminance": 120.0})
+    result = SimpleNamespace(n_frames=60, fps=30.0, sheet_image=None, motion_energy=float("inf"))
+    entry = run._entry(job, result, tmp_path, {"walking_speed_m_s": nan})
+    assert entry["confounds"]["walking_speed_m_s"] is None and entry["confounds"]["motion_energy"] is None
+    assert entry["confounds"]["duration_s"] == 2.0
+    done = fake_done(job, tmp_path)                                 # the files and a record, then this entry
+    rec = record_path(tmp_path, job.id)
+    entry = dict(done, confounds=entry["confounds"])
+    rec.write_text(json.dumps({"job_key": job.key, "entry": entry, "blender": "5.0.1"}))
+    path, _ = batch.merge(tmp_path, [job], {"name": "t", "file": "t.toml", "sha256": "0" * 64})
+    assert '"walking_speed_m_s": null' in path.read_text()
+    assert read_manifest(path)["stimuli"][0]["confounds"]["walking_speed_m_s"] is None
+    assert read_stimulus_set(tmp_path).stimuli[0].id == job.id
+    rows = list(csv.DictReader((tmp_path / "confounds.csv").open()))
+    assert rows[0]["walking_speed_m_s"] == "" and rows[0]["motion_energy"] == ""
+    assert (tmp_path / "confounds.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("where, value", [("confounds.walking_speed_m_s", float("nan")),
+                                          ("confounds.mean_luminance", "bright"),
+                                          ("confounds.duration_s", True)])
+def test_write_manifest_refuses_a_confound_that_is_no_number(tmp_path, where, value):
+    entry = fake_done(make_job(0, tmp_path), tmp_path)
+    entry["confounds"][where.split(".")[1]] = value
+    doc = {"format": "fva-stimuli-manifest/1", "set": {"name": "t"}, "versions": {}, "stimuli": [entry]}
+    with pytest.raises(ManifestError, match=rf"stimuli\[0\]\.{where}: expected a finite number, or null"):
+        write_manifest(tmp_path, doc)
+    assert not (tmp_path / "manifest.json").exists()
+
+
+def test_write_manifest_refuses_nan_anywhere_naming_the_key(tmp_path):
+    entry = fake_done(make_job(0, tmp_path), tmp_path)
+    entry["agents"][0]["cues"]["xi"] = float("nan")
+    doc = {"format": "fva-stimuli-manifest/1", "set": {"name": "t"}, "versions": {}, "stimuli": [entry]}
+    with pytest.raises(ManifestError, match=r"stimuli\[0\]\.agents\[0\]\.cues\.xi: NaN or infinite"):
+        write_manifest(tmp_path, doc)
+    assert not (tmp_path / "manifest.json").exists()

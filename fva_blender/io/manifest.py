@@ -280,6 +280,18 @@ def _resolution(ck: _Checker, obj: dict, where: str) -> tuple[int, int] | None:
     return int(v[0]), int(v[1])
 
 
+def _confounds(ck: _Checker, obj: dict, where: str) -> None:
+    """``confounds``: an object of finite numbers, ``null`` where a confound has no value (the
+    walking speed of a one-frame BVH)."""
+    if "confounds" not in obj:
+        return
+    conf = ck.obj(obj["confounds"], f"{where}.confounds")
+    for k, v in conf.items():
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+            raise ck.fail(f"{where}.confounds.{k}", f"expected a finite number, or null where there is none; "
+                                                    f"got {_show(v)}")
+
+
 def _stimulus(ck: _Checker, raw, where: str) -> Stimulus:
     obj = ck.obj(raw, where)
     strict = ck.strict
@@ -301,6 +313,8 @@ def _stimulus(ck: _Checker, raw, where: str) -> Stimulus:
     ck.number(obj, "seed", where, lo=-2 ** 63, hi=2 ** 63 - 1, required=strict, integer=True)
     ck.number(obj, "fps", where, lo=0.0, hi=MAX_FPS, required=strict, lo_open=True)
     duration = ck.number(obj, "duration_s", where, lo=0.0, hi=MAX_DURATION_S, required=strict, lo_open=True)
+    if strict:
+        _confounds(ck, obj, where)
     return Stimulus(id=ck.ident(obj, "id", where), group=ck.name(obj, "group", where),
                     file=ck.relative_file(obj, "file", where, exists=True), agents=agents,
                     description=ck.text(obj, "description", where, required=strict, max_chars=MAX_TEXT_CHARS,
@@ -400,9 +414,30 @@ def write_manifest(folder: str | Path, doc: dict) -> tuple[Path, Path]:
     folder = Path(folder)
     check_manifest(doc, folder / "manifest.json")
     doc = dict(doc, stimuli=sorted(doc["stimuli"], key=lambda s: s["id"]))
-    js = write_text_atomic(folder / "manifest.json", json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    try:
+        text = json.dumps(doc, indent=2, sort_keys=False, allow_nan=False) + "\n"
+    except ValueError:          # NaN or infinity outside the checked keys: JSON has neither
+        raise ManifestError(f"{_non_finite_key(doc)}: {NON_FINITE}", path=folder / "manifest.json") from None
+    js = write_text_atomic(folder / "manifest.json", text)
     cs = write_text_atomic(folder / "manifest.csv", format_csv(doc))
     return js, cs
+
+
+NON_FINITE = "NaN or infinite, which JSON cannot hold (the study would refuse the manifest)"
+
+
+def _non_finite_key(doc) -> str:
+    """The key of the first NaN or infinite number in ``doc`` (``stimuli[0].agents[1].x``)."""
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            return key or "the document"
+        if isinstance(value, dict):
+            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
+        elif isinstance(value, (list, tuple)):
+            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    return "the document"
 
 
 # ---------------------------------------------------------------- reading

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,13 @@ SAMPLES = 12                       # frames examined per video (evenly spaced, l
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 COLUMNS = ("id", "group", "duration_s", "walking_speed_m_s", "figure_height_px", "figure_height_frac",
            "mean_luminance", "motion_energy")
+
+
+def finite_or_null(values: dict) -> dict:
+    """``values`` with every non-finite number (NaN, infinity) as None: what the manifest stores
+    (JSON ``null``; JSON has no NaN) where a confound has no value, e.g. the walking speed of a
+    one-frame BVH (no displacement to measure), and ``confounds.csv`` leaves empty."""
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in values.items()}
 
 
 def walking_speed_m_s(bvh: str | Path | None) -> float:
@@ -119,12 +127,17 @@ def write_confounds(folder: str | Path, stimuli: list[dict], *, chart: bool = Tr
     rows = []
     for st in sorted(stimuli, key=lambda s: s["id"]):
         c = st.get("confounds", {})
-        row = [st["id"], st["group"], st["duration_s"]] + [c.get(k, "") for k in COLUMNS[3:]]
+        row = [st["id"], st["group"], st["duration_s"]] + [_cell(c.get(k)) for k in COLUMNS[3:]]
         rows.append(row)
         w.writerow(row)
     table = write_text_atomic(folder / "confounds.csv", buf.getvalue())
     png = plot_confounds(folder / "confounds.png", rows) if rows and chart else None
     return table, png
+
+
+def _cell(value) -> object:
+    """A confound as ``confounds.csv`` writes it: empty where absent or null."""
+    return "" if value is None else value
 
 
 def preload_chart() -> None:

@@ -122,7 +122,7 @@ def _entry(job: Job, result, stage: Path, facts: dict) -> dict:
             "seed": job.seed, "agents": agents, "inputs": job.inputs,
             "render": {"style": r.style, "engine": r.engine, "quality": r.quality, "camera": r.camera,
                        "framing": r.framing, **_pointlight_entry(r)},
-            "confounds": {"duration_s": round(n / fps, 4), **conf}}
+            "confounds": confounds.finite_or_null({"duration_s": round(n / fps, 4), **conf})}
 
 
 def _pointlight_entry(r) -> dict:

@@ -108,6 +108,16 @@ def test_videos_copy_where_there_is_no_sched_getaffinity(manifest, tmp_path, mon
     assert usable_cores() == 1
 
 
+@pytest.mark.parametrize("videos, checks, positions", [
+    (3, 0, []), (2, 1, [0]), (3, 2, [0, 1]), (4, 1, [1]), (6, 2, [1, 3]),
+    (3, 3, [0, 1, 2]), (3, 5, [0, 1, 2]), (1, 1, [0]), (1, 100, [0]), (2, 2, [0, 1])])
+def test_attention_checks_fall_on_distinct_videos(videos, checks, positions):
+    from fva_blender.study.webconfig import attention_positions
+
+    assert attention_positions(videos, checks) == positions
+    assert len(positions) == min(videos, checks)                # as many pages as asked for, or every video
+
+
 def test_without_node_modules_says_what_to_install(manifest, tmp_path):
     web = tmp_path / "web"
     web.mkdir()

@@ -128,8 +128,11 @@ def load_texts(path: str | Path) -> dict:
 
 def attention_positions(per_participant: int, n_checks: int) -> list[int]:
     """The videos (0-based positions) whose first rating page holds the attention statement:
-    ``n_checks`` spread evenly over a participant's ``per_participant`` videos."""
+    ``n_checks`` spread evenly over a participant's ``per_participant`` videos; every video when
+    there are as many checks as videos or more (spread over fewer places, two would share one)."""
     n = max(0, min(n_checks, per_participant))
+    if n >= per_participant:
+        return list(range(per_participant))
     return sorted({min(per_participant - 1, max(0, round((i + 1) * per_participant / (n + 1)) - 1)) for i in range(n)})
 
 

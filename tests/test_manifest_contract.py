@@ -286,3 +286,34 @@ def test_a_cr_only_manifest_csv_reads_like_lf(tmp_path):
     lf = read_stimulus_set(tmp_path / "manifest.csv")
     (tmp_path / "manifest.csv").write_bytes((tmp_path / "manifest.csv").read_bytes().replace(b"\n", b"\r"))
     assert read_stimulus_set(tmp_path / "manifest.csv") == lf and lf.agents()["g0"].f_pred == (0.2, 0.4)
+
+
+def _manifest_csv(path: Path, ids: list[str]) -> Path:
+    from fva_blender.io.manifest import CSV_HEADER
+
+    row = ",{g},{i}.mp4,,60,30.0,640,480,2.0,1,{i},center,0.2,0.2,brisk,open,present,1,default,"
+    path.write_text(",".join(CSV_HEADER) + "\n" + "".join(i + row.format(i=i, g=f"g{i}") + "\n" for i in ids),
+                    encoding="utf-8")
+    return path
+
+
+def test_a_manifest_csv_of_20000_stimuli_reads_in_linear_time(tmp_path):
+    import time
+
+    from fva_blender.io.manifest import csv_document
+
+    ids = [f"s{i:05d}" for i in range(20_000)]
+    t0 = time.perf_counter()
+    doc, lines = csv_document(_manifest_csv(tmp_path / "manifest.csv", ids))
+    took = time.perf_counter() - t0
+    assert [s["id"] for s in doc["stimuli"]] == ids and lines[19_999] == 20_001
+    assert took < 10.0, f"{took:.1f} s to read 20,000 rows (a search per row: 100 s)"     # ~1 s
+
+
+def test_a_stimulus_whose_rows_are_apart_is_refused_naming_the_line(tmp_path):
+    from fva_blender.io.manifest import csv_document
+
+    path = _manifest_csv(tmp_path / "manifest.csv", ["a", "b", "a"])
+    with pytest.raises(ManifestError, match=r"manifest.csv:4: stimulus 'a': its rows must be consecutive and "
+                                            r"agree on columns id, group, file"):
+        csv_document(path)

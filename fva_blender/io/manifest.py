@@ -504,6 +504,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
         raise ManifestError(f"expected the header {','.join(CSV_HEADER)}", path=path, line=1)
     stimuli: list[dict] = []
     lines: dict[int, int] = {}
+    ids: set[str] = set()                      # every stimulus id read so far
     shared = ("id", "group", "file", "sha256", "frames", "fps", "width", "height", "duration_s", "seed")
     for cells in reader:
         n = reader.line_num
@@ -523,7 +524,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
         if stimuli and stimuli[-1]["_key"] == key:
             stimuli[-1]["agents"].append(agent)
             continue
-        if any(s["id"] == row["id"] for s in stimuli):
+        if row["id"] in ids:
             raise ManifestError(f"stimulus {quote(row['id'])}: its rows must be consecutive and agree on columns "
                                 f"{', '.join(shared)}", path=path, line=n)
         entry = {"_key": key, "id": row["id"], "group": row["group"], "file": row["file"], "agents": [agent]}
@@ -536,6 +537,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
             entry["resolution"] = [num["width"], num["height"]]
         lines[len(stimuli)] = n
         stimuli.append(entry)
+        ids.add(row["id"])
     for s in stimuli:
         del s["_key"]
     return {"format": FORMAT, "set": _sibling_set(path), "stimuli": stimuli}, lines

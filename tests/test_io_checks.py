@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -88,3 +89,23 @@ def test_study_assign_refuses_a_device_or_fifo_in_one_line(which, tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error: ") and src in lines[0], proc.stderr
     assert "is not a regular file (a device or pipe); expected a manifest" in lines[0]
     assert not (tmp_path / "a.json").exists()
+
+
+def test_load_json_walks_only_a_document_holding_a_bad_number(tmp_path, monkeypatch):
+    from fva_blender.io import checks
+
+    good = tmp_path / "good.json"
+    good.write_text('{"a": [1, 2.5, -3, {"b": 1e300}], "c": null}')
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"a": [1, {"b": [0, NaN]}], "c": 1e400, "d": ' + "9" * 30 + "}")
+    walk = checks._not_a_number_key
+    monkeypatch.setattr(checks, "_not_a_number_key", lambda doc: pytest.fail("walked a good document"))
+    assert load_json(good, error=FVAError) == {"a": [1, 2.5, -3, {"b": 1e300}], "c": None}
+    monkeypatch.setattr(checks, "_not_a_number_key", walk)
+    with pytest.raises(FVAError, match=r"bad.json: a\[1\]\.b\[1\]: NaN is not a number"):      # the first one
+        load_json(bad, error=FVAError)
+    for text, message in (('{"c": 1e400}', "c: 1e400 is out of range"),
+                          ('[' + "9" * 30 + "]", "[0]: a 30-digit number"), ("-Infinity", "the document: -Infinity")):
+        bad.write_text(text)
+        with pytest.raises(FVAError, match=re.escape(message)):
+            load_json(bad, error=FVAError)

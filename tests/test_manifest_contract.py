@@ -317,3 +317,18 @@ def test_a_stimulus_whose_rows_are_apart_is_refused_naming_the_line(tmp_path):
     with pytest.raises(ManifestError, match=r"manifest.csv:4: stimulus 'a': its rows must be consecutive and "
                                             r"agree on columns id, group, file"):
         csv_document(path)
+
+
+def test_the_manifest_folder_is_resolved_once_per_document(tmp_path, monkeypatch):
+    import pathlib
+
+    from study_helpers import tiny_set
+
+    manifest = tiny_set(tmp_path / "set", n_single=3)
+    n = len(read_stimulus_set(manifest).stimuli)
+    calls = []
+    resolve = pathlib.Path.resolve
+    monkeypatch.setattr(pathlib.Path, "resolve", lambda self, *a, **k: calls.append(self) or resolve(self, *a, **k))
+    read_stimulus_set(manifest)
+    folder = manifest.parent if manifest.is_file() else manifest
+    assert sum(c == folder for c in calls) == 1 and len(calls) == n + 1      # each video once, the folder once

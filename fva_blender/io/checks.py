@@ -252,6 +252,44 @@ def _json_float(text: str):
     return x if math.isfinite(x) else _NotANumber(text)
 
 
+class _Numbers:
+    """``json.loads``'s number hooks for one document; ``bad`` is set when one of them gave a
+    :class:`_NotANumber`, so only a document holding one is walked to find its key."""
+
+    def __init__(self):
+        self.bad = False
+
+    def constant(self, text: str) -> _NotANumber:
+        self.bad = True
+        return _NotANumber(text)
+
+    def integer(self, text: str):
+        value = _json_int(text)
+        if type(value) is _NotANumber:
+            self.bad = True
+        return value
+
+    def real(self, text: str):
+        value = _json_float(text)
+        if type(value) is _NotANumber:
+            self.bad = True
+        return value
+
+
+def _not_a_number_key(doc: object) -> tuple[str, _NotANumber] | None:
+    """The first (in document order) key holding a :class:`_NotANumber`, and it."""
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, _NotANumber):
+            return key, value
+        if isinstance(value, dict):
+            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
+        elif isinstance(value, list):
+            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    return None
+
+
 def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> object:
     """Parse a JSON file; every failure is ``error`` naming the file (and the line or the key).
 
@@ -263,21 +301,17 @@ def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> obj
 
     raw = read_bytes(path, error=error, limit=MAX_JSON_BYTES, what=what)
     text = decode_utf8(raw, error=error, path=path)
+    numbers = _Numbers()
     try:
-        doc = json.loads(text, parse_constant=_NotANumber, parse_int=_json_int, parse_float=_json_float)
+        doc = json.loads(text, parse_constant=numbers.constant, parse_int=numbers.integer, parse_float=numbers.real)
     except json.JSONDecodeError as exc:
         raise error(f"column {exc.colno}: not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except RecursionError:
         raise error("arrays or objects nested too deeply to read", path=path) from None
-    stack: list[tuple[str, object]] = [("", doc)]
-    while stack:
-        key, value = stack.pop()
-        if isinstance(value, _NotANumber):
-            raise error(f"{key or 'the document'}: {value.problem()}", path=path)
-        if isinstance(value, dict):
-            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
-        elif isinstance(value, list):
-            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    found = _not_a_number_key(doc) if numbers.bad else None
+    if found is not None:
+        key, value = found
+        raise error(f"{key or 'the document'}: {value.problem()}", path=path)
     return doc
 
 

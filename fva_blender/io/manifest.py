@@ -19,6 +19,7 @@ it measures f. Errors are :class:`ManifestError` naming the file and the key
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -156,6 +157,11 @@ class _Checker:
         self.lines = lines or {}
         self.index: int | None = None            # the stimulus being checked (for the CSV line)
 
+    @functools.cached_property
+    def root(self) -> Path:
+        """``folder`` resolved, once per document (not once per stimulus)."""
+        return self.folder.resolve()
+
     def fail(self, key: str, message: str) -> ManifestError:
         return ManifestError(f"{key}: {message}" if key else message, path=self.path,
                              line=self.lines.get(self.index) if self.index is not None else None)
@@ -228,7 +234,7 @@ class _Checker:
         if exists and self.check_files:
             target = self.folder / v
             try:
-                inside = target.resolve().is_relative_to(self.folder.resolve())
+                inside = target.resolve().is_relative_to(self.root)
                 is_file = target.is_file()
             except (OSError, ValueError) as exc:
                 raise self.fail(full, f"cannot use {quote(v)}: {exc}") from None

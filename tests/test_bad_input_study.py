@@ -289,6 +289,38 @@ def test_paths_in_a_set_are_checked_where_read(odd_files, lines, key, fragment):
     assert str(p.name) in line and not out.exists()
 
 
+@pytest.mark.parametrize("content, key, fragment", [
+    (b"glTF\x02\x00\x00\x00\x0c\x00\x00\x00", "stimulus[0].agent[0].bvh", "not a BVH file"),
+    (b"HIERARCHY\nROOT Hips\n", "set.rig", "not a binary glTF file")])
+def test_one_file_named_as_a_rig_and_a_bvh_is_checked_as_each(tmp_path, content, key, fragment):
+    """The content cache is per kind: a file that passed as a BVH is no glTF for the set's rig,
+    nor one that passed as the rig a BVH."""
+    (tmp_path / "model.glb").write_bytes(content)
+    text = SET.replace("{lib}", str(LIBRARY)).replace("SETX", 'rig = "model.glb"').replace("STIMX", "")
+    p = tmp_path / "set.toml"
+    p.write_text(text.replace("AGENTX", 'bvh = "model.glb"').replace("ACTION", "walk"), encoding="utf-8")
+    line = assert_one_error(run("stimuli", "render", p, "-o", tmp_path / "out", *NOT_BOTH), f"key '{key}'", fragment)
+    assert "model.glb" in line
+
+
+def test_a_bvh_named_by_many_keys_is_read_once(tmp_path, monkeypatch):
+    from fva_blender.io import sniff
+
+    (tmp_path / "walk.bvh").write_bytes(b"HIERARCHY\nROOT Hips\n")
+    (tmp_path / "not.bvh").write_bytes(b"PNG")
+    reads = []
+    read_head = sniff.read_head
+    monkeypatch.setattr(sniff, "read_head", lambda p, *a, **k: reads.append(p) or read_head(p, *a, **k))
+    cache: dict = {}
+    for i in range(3):
+        assert sniff.bvh_file("walk.bvh", f"key 'a[{i}].bvh'", base=tmp_path, error=SceneError, cache=cache) == \
+            (tmp_path / "walk.bvh").resolve()
+    for i in range(2):
+        with pytest.raises(SceneError, match=rf"key 'b\[{i}\].bvh': .*not.bvh: not a BVH file"):
+            sniff.bvh_file("not.bvh", f"key 'b[{i}].bvh'", base=tmp_path, error=SceneError, cache=cache)
+    assert len(reads) == 2
+
+
 LIMIT_CASES = [
     (("resolution = [1e300, 480]", "", ""), "set.resolution", "two even whole numbers in 16..8192"),
     (("resolution = [640.5, 480]", "", ""), "set.resolution", "two even whole numbers"),

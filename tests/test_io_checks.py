@@ -109,3 +109,18 @@ def test_load_json_walks_only_a_document_holding_a_bad_number(tmp_path, monkeypa
         bad.write_text(text)
         with pytest.raises(FVAError, match=re.escape(message)):
             load_json(bad, error=FVAError)
+
+
+def test_one_plain_name_pattern_with_each_readers_length():
+    from fva_blender.io import manifest
+    from fva_blender.io.checks import plain_name
+    from fva_blender.retarget import maps
+    from fva_blender.stimuli import scenes
+
+    for pattern, longest in ((scenes._ID, 100), (maps._RIG_NAME, 100), (manifest.ID, None)):
+        for ok in ("a", "A0", "0_a.b-c", "x" * 100):
+            assert pattern.fullmatch(ok), (pattern, ok)
+        for bad in ("", ".a", "_a", "-a", "a b", "a/b", "a\n", "\u0661", "a\u00e9", "\uff21"):
+            assert not pattern.fullmatch(bad), (pattern, bad)
+        assert bool(pattern.fullmatch("x" * 101)) is (longest is None)
+    assert plain_name(3).fullmatch("abc") and not plain_name(3).fullmatch("abcd")

@@ -8,7 +8,7 @@ import click
 
 import fva_blender
 from fva_blender.cli.params import WholeNumber
-from fva_blender.io.checks import check_outputs
+from fva_blender.io.checks import INT64_MAX, check_outputs
 
 DEFAULT_LIBRARY = Path(fva_blender.__file__).resolve().parents[1] / "mocap" / "gaits.toml"
 
@@ -105,7 +105,7 @@ def estimate(gaits_dir: Path, output: Path) -> None:
 @click.option("--participants", type=WholeNumber(1, 100000), default=68, show_default=True)
 @click.option("--per-participant", type=WholeNumber(1, 1000), default=10, show_default=True,
               help="Gaits each synthetic participant rates (a random subset, as in the paper).")
-@click.option("--seed", type=WholeNumber(0, 2**63 - 1), default=0, show_default=True)
+@click.option("--seed", type=WholeNumber(0, INT64_MAX), default=0, show_default=True)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path))
 def synth_ratings(library_path: Path, participants: int, per_participant: int, seed: int, output: Path) -> None:
     """Write a SYNTHETIC ratings CSV (random numbers, not perception data) for demos of `fit`."""

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from fva_blender.errors import FVAError
-from fva_blender.io.checks import parse_count, parse_float, quote
+from fva_blender.io.checks import INT64_MAX, parse_count, parse_float, quote
 
 
 class FiniteFloat(click.ParamType):
@@ -59,7 +59,7 @@ class WholeNumber(click.ParamType):
 
     def __init__(self, lo: int = 0, hi: int | None = None, *, unit: str = ""):
         """``hi`` None: no limit of its own (the caller checks one and names it), 64-bit at most."""
-        self.lo, self.hi, self.unit = lo, 2 ** 63 - 1 if hi is None else hi, unit
+        self.lo, self.hi, self.unit = lo, INT64_MAX if hi is None else hi, unit
         self.open_ended = hi is None
 
     def convert(self, value, param, ctx):

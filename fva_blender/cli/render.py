@@ -12,7 +12,7 @@ import click
 
 from fva_blender.cli.params import FPS, WholeNumber, pointlight_options, rig_file
 from fva_blender.errors import RenderError
-from fva_blender.io.checks import check_outputs, quote
+from fva_blender.io.checks import INT64_MAX, check_outputs, quote
 
 STYLES = ("character", "skeleton", "points")
 ENGINES = ("workbench", "cycles", "eevee", "fast")
@@ -93,7 +93,7 @@ def render_options(f):
         click.option("--png-dir", type=click.Path(file_okay=False), metavar="DIR",
                      help="Also write frame_0001.png ... (a second render pass)."),
         click.option("--frames", type=WholeNumber(1, 1_000_000), default=None, metavar="N", help="Render only the first N frames."),
-        click.option("--seed", type=WholeNumber(0, 2**63 - 1), default=0, show_default=True,
+        click.option("--seed", type=WholeNumber(0, INT64_MAX), default=0, show_default=True,
                      help="Cycles sampling seed (recorded in the sidecar)."),
         click.option("--verbose", is_flag=True, help="Show Blender's own log output."),
     ]):

@@ -8,7 +8,7 @@ import click
 
 from fva_blender.cli.params import FiniteFloat, WholeNumber
 from fva_blender.errors import StudyError
-from fva_blender.io.checks import MAX_CSV_BYTES, decode_utf8, read_bytes
+from fva_blender.io.checks import INT64_MAX, MAX_CSV_BYTES, decode_utf8, read_bytes
 
 PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -39,7 +39,7 @@ def assignment_options(f):
         click.option("--pids", type=PATH, help="File with one participant id per line for the listed slots."),
         click.option("--spare", type=WholeNumber(0), help="Extra slots for unknown or missing pids [default: as "
                      "many as listed, at least 10]."),
-        click.option("--seed", type=WholeNumber(0, 2 ** 63 - 1), default=0, show_default=True,
+        click.option("--seed", type=WholeNumber(0, INT64_MAX), default=0, show_default=True,
                      help="Seed of the assignment (0..2^63-1)."),
     ]):
         f = deco(f)

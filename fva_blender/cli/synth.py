@@ -6,11 +6,12 @@ from pathlib import Path
 import click
 
 from fva_blender.cli.params import FPS, SECONDS, WholeNumber
+from fva_blender.io.checks import INT64_MAX
 
 
 @click.command()
 @click.option("--count", type=WholeNumber(1, 100000), default=1, show_default=True, help="How many gaits to write.")
-@click.option("--seed", type=WholeNumber(0, 2**63 - 1), required=True, help="Batch seed; gait i uses SeedSequence([seed, i]).")
+@click.option("--seed", type=WholeNumber(0, INT64_MAX), required=True, help="Batch seed; gait i uses SeedSequence([seed, i]).")
 @click.option("--out-dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for the BVH files and synth_manifest.json.")
 @click.option("--duration-s", type=SECONDS, default=5.0, show_default=True, help="Length of each gait.")

@@ -38,6 +38,14 @@ MAX_PATH_CHARS = 4096        # Linux's PATH_MAX
 MAX_FILE_NAME_BYTES = 255    # one path component, on every common file system
 
 
+def plain_name(max_chars: int | None = None) -> re.Pattern:
+    """The one pattern of a plain name (an id, a built-in rig's name: it becomes file names):
+    ASCII letters, digits, ``_``, ``.`` and ``-``, starting with a letter or digit (no separator,
+    no leading dot), at most ``max_chars`` characters (None: any length). Use with ``fullmatch``."""
+    rest = "*" if max_chars is None else f"{{0,{max_chars - 1}}}"
+    return re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{rest}", re.ASCII)
+
+
 def quote(value: object, limit: int = 60) -> str:
     """``value`` for a message: ``'text'`` for strings, ``repr`` otherwise, escaped and cut."""
     if isinstance(value, (datetime.date, datetime.time)):

@@ -29,14 +29,14 @@ from pathlib import Path, PurePosixPath
 
 from fva_blender.errors import StudyError, printable
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.io.checks import load_json, parse_float, parse_count, quote, read_csv_text
+from fva_blender.io.checks import (INT64_MAX, MAX_NAME_CHARS, load_json, parse_count, parse_float, plain_name,
+                                   quote, read_csv_text)
 
 FORMAT = "fva-stimuli-manifest/1"
 CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,"
               "f_pred_hi,gait,hand,head,xi,rig,description").split(",")
 SIDES = ("left", "right", "center")
-ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")        # a stimulus id names files: fullmatch only
-MAX_NAME_CHARS = 200
+ID = plain_name()          # a stimulus id names files: fullmatch only (its length: MAX_NAME_CHARS, as every name)
 MAX_PATH_CHARS = 1000
 MAX_TEXT_CHARS = 10_000
 MAX_SIDE_PX = 16384
@@ -316,7 +316,7 @@ def _stimulus(ck: _Checker, raw, where: str) -> Stimulus:
     for key in ("sidecar", "contact_sheet"):
         ck.relative_file(obj, key, where, required=strict)
     ck.number(obj, "frames", where, lo=1, hi=MAX_FRAMES, required=strict, integer=True)
-    ck.number(obj, "seed", where, lo=-2 ** 63, hi=2 ** 63 - 1, required=strict, integer=True)
+    ck.number(obj, "seed", where, lo=-INT64_MAX - 1, hi=INT64_MAX, required=strict, integer=True)
     ck.number(obj, "fps", where, lo=0.0, hi=MAX_FPS, required=strict, lo_open=True)
     duration = ck.number(obj, "duration_s", where, lo=0.0, hi=MAX_DURATION_S, required=strict, lo_open=True)
     if strict:
@@ -492,7 +492,7 @@ def _csv_number(text: str, column: str, path: Path, line: int, integer: bool):
     what = f"column '{column}'"
     if integer:
         neg = text.startswith("-")
-        value = parse_count(text[1:] if neg else text, what, hi=2 ** 63 - 1, error=ManifestError, path=path, line=line)
+        value = parse_count(text[1:] if neg else text, what, hi=INT64_MAX, error=ManifestError, path=path, line=line)
         return -value if neg else value
     return parse_float(text, what, error=ManifestError, path=path, line=line)
 

@@ -14,6 +14,9 @@ here has a cheap signature read from the first bytes (no parsing of the whole fi
 from __future__ import annotations
 
 import struct
+from pathlib import Path
+
+from fva_blender.io.checks import Error, input_file, read_head
 
 HEAD_BYTES = 64
 _BOM = b"\xef\xbb\xbf"
@@ -30,6 +33,24 @@ def bvh_problem(head: bytes) -> str | None:
     if not words or words[0] != b"HIERARCHY":
         return "not a BVH file (it does not begin with HIERARCHY)"
     return None
+
+
+def bvh_file(value: object, key: str, *, base: str | Path, error: Error, path=None,
+             cache: dict[Path, str | None] | None = None) -> Path:
+    """The existing BVH file that ``value`` (a path written in the file ``path``, relative to
+    ``base``) names, resolved (``io.checks.input_file``), whose first bytes start like a BVH;
+    ``error`` naming ``key`` (and the file, for its content) otherwise. cache : ``{file: its
+    problem or None}``, so a file that many keys name is read once."""
+    p = input_file(value, key, base=base, error=error, path=path, what="BVH file")
+    if cache is not None and p in cache:
+        problem = cache[p]
+    else:
+        problem = bvh_problem(read_head(p, HEAD_BYTES, key=key, error=error, path=path))
+        if cache is not None:
+            cache[p] = problem
+    if problem is not None:
+        raise error(f"{key}: {p}: {problem}", path=path)
+    return p
 
 
 def character_problem(head: bytes, suffix: str) -> str | None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from fva_blender.core.skeleton import Skeleton
 from fva_blender.errors import FVAError, RigError
-from fva_blender.io.checks import load_toml, quote, toml_number, toml_str, toml_table
+from fva_blender.io.checks import load_toml, plain_name, quote, toml_number, toml_str, toml_table
 from fva_blender.retarget.humanoid import CANONICAL_JOINTS, CANONICAL_PARENT, REQUIRED_JOINTS
 
 RIGS_DIR = Path(__file__).resolve().parents[2] / "rigs"
@@ -26,7 +26,7 @@ REST_POSED = "posed"   # ... it is not: the rest is read from the motion's posed
 # Signed file axes, as a map's [rig] up / forward name them (retarget.rest and automap read them).
 SIGNED_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 MAX_MAP_CHAIN = 8      # `map =` borrowing: a -> b -> ... at most this deep (and never a cycle)
-_RIG_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
+_RIG_NAME = plain_name(100)
 
 
 @functools.lru_cache(maxsize=4096)

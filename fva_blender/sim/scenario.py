@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fva_blender.errors import SceneError
+from fva_blender.io.checks import INT64_MAX
 
 
 FORMAT_VERSION = 1
@@ -278,7 +279,7 @@ class _Reader:
     def opt_num(self, k: str, **kw) -> float | None:
         return None if self.table.get(k) is None else self.num(k, **kw)
 
-    def int(self, k: str, default: int, lo: int = 0, hi: int = 2 ** 63 - 1) -> int:
+    def int(self, k: str, default: int, lo: int = 0, hi: int = INT64_MAX) -> int:
         v = self.table.get(k, default)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise self.error(k, f"an integer in {lo}..{hi}", v)

@@ -16,7 +16,6 @@ from pathlib import Path
 from fva_blender.behavior.agents import AgentSpec
 from fva_blender.errors import FVAError, SceneError
 from fva_blender.io import sniff
-from fva_blender.io.checks import input_file, read_head
 from fva_blender.io.digest import sha256_file
 from fva_blender.friendliness.library import GaitLibrary, load_library
 from fva_blender.friendliness.model import CueDecision, HandGesture, HeadGesture, decide
@@ -134,11 +133,7 @@ def _gait_file(lib: GaitLibrary, gait: str, where: str, path: Path) -> str:
     like a set's own ``bvh`` key, the error naming the agent and the library's key."""
     entry = lib.get(gait)
     key = f"key '{where}.action': the model's gait '{gait}' ({lib.path}: key 'gaits.{gait}.file')"
-    p = input_file(entry.file, key, base=lib.path.parent, error=SceneError, path=path, what="BVH file")
-    problem = sniff.bvh_problem(read_head(p, sniff.HEAD_BYTES, key=key, error=SceneError, path=path))
-    if problem is not None:
-        raise SceneError(f"{key}: {p}: {problem}", path=path)
-    return str(p)
+    return str(sniff.bvh_file(entry.file, key, base=lib.path.parent, error=SceneError, path=path))
 
 
 def _check_start(st: StimulusDecl, i: int, duration_s: float | None, path: Path) -> None:

@@ -11,13 +11,12 @@ is documented in ``docs/scenes.md``.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from fva_blender.errors import FVAError, SceneError
 from fva_blender.io import sniff
-from fva_blender.io.checks import input_file, load_toml, path_text, quote, read_head
+from fva_blender.io.checks import input_file, load_toml, path_text, plain_name, quote, read_head
 from fva_blender.retarget.maps import BUILTIN_NAMES, CHARACTER_SUFFIXES
 
 FORMAT_VERSION = 1
@@ -34,7 +33,7 @@ DEFAULT_LIBRARY = Path(__file__).resolve().parents[2] / "mocap" / "gaits.toml"  
 BUILTIN_RIGS = BUILTIN_NAMES
 RIG_SUFFIXES = CHARACTER_SUFFIXES
 # An id becomes file names (<id>.mp4, <id>.sheet.png, <id>_lr...): no separator, no leading dot.
-_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", re.ASCII)
+_ID = plain_name(100)
 # Limits no real study reaches; beyond them a value is a typo (or a fuzzer), named in the error.
 MAX_RESOLUTION = 8192          # pixels per side (8K is 7680)
 MAX_REPEATS = 100              # gesture strokes
@@ -202,14 +201,14 @@ class _Inputs:
 
     def __init__(self, base: Path):
         self.base = base
-        self.seen: dict[Path, str | None] = {}
+        self.seen: dict[Path, str | None] = {}          # character file -> its problem (or None)
+        self.bvh_seen: dict[Path, str | None] = {}      # BVH file -> its problem (or None)
 
     def bvh(self, t: _Table) -> str | None:
         if t.data.get("bvh") is None:
             return None
-        p = t.file("bvh", self.base, "BVH file")
-        self._content(t, "bvh", p, sniff.bvh_problem)
-        return str(p)
+        return str(sniff.bvh_file(t.data["bvh"], f"key '{t.key('bvh')}'", base=self.base, error=SceneError,
+                                  path=t.path, cache=self.bvh_seen))
 
     def rig(self, t: _Table, default: str | None = None) -> str | None:
         v = t.data.get("rig", default)

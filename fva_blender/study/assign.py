@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fva_blender.errors import StudyError
+from fva_blender.io.checks import INT64_MAX
 from fva_blender.io.manifest import StimulusSet
 
 FORMAT = "fva-study-assignment/1"
@@ -33,7 +34,7 @@ MAX_RESPONSES = 1000           # --min-responses
 MAX_PARTICIPANTS = 10_000      # listed slots (--participants, --pids, or the minimum M needs)
 MAX_SPARE = 10_000             # --spare
 MAX_TRIALS = 200_000           # slots x --per-participant (10,000 listed + 10,000 spare x 10 videos: ~2 s)
-MAX_SEED = 2 ** 63 - 1         # the project's seed range
+MAX_SEED = INT64_MAX           # the project's seed range
 
 
 @dataclass(frozen=True)

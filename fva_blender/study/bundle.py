@@ -22,6 +22,7 @@ from pathlib import Path
 
 import fva_blender
 from fva_blender.errors import StudyError
+from fva_blender.io.digest import sha256_file
 from fva_blender.io.machine import usable_cores
 from fva_blender.study.assign import Assignment
 from fva_blender.study.exports import (psychopy_conditions, readme_text, timeline_variables, write_poster)
@@ -144,18 +145,10 @@ def _index_html(title: str, scripts: list[str], jatos: bool) -> str:
             f"<noscript>This study needs JavaScript.</noscript>\n</body>\n</html>\n")
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _copy_one(stimuli: StimulusSet, s, root: Path) -> dict:
     """One video into videos/ (after its sha256 check) and its poster PNG into posters/."""
     src = stimuli.video(s)
-    if s.sha256 and _sha256(src) != s.sha256:
+    if s.sha256 and sha256_file(src) != s.sha256:
         raise StudyError(f"video {src.name} does not match the sha256 in the manifest (was it re-rendered "
                          f"after the manifest was written?)", path=stimuli.path)
     video = f"videos/{s.id}{src.suffix.lower()}"
@@ -221,7 +214,7 @@ def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignme
         for name in ("fva-study.js", "fva-study.css"):
             shutil.copyfile(web / "src" / name, tmp / "study" / name)
         minutes = max(2, round(assignment.per_participant * 1.5 + 3))
-        manifest_sha = _sha256(stimuli.path)
+        manifest_sha = sha256_file(stimuli.path)
         key = hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}".encode()).hexdigest()[:16]
         config = study_config(pages, assignment.to_dict(), opts, minutes, kind=stimuli.kind,
                               has_pairs=stimuli.has_pairs, storage_key=key)

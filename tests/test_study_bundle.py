@@ -118,6 +118,26 @@ def test_attention_checks_fall_on_distinct_videos(videos, checks, positions):
     assert len(positions) == min(videos, checks)                # as many pages as asked for, or every video
 
 
+def test_each_video_is_read_once_to_check_and_copy_it(manifest, tmp_path, monkeypatch):
+    import builtins
+    import hashlib
+
+    from fva_blender.study.bundle import _copy_one
+
+    stimuli = read_stimulus_set(manifest)
+    s = next(s for s in stimuli.stimuli if s.sha256)
+    src = stimuli.video(s)
+    opened = []
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda f, *a, **k: opened.append(str(f)) or real_open(f, *a, **k))
+    (tmp_path / "videos").mkdir()
+    (tmp_path / "posters").mkdir()
+    page = _copy_one(stimuli, s, tmp_path)
+    assert opened.count(str(src)) == 1                                  # hashed while copied
+    copied = (tmp_path / page["video"]).read_bytes()
+    assert copied == src.read_bytes() and hashlib.sha256(copied).hexdigest() == s.sha256
+
+
 def test_without_node_modules_says_what_to_install(manifest, tmp_path):
     web = tmp_path / "web"
     web.mkdir()

@@ -12,3 +12,14 @@ def sha256_file(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def copy_sha256(src: str | Path, dst: str | Path) -> str:
+    """Copy ``src``'s bytes to ``dst`` (created or replaced) and return their hex sha256: one read
+    for both, not a read to hash and another to copy."""
+    h = hashlib.sha256()
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+            out.write(block)
+    return h.hexdigest()

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import fva_blender
 from fva_blender.errors import StudyError
-from fva_blender.io.digest import sha256_file
+from fva_blender.io.digest import copy_sha256, sha256_file
 from fva_blender.io.machine import usable_cores
 from fva_blender.study.assign import Assignment
 from fva_blender.study.exports import (psychopy_conditions, readme_text, timeline_variables, write_poster)
@@ -146,13 +146,14 @@ def _index_html(title: str, scripts: list[str], jatos: bool) -> str:
 
 
 def _copy_one(stimuli: StimulusSet, s, root: Path) -> dict:
-    """One video into videos/ (after its sha256 check) and its poster PNG into posters/."""
+    """One video into videos/ (its sha256 checked as it is copied) and its poster PNG into posters/."""
     src = stimuli.video(s)
-    if s.sha256 and sha256_file(src) != s.sha256:
+    video = f"videos/{s.id}{src.suffix.lower()}"
+    if not s.sha256:
+        shutil.copyfile(src, root / video)
+    elif copy_sha256(src, root / video) != s.sha256:       # the half-built bundle is removed
         raise StudyError(f"video {src.name} does not match the sha256 in the manifest (was it re-rendered "
                          f"after the manifest was written?)", path=stimuli.path)
-    video = f"videos/{s.id}{src.suffix.lower()}"
-    shutil.copyfile(src, root / video)
     poster = f"posters/{s.id}.png"
     write_poster(src, root / poster)
     return {"id": s.id, "group": s.group, "video": video, "poster": poster, "pair": s.is_pair,

@@ -138,6 +138,21 @@ def test_each_video_is_read_once_to_check_and_copy_it(manifest, tmp_path, monkey
     assert copied == src.read_bytes() and hashlib.sha256(copied).hexdigest() == s.sha256
 
 
+def test_the_storage_key_tells_assignments_apart(manifest):
+    from fva_blender.study.assign import assign
+    from fva_blender.study.bundle import storage_key
+
+    stimuli = read_stimulus_set(manifest)
+    two, three = (assign(stimuli, per_participant=k, min_responses=6, seed=0, participants=12, spare=10)
+                  for k in (2, 3))
+    assert two.seed == three.seed and len(two.slots) == len(three.slots)    # what the key hashed before
+    keys = {storage_key("ab" * 32, a) for a in (two, three)}
+    assert len(keys) == 2 and all(re.fullmatch(r"[0-9a-f]{16}", k) for k in keys)
+    again = assign(stimuli, per_participant=2, min_responses=6, seed=0, participants=12, spare=10)
+    assert storage_key("ab" * 32, two) == storage_key("ab" * 32, again)          # a rebuild resumes
+    assert storage_key("cd" * 32, two) not in keys
+
+
 def test_without_node_modules_says_what_to_install(manifest, tmp_path):
     web = tmp_path / "web"
     web.mkdir()

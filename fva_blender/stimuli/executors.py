@@ -41,9 +41,10 @@ def default_workers() -> int:
 def _available_memory() -> int:
     """MemAvailable from /proc/meminfo (bytes); a large number where it cannot be read."""
     try:
-        for line in open("/proc/meminfo", encoding="ascii"):
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         pass
     return 1 << 50

@@ -199,6 +199,14 @@ def _place(tmp: Path, out: Path) -> None:
         tmp.rename(out)
 
 
+def storage_key(manifest_sha: str, assignment: Assignment) -> str:
+    """The prefix of the page's ``localStorage`` keys (16 hex digits): the same for a rebuild of one
+    study (a reload resumes), another for another manifest or assignment (another ``--seed``,
+    ``--per-participant``, ``--min-responses`` or pid list), whose answers must not mix."""
+    text = json.dumps(assignment.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}:{text}".encode()).hexdigest()[:16]
+
+
 def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignment, opts: BundleOptions,
                  web_dir: str | Path | None = None) -> BundleResult:
     """Write the study folder ``out_dir`` (see the module docstring)."""
@@ -216,9 +224,8 @@ def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignme
             shutil.copyfile(web / "src" / name, tmp / "study" / name)
         minutes = max(2, round(assignment.per_participant * 1.5 + 3))
         manifest_sha = sha256_file(stimuli.path)
-        key = hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}".encode()).hexdigest()[:16]
         config = study_config(pages, assignment.to_dict(), opts, minutes, kind=stimuli.kind,
-                              has_pairs=stimuli.has_pairs, storage_key=key)
+                              has_pairs=stimuli.has_pairs, storage_key=storage_key(manifest_sha, assignment))
         (tmp / "study" / "config.js").write_text(
             "// Written by `fva study bundle`; edit texts or the endpoint here, or rebuild.\n"
             f"window.FVA_STUDY = {json.dumps(config, indent=1)};\n", encoding="utf-8")

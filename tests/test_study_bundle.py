@@ -91,6 +91,68 @@ def test_bundle_contents(manifest, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]            # no temp folders left
 
 
+def test_videos_copy_where_there_is_no_sched_getaffinity(manifest, tmp_path, monkeypatch):
+    import os
+
+    from fva_blender.io.machine import usable_cores
+    from fva_blender.study.bundle import _copy_media
+
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)          # macOS, Windows
+    monkeypatch.setattr(os, "cpu_count", lambda: 3)
+    assert usable_cores() == 3
+    stimuli = read_stimulus_set(manifest)
+    pages = _copy_media(stimuli, tmp_path)
+    assert sorted(pages) == sorted(s.id for s in stimuli.stimuli)
+    assert all((tmp_path / p["video"]).is_file() and (tmp_path / p["poster"]).is_file() for p in pages.values())
+    monkeypatch.setattr(os, "cpu_count", lambda: None)                   # "cannot tell"
+    assert usable_cores() == 1
+
+
+@pytest.mark.parametrize("videos, checks, positions", [
+    (3, 0, []), (2, 1, [0]), (3, 2, [0, 1]), (4, 1, [1]), (6, 2, [1, 3]),
+    (3, 3, [0, 1, 2]), (3, 5, [0, 1, 2]), (1, 1, [0]), (1, 100, [0]), (2, 2, [0, 1])])
+def test_attention_checks_fall_on_distinct_videos(videos, checks, positions):
+    from fva_blender.study.webconfig import attention_positions
+
+    assert attention_positions(videos, checks) == positions
+    assert len(positions) == min(videos, checks)                # as many pages as asked for, or every video
+
+
+def test_each_video_is_read_once_to_check_and_copy_it(manifest, tmp_path, monkeypatch):
+    import builtins
+    import hashlib
+
+    from fva_blender.study.bundle import _copy_one
+
+    stimuli = read_stimulus_set(manifest)
+    s = next(s for s in stimuli.stimuli if s.sha256)
+    src = stimuli.video(s)
+    opened = []
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda f, *a, **k: opened.append(str(f)) or real_open(f, *a, **k))
+    (tmp_path / "videos").mkdir()
+    (tmp_path / "posters").mkdir()
+    page = _copy_one(stimuli, s, tmp_path)
+    assert opened.count(str(src)) == 1                                  # hashed while copied
+    copied = (tmp_path / page["video"]).read_bytes()
+    assert copied == src.read_bytes() and hashlib.sha256(copied).hexdigest() == s.sha256
+
+
+def test_the_storage_key_tells_assignments_apart(manifest):
+    from fva_blender.study.assign import assign
+    from fva_blender.study.bundle import storage_key
+
+    stimuli = read_stimulus_set(manifest)
+    two, three = (assign(stimuli, per_participant=k, min_responses=6, seed=0, participants=12, spare=10)
+                  for k in (2, 3))
+    assert two.seed == three.seed and len(two.slots) == len(three.slots)    # what the key hashed before
+    keys = {storage_key("ab" * 32, a) for a in (two, three)}
+    assert len(keys) == 2 and all(re.fullmatch(r"[0-9a-f]{16}", k) for k in keys)
+    again = assign(stimuli, per_participant=2, min_responses=6, seed=0, participants=12, spare=10)
+    assert storage_key("ab" * 32, two) == storage_key("ab" * 32, again)          # a rebuild resumes
+    assert storage_key("cd" * 32, two) not in keys
+
+
 def test_without_node_modules_says_what_to_install(manifest, tmp_path):
     web = tmp_path / "web"
     web.mkdir()

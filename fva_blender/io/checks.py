@@ -33,8 +33,17 @@ _FLOAT = re.compile(r"[+-]?(?:[0-9]{1,400}\.?[0-9]{0,400}|\.[0-9]{1,400})(?:[eE]
 INT64_MAX = 2 ** 63 - 1
 MAX_NAME_CHARS = 200         # names (joints, bones, rigs, keys) longer than this are not names
 MAX_TOML_BYTES = 10_000_000  # a rig or library TOML is a few kB
+MAX_CSV_BYTES = 2_000_000_000  # a CSV (ratings, responses, manifest.csv) of tens of millions of rows
 MAX_PATH_CHARS = 4096        # Linux's PATH_MAX
 MAX_FILE_NAME_BYTES = 255    # one path component, on every common file system
+
+
+def plain_name(max_chars: int | None = None) -> re.Pattern:
+    """The one pattern of a plain name (an id, a built-in rig's name: it becomes file names):
+    ASCII letters, digits, ``_``, ``.`` and ``-``, starting with a letter or digit (no separator,
+    no leading dot), at most ``max_chars`` characters (None: any length). Use with ``fullmatch``."""
+    rest = "*" if max_chars is None else f"{{0,{max_chars - 1}}}"
+    return re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{rest}", re.ASCII)
 
 
 def quote(value: object, limit: int = 60) -> str:
@@ -80,16 +89,32 @@ def parse_float(text: str, what: str, *, error: Error, path=None, line=None, lim
 # ---------------------------------------------------------------- files
 
 
-def read_bytes(path: str | Path, *, error: Error, what: str = "file") -> bytes:
-    """The bytes of ``path``; ``error`` for a missing file, a folder, a bad name or a read failure."""
+def read_bytes(path: str | Path, *, error: Error, limit: int, what: str = "file") -> bytes:
+    """The bytes of ``path``, at most ``limit`` of them; ``error`` for a missing file, a folder, a
+    device or FIFO (reading ``/dev/zero`` would never end), a bad name, a file larger than
+    ``limit`` bytes or a read failure. Never reads more than ``limit + 1`` bytes."""
     try:
-        return Path(path).read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
         raise error(f"{what} not found", path=path) from None
+    except (OSError, ValueError) as exc:        # a part is a file, a link loop, a NUL in the name
+        raise error(f"cannot read {what}: {getattr(exc, 'strerror', None) or exc}", path=path) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"is a folder; expected a {what}", path=path)
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"is not a regular file (a device or pipe); expected a {what}", path=path)
+    if st.st_size > limit:
+        raise error(f"{st.st_size} bytes is too large for a {what} (at most {limit})", path=path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(limit + 1)
     except IsADirectoryError:
         raise error(f"is a folder; expected a {what}", path=path) from None
     except OSError as exc:
         raise error(f"cannot read {what}: {exc.strerror or exc}", path=path) from None
+    if len(raw) > limit:                        # it grew after the stat
+        raise error(f"more than {limit} bytes is too large for a {what} (at most {limit})", path=path)
+    return raw
 
 
 def path_text(value: object, key: str, *, error: Error, path=None) -> str:
@@ -163,8 +188,8 @@ def universal_newlines(text: str) -> str:
 
 def read_csv_text(path: str | Path, *, error: Error, what: str = "CSV file") -> str:
     """The text of a CSV file, read by the one rule every CSV reader uses: the file checked
-    (``read_bytes``), no NUL bytes (a UTF-16 export), UTF-8 with a BOM dropped, universal line ends."""
-    raw = read_bytes(path, error=error, what=what)
+    (``read_bytes``, at most ``MAX_CSV_BYTES``), no NUL bytes (a UTF-16 export), UTF-8 with a BOM dropped, universal line ends."""
+    raw = read_bytes(path, error=error, limit=MAX_CSV_BYTES, what=what)
     if b"\x00" in raw:
         at = raw.index(b"\x00")
         raise error("the file contains NUL bytes (UTF-16 text?); save it as UTF-8 CSV", path=path,
@@ -174,9 +199,7 @@ def read_csv_text(path: str | Path, *, error: Error, what: str = "CSV file") -> 
 
 def load_toml(path: str | Path, *, error: Error, what: str = "TOML file") -> dict:
     """Parse a TOML file; every failure (bytes, syntax, huge or deep values) is ``error``."""
-    raw = read_bytes(path, error=error, what=what)
-    if len(raw) > MAX_TOML_BYTES:
-        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_TOML_BYTES})", path=path)
+    raw = read_bytes(path, error=error, limit=MAX_TOML_BYTES, what=what)
     text = decode_utf8(raw, error=error, path=path)
     try:
         data = tomllib.loads(text)
@@ -237,6 +260,44 @@ def _json_float(text: str):
     return x if math.isfinite(x) else _NotANumber(text)
 
 
+class _Numbers:
+    """``json.loads``'s number hooks for one document; ``bad`` is set when one of them gave a
+    :class:`_NotANumber`, so only a document holding one is walked to find its key."""
+
+    def __init__(self):
+        self.bad = False
+
+    def constant(self, text: str) -> _NotANumber:
+        self.bad = True
+        return _NotANumber(text)
+
+    def integer(self, text: str):
+        value = _json_int(text)
+        if type(value) is _NotANumber:
+            self.bad = True
+        return value
+
+    def real(self, text: str):
+        value = _json_float(text)
+        if type(value) is _NotANumber:
+            self.bad = True
+        return value
+
+
+def _not_a_number_key(doc: object) -> tuple[str, _NotANumber] | None:
+    """The first (in document order) key holding a :class:`_NotANumber`, and it."""
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, _NotANumber):
+            return key, value
+        if isinstance(value, dict):
+            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
+        elif isinstance(value, list):
+            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    return None
+
+
 def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> object:
     """Parse a JSON file; every failure is ``error`` naming the file (and the line or the key).
 
@@ -246,25 +307,19 @@ def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> obj
     """
     import json
 
-    raw = read_bytes(path, error=error, what=what)
-    if len(raw) > MAX_JSON_BYTES:
-        raise error(f"{len(raw)} bytes is too large for a {what} (at most {MAX_JSON_BYTES})", path=path)
+    raw = read_bytes(path, error=error, limit=MAX_JSON_BYTES, what=what)
     text = decode_utf8(raw, error=error, path=path)
+    numbers = _Numbers()
     try:
-        doc = json.loads(text, parse_constant=_NotANumber, parse_int=_json_int, parse_float=_json_float)
+        doc = json.loads(text, parse_constant=numbers.constant, parse_int=numbers.integer, parse_float=numbers.real)
     except json.JSONDecodeError as exc:
         raise error(f"column {exc.colno}: not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except RecursionError:
         raise error("arrays or objects nested too deeply to read", path=path) from None
-    stack: list[tuple[str, object]] = [("", doc)]
-    while stack:
-        key, value = stack.pop()
-        if isinstance(value, _NotANumber):
-            raise error(f"{key or 'the document'}: {value.problem()}", path=path)
-        if isinstance(value, dict):
-            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
-        elif isinstance(value, list):
-            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    found = _not_a_number_key(doc) if numbers.bad else None
+    if found is not None:
+        key, value = found
+        raise error(f"{key or 'the document'}: {value.problem()}", path=path)
     return doc
 
 

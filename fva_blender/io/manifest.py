@@ -19,6 +19,7 @@ it measures f. Errors are :class:`ManifestError` naming the file and the key
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -28,14 +29,14 @@ from pathlib import Path, PurePosixPath
 
 from fva_blender.errors import StudyError, printable
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.io.checks import load_json, parse_float, parse_count, quote, read_csv_text
+from fva_blender.io.checks import (INT64_MAX, MAX_NAME_CHARS, load_json, parse_count, parse_float, plain_name,
+                                   quote, read_csv_text)
 
 FORMAT = "fva-stimuli-manifest/1"
 CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,"
               "f_pred_hi,gait,hand,head,xi,rig,description").split(",")
 SIDES = ("left", "right", "center")
-ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")        # a stimulus id names files: fullmatch only
-MAX_NAME_CHARS = 200
+ID = plain_name()          # a stimulus id names files: fullmatch only (its length: MAX_NAME_CHARS, as every name)
 MAX_PATH_CHARS = 1000
 MAX_TEXT_CHARS = 10_000
 MAX_SIDE_PX = 16384
@@ -156,6 +157,11 @@ class _Checker:
         self.lines = lines or {}
         self.index: int | None = None            # the stimulus being checked (for the CSV line)
 
+    @functools.cached_property
+    def root(self) -> Path:
+        """``folder`` resolved, once per document (not once per stimulus)."""
+        return self.folder.resolve()
+
     def fail(self, key: str, message: str) -> ManifestError:
         return ManifestError(f"{key}: {message}" if key else message, path=self.path,
                              line=self.lines.get(self.index) if self.index is not None else None)
@@ -228,7 +234,7 @@ class _Checker:
         if exists and self.check_files:
             target = self.folder / v
             try:
-                inside = target.resolve().is_relative_to(self.folder.resolve())
+                inside = target.resolve().is_relative_to(self.root)
                 is_file = target.is_file()
             except (OSError, ValueError) as exc:
                 raise self.fail(full, f"cannot use {quote(v)}: {exc}") from None
@@ -280,6 +286,18 @@ def _resolution(ck: _Checker, obj: dict, where: str) -> tuple[int, int] | None:
     return int(v[0]), int(v[1])
 
 
+def _confounds(ck: _Checker, obj: dict, where: str) -> None:
+    """``confounds``: an object of finite numbers, ``null`` where a confound has no value (the
+    walking speed of a one-frame BVH)."""
+    if "confounds" not in obj:
+        return
+    conf = ck.obj(obj["confounds"], f"{where}.confounds")
+    for k, v in conf.items():
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+            raise ck.fail(f"{where}.confounds.{k}", f"expected a finite number, or null where there is none; "
+                                                    f"got {_show(v)}")
+
+
 def _stimulus(ck: _Checker, raw, where: str) -> Stimulus:
     obj = ck.obj(raw, where)
     strict = ck.strict
@@ -298,9 +316,11 @@ def _stimulus(ck: _Checker, raw, where: str) -> Stimulus:
     for key in ("sidecar", "contact_sheet"):
         ck.relative_file(obj, key, where, required=strict)
     ck.number(obj, "frames", where, lo=1, hi=MAX_FRAMES, required=strict, integer=True)
-    ck.number(obj, "seed", where, lo=-2 ** 63, hi=2 ** 63 - 1, required=strict, integer=True)
+    ck.number(obj, "seed", where, lo=-INT64_MAX - 1, hi=INT64_MAX, required=strict, integer=True)
     ck.number(obj, "fps", where, lo=0.0, hi=MAX_FPS, required=strict, lo_open=True)
     duration = ck.number(obj, "duration_s", where, lo=0.0, hi=MAX_DURATION_S, required=strict, lo_open=True)
+    if strict:
+        _confounds(ck, obj, where)
     return Stimulus(id=ck.ident(obj, "id", where), group=ck.name(obj, "group", where),
                     file=ck.relative_file(obj, "file", where, exists=True), agents=agents,
                     description=ck.text(obj, "description", where, required=strict, max_chars=MAX_TEXT_CHARS,
@@ -400,9 +420,30 @@ def write_manifest(folder: str | Path, doc: dict) -> tuple[Path, Path]:
     folder = Path(folder)
     check_manifest(doc, folder / "manifest.json")
     doc = dict(doc, stimuli=sorted(doc["stimuli"], key=lambda s: s["id"]))
-    js = write_text_atomic(folder / "manifest.json", json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    try:
+        text = json.dumps(doc, indent=2, sort_keys=False, allow_nan=False) + "\n"
+    except ValueError:          # NaN or infinity outside the checked keys: JSON has neither
+        raise ManifestError(f"{_non_finite_key(doc)}: {NON_FINITE}", path=folder / "manifest.json") from None
+    js = write_text_atomic(folder / "manifest.json", text)
     cs = write_text_atomic(folder / "manifest.csv", format_csv(doc))
     return js, cs
+
+
+NON_FINITE = "NaN or infinite, which JSON cannot hold (the study would refuse the manifest)"
+
+
+def _non_finite_key(doc) -> str:
+    """The key of the first NaN or infinite number in ``doc`` (``stimuli[0].agents[1].x``)."""
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            return key or "the document"
+        if isinstance(value, dict):
+            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
+        elif isinstance(value, (list, tuple)):
+            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
+    return "the document"
 
 
 # ---------------------------------------------------------------- reading
@@ -451,7 +492,7 @@ def _csv_number(text: str, column: str, path: Path, line: int, integer: bool):
     what = f"column '{column}'"
     if integer:
         neg = text.startswith("-")
-        value = parse_count(text[1:] if neg else text, what, hi=2 ** 63 - 1, error=ManifestError, path=path, line=line)
+        value = parse_count(text[1:] if neg else text, what, hi=INT64_MAX, error=ManifestError, path=path, line=line)
         return -value if neg else value
     return parse_float(text, what, error=ManifestError, path=path, line=line)
 
@@ -469,6 +510,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
         raise ManifestError(f"expected the header {','.join(CSV_HEADER)}", path=path, line=1)
     stimuli: list[dict] = []
     lines: dict[int, int] = {}
+    ids: set[str] = set()                      # every stimulus id read so far
     shared = ("id", "group", "file", "sha256", "frames", "fps", "width", "height", "duration_s", "seed")
     for cells in reader:
         n = reader.line_num
@@ -488,7 +530,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
         if stimuli and stimuli[-1]["_key"] == key:
             stimuli[-1]["agents"].append(agent)
             continue
-        if any(s["id"] == row["id"] for s in stimuli):
+        if row["id"] in ids:
             raise ManifestError(f"stimulus {quote(row['id'])}: its rows must be consecutive and agree on columns "
                                 f"{', '.join(shared)}", path=path, line=n)
         entry = {"_key": key, "id": row["id"], "group": row["group"], "file": row["file"], "agents": [agent]}
@@ -501,6 +543,7 @@ def csv_document(path: Path) -> tuple[dict, dict[int, int]]:
             entry["resolution"] = [num["width"], num["height"]]
         lines[len(stimuli)] = n
         stimuli.append(entry)
+        ids.add(row["id"])
     for s in stimuli:
         del s["_key"]
     return {"format": FORMAT, "set": _sibling_set(path), "stimuli": stimuli}, lines

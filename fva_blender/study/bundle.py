@@ -22,6 +22,8 @@ from pathlib import Path
 
 import fva_blender
 from fva_blender.errors import StudyError
+from fva_blender.io.digest import copy_sha256, sha256_file
+from fva_blender.io.machine import usable_cores
 from fva_blender.study.assign import Assignment
 from fva_blender.study.exports import (psychopy_conditions, readme_text, timeline_variables, write_poster)
 from fva_blender.io.manifest import StimulusSet
@@ -143,22 +145,15 @@ def _index_html(title: str, scripts: list[str], jatos: bool) -> str:
             f"<noscript>This study needs JavaScript.</noscript>\n</body>\n</html>\n")
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _copy_one(stimuli: StimulusSet, s, root: Path) -> dict:
-    """One video into videos/ (after its sha256 check) and its poster PNG into posters/."""
+    """One video into videos/ (its sha256 checked as it is copied) and its poster PNG into posters/."""
     src = stimuli.video(s)
-    if s.sha256 and _sha256(src) != s.sha256:
+    video = f"videos/{s.id}{src.suffix.lower()}"
+    if not s.sha256:
+        shutil.copyfile(src, root / video)
+    elif copy_sha256(src, root / video) != s.sha256:       # the half-built bundle is removed
         raise StudyError(f"video {src.name} does not match the sha256 in the manifest (was it re-rendered "
                          f"after the manifest was written?)", path=stimuli.path)
-    video = f"videos/{s.id}{src.suffix.lower()}"
-    shutil.copyfile(src, root / video)
     poster = f"posters/{s.id}.png"
     write_poster(src, root / poster)
     return {"id": s.id, "group": s.group, "video": video, "poster": poster, "pair": s.is_pair,
@@ -171,12 +166,11 @@ def _copy_media(stimuli: StimulusSet, root: Path) -> dict:
     A thread per usable core: a poster decodes from the keyframe to the middle of the clip
     (~50 ms a 4 s video), and OpenCV and hashlib release the GIL while they work.
     """
-    import os
     from concurrent.futures import ThreadPoolExecutor
 
     (root / "videos").mkdir()
     (root / "posters").mkdir()
-    with ThreadPoolExecutor(max_workers=max(1, min(8, len(os.sched_getaffinity(0))))) as pool:
+    with ThreadPoolExecutor(max_workers=min(8, usable_cores())) as pool:
         pages = list(pool.map(lambda s: _copy_one(stimuli, s, root), stimuli.stimuli))
     return {p["id"]: p for p in pages}
 
@@ -205,6 +199,14 @@ def _place(tmp: Path, out: Path) -> None:
         tmp.rename(out)
 
 
+def storage_key(manifest_sha: str, assignment: Assignment) -> str:
+    """The prefix of the page's ``localStorage`` keys (16 hex digits): the same for a rebuild of one
+    study (a reload resumes), another for another manifest or assignment (another ``--seed``,
+    ``--per-participant``, ``--min-responses`` or pid list), whose answers must not mix."""
+    text = json.dumps(assignment.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}:{text}".encode()).hexdigest()[:16]
+
+
 def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignment, opts: BundleOptions,
                  web_dir: str | Path | None = None) -> BundleResult:
     """Write the study folder ``out_dir`` (see the module docstring)."""
@@ -221,10 +223,9 @@ def build_bundle(stimuli: StimulusSet, out_dir: str | Path, assignment: Assignme
         for name in ("fva-study.js", "fva-study.css"):
             shutil.copyfile(web / "src" / name, tmp / "study" / name)
         minutes = max(2, round(assignment.per_participant * 1.5 + 3))
-        manifest_sha = _sha256(stimuli.path)
-        key = hashlib.sha256(f"{manifest_sha}:{assignment.seed}:{len(assignment.slots)}".encode()).hexdigest()[:16]
+        manifest_sha = sha256_file(stimuli.path)
         config = study_config(pages, assignment.to_dict(), opts, minutes, kind=stimuli.kind,
-                              has_pairs=stimuli.has_pairs, storage_key=key)
+                              has_pairs=stimuli.has_pairs, storage_key=storage_key(manifest_sha, assignment))
         (tmp / "study" / "config.js").write_text(
             "// Written by `fva study bundle`; edit texts or the endpoint here, or rebuild.\n"
             f"window.FVA_STUDY = {json.dumps(config, indent=1)};\n", encoding="utf-8")

@@ -98,10 +98,10 @@ def test_load_json_walks_only_a_document_holding_a_bad_number(tmp_path, monkeypa
     good.write_text('{"a": [1, 2.5, -3, {"b": 1e300}], "c": null}')
     bad = tmp_path / "bad.json"
     bad.write_text('{"a": [1, {"b": [0, NaN]}], "c": 1e400, "d": ' + "9" * 30 + "}")
-    walk = checks._not_a_number_key
-    monkeypatch.setattr(checks, "_not_a_number_key", lambda doc: pytest.fail("walked a good document"))
+    walk = checks.first_key
+    monkeypatch.setattr(checks, "first_key", lambda doc, test: pytest.fail("walked a good document"))
     assert load_json(good, error=FVAError) == {"a": [1, 2.5, -3, {"b": 1e300}], "c": None}
-    monkeypatch.setattr(checks, "_not_a_number_key", walk)
+    monkeypatch.setattr(checks, "first_key", walk)
     with pytest.raises(FVAError, match=r"bad.json: a\[1\]\.b\[1\]: NaN is not a number"):      # the first one
         load_json(bad, error=FVAError)
     for text, message in (('{"c": 1e400}', "c: 1e400 is out of range"),

@@ -284,16 +284,17 @@ class _Numbers:
         return value
 
 
-def _not_a_number_key(doc: object) -> tuple[str, _NotANumber] | None:
-    """The first (in document order) key holding a :class:`_NotANumber`, and it."""
+def first_key(doc: object, test) -> tuple[str, object] | None:
+    """The first value (in document order) of a JSON-like document for which ``test(value)`` holds,
+    with its key path (``stimuli[0].resolution[0]``; "" for the document itself); None if none."""
     stack: list[tuple[str, object]] = [("", doc)]
     while stack:
         key, value = stack.pop()
-        if isinstance(value, _NotANumber):
+        if test(value):
             return key, value
         if isinstance(value, dict):
             stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
-        elif isinstance(value, list):
+        elif isinstance(value, (list, tuple)):
             stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
     return None
 
@@ -316,7 +317,7 @@ def load_json(path: str | Path, *, error: Error, what: str = "JSON file") -> obj
         raise error(f"column {exc.colno}: not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except RecursionError:
         raise error("arrays or objects nested too deeply to read", path=path) from None
-    found = _not_a_number_key(doc) if numbers.bad else None
+    found = first_key(doc, lambda v: isinstance(v, _NotANumber)) if numbers.bad else None
     if found is not None:
         key, value = found
         raise error(f"{key or 'the document'}: {value.problem()}", path=path)

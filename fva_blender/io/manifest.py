@@ -29,8 +29,8 @@ from pathlib import Path, PurePosixPath
 
 from fva_blender.errors import StudyError, printable
 from fva_blender.io.atomic import write_text_atomic
-from fva_blender.io.checks import (INT64_MAX, MAX_NAME_CHARS, load_json, parse_count, parse_float, plain_name,
-                                   quote, read_csv_text)
+from fva_blender.io.checks import (INT64_MAX, MAX_NAME_CHARS, first_key, load_json, parse_count, parse_float,
+                                   plain_name, quote, read_csv_text)
 
 FORMAT = "fva-stimuli-manifest/1"
 CSV_HEADER = ("id,group,file,sha256,frames,fps,width,height,duration_s,seed,rating_id,side,f_pred_lo,"
@@ -434,16 +434,8 @@ NON_FINITE = "NaN or infinite, which JSON cannot hold (the study would refuse th
 
 def _non_finite_key(doc) -> str:
     """The key of the first NaN or infinite number in ``doc`` (``stimuli[0].agents[1].x``)."""
-    stack: list[tuple[str, object]] = [("", doc)]
-    while stack:
-        key, value = stack.pop()
-        if isinstance(value, float) and not math.isfinite(value):
-            return key or "the document"
-        if isinstance(value, dict):
-            stack.extend(reversed([(f"{key}.{k}" if key else str(k), v) for k, v in value.items()]))
-        elif isinstance(value, (list, tuple)):
-            stack.extend(reversed([(f"{key}[{i}]", v) for i, v in enumerate(value)]))
-    return "the document"
+    found = first_key(doc, lambda v: isinstance(v, float) and not math.isfinite(v))
+    return (found[0] if found else "") or "the document"
 
 
 # ---------------------------------------------------------------- reading

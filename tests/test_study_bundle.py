@@ -249,3 +249,16 @@ def test_a_skeleton_study_bundle(tmp_path):
     assert cfg["attention_positions"] == [0, 1] and cfg["randomize_items"] is True
     assert cfg["assignment"]["named"] == 2                       # 3 gaits x 2 responses / 3 each
     assert "<title>How do these walkers come across?</title>" in (out / "index.html").read_text()
+
+
+@pytest.mark.parametrize("option", ["--consent", "--texts"])
+def test_consent_and_texts_from_a_device_or_a_folder_are_one_error_line(tmp_path, option):
+    """`--consent /dev/zero` (or `--texts`) would read for ever: refused before any reading, naming
+    the file; a folder likewise."""
+    manifest = tiny_set(tmp_path / "set", n_single=2, pair=False)
+    for bad, message in (("/dev/zero", "is not a regular file"), (str(tmp_path), "is a directory")):
+        res = _run("study", "bundle", str(manifest), "-o", str(tmp_path / "out"), "--per-participant", "1",
+                   "--min-responses", "1", option, bad)
+        assert res.exit_code == 2, res.output
+        lines = [ln for ln in res.output.splitlines() if ln.strip() and not ln.startswith("warning")]
+        assert len(lines) == 1 and bad in lines[0] and message in lines[0], lines

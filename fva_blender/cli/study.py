@@ -172,13 +172,15 @@ def _bundle_assignment(stimuli, path, k, m, participants, pids, spare, seed):
     return _assignment(stimuli, min(k, n_groups), m, participants, pids, spare, seed)
 
 
+MAX_CONSENT_BYTES = 10_000_000     # a consent form is a page of HTML
+
+
 def _read_text(path: Path | None) -> str | None:
+    """The consent HTML: a regular file (not /dev/zero, not a folder) of at most MAX_CONSENT_BYTES, UTF-8."""
     if path is None:
         return None
-    try:
-        return path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"cannot read: {exc}", path=path) from None
+    raw = read_bytes(path, error=StudyError, limit=MAX_CONSENT_BYTES, what="consent file")
+    return decode_utf8(raw, error=StudyError, path=path)
 
 
 @study.command("collect")

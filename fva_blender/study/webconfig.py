@@ -13,6 +13,7 @@ from pathlib import Path
 
 from fva_blender.errors import StudyError
 from fva_blender.friendliness.ratings import COLUMNS, ITEMS, UNNATURAL_ITEM
+from fva_blender.io.checks import load_json
 
 # The friendliness scale (paper Section 3.2) as statements rated for agreement on 7 points.
 ITEM_PROMPTS = {it: f"{{Agent}} seems <b>{it}</b>." for it in ITEMS}
@@ -110,12 +111,7 @@ class BundleOptions:
 def load_texts(path: str | Path) -> dict:
     """Text overrides from a JSON object file; ``StudyError`` naming the key that is not known."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"cannot read texts: {exc}", path=p) from None
-    except json.JSONDecodeError as exc:
-        raise StudyError(f"column {exc.colno}: not valid JSON: {exc.msg}", path=p, line=exc.lineno) from None
+    doc = load_json(p, error=StudyError, what="texts file")       # the file checked, size-bounded, strict JSON
     if not isinstance(doc, dict):
         raise StudyError("expected a JSON object {key: text}", path=p)
     for k, v in doc.items():

@@ -231,3 +231,21 @@ def shake(*, repeats: int = 2, amplitude_deg: float = 18.0, period_s: float = 0.
     return _head_gesture("shake", np.array([0.0, 0.0, 1.0]), repeats=repeats, amplitude_deg=amplitude_deg,
                          period_s=period_s, smoothing_s=smoothing_s, start_s=start_s, neck_share=neck_share,
                          fps=fps)
+
+
+CLIPS = ("wave", "nod", "shake", "folded-arms")
+
+
+def clip(kind: str, *, openness: str = "open", repeats: int | None = None, fps: float = 30.0) -> GestureClip:
+    """The library's clip of ``kind`` (``CLIPS``) at its defaults: a wave of ``openness``;
+    ``repeats`` strokes where given (a folded-arms hold has none). ``GestureError`` for another kind."""
+    extra = {} if repeats is None else {"repeats": repeats}
+    if kind == "wave":
+        return wave(openness, fps=fps, **extra)
+    if kind == "nod":
+        return nod(fps=fps, **extra)
+    if kind == "shake":
+        return shake(fps=fps, **extra)
+    if kind == "folded-arms":
+        return folded_arms(fps=fps)
+    raise GestureError(f"gesture must be one of {', '.join(CLIPS)}, got {kind!r}")

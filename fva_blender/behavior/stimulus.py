@@ -19,20 +19,7 @@ from fva_blender.retarget.humanoid import CanonicalMotion
 from fva_blender.retarget.maps import RigMap
 from fva_blender.retarget.solve import from_canonical
 
-GESTURES = ("wave", "nod", "shake", "folded-arms")
-
-
-def _clip(kind: str, fps: float, openness: str, repeats: int | None) -> gestures.GestureClip:
-    extra = {} if repeats is None else {"repeats": repeats}
-    if kind == "wave":
-        return gestures.wave(openness, fps=fps, **extra)
-    if kind == "nod":
-        return gestures.nod(fps=fps, **extra)
-    if kind == "shake":
-        return gestures.shake(fps=fps, **extra)
-    if kind == "folded-arms":
-        return gestures.folded_arms(fps=fps)
-    raise GestureError(f"gesture must be one of {', '.join(GESTURES)}, got {kind!r}")
+GESTURES = gestures.CLIPS
 
 
 def gesture_motion(kind: str, skeleton: Skeleton, rig_map: RigMap, *, openness: str = "open",
@@ -47,7 +34,7 @@ def gesture_motion(kind: str, skeleton: Skeleton, rig_map: RigMap, *, openness: 
         gesture is cut where the walk ends. in_place : remove the walk's travel.
     """
     fps = check_positive("fps", fps)
-    clip = _clip(kind, fps, openness, repeats)
+    clip = gestures.clip(kind, openness=openness, repeats=repeats, fps=fps)
     lead = check_positive("lead_s", lead_s, allow_zero=True)
     if gait is None:
         duration = lead + clip.timing.duration_s + check_positive("tail_s", tail_s, allow_zero=True)

@@ -82,6 +82,4 @@ def gesture_duration_s(kind: str, openness: str = "open", fps: float = 30.0) -> 
 
     if kind == "none":
         return 0.0
-    clip = {"nod": lambda: gestures.nod(fps=fps), "shake": lambda: gestures.shake(fps=fps),
-            "wave": lambda: gestures.wave(openness, fps=fps)}[kind]()
-    return clip.timing.duration_s
+    return gestures.clip(kind, openness=openness, fps=fps).timing.duration_s

@@ -214,9 +214,8 @@ class AgentStream:
 
 @functools.lru_cache(maxsize=16)
 def _clip(kind: str, openness: str, fps: float) -> gestures.GestureClip:
-    """The behaviour library's clip of ``kind`` (a wave of ``openness``) at ``fps``."""
-    return {"nod": lambda: gestures.nod(fps=fps), "shake": lambda: gestures.shake(fps=fps),
-            "wave": lambda: gestures.wave(openness, fps=fps)}[kind]()
+    """``gestures.clip``, made once per kind, openness and rate (a live session starts many)."""
+    return gestures.clip(kind, openness=openness, fps=fps)
 
 
 def agent_motion(timeline, skeleton, rig_map, *, agent: int = 0, fps: float | None = None) -> tuple[Motion, dict]:

@@ -250,6 +250,9 @@ def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, 
     energy = MotionEnergy()
 
     horizons: dict[bytes, float] = {}       # a still camera: one horizon for every frame
+    # The scene's frame does not change while drawing: the camera object's matrix, and so the far
+    # floor point, are the same for every frame (read from Blender once, not once a frame).
+    far = None if floor_colour is None else _horizon_point(scene.camera)
 
     def drawn():
         for k, (px, depth) in enumerate(projected):
@@ -257,7 +260,7 @@ def render_fast(scene: bpy.types.Scene, figure: Figure, out_mp4: str | Path, *, 
             if floor_colour is not None:
                 key = mats[k].tobytes()
                 if key not in horizons:
-                    horizons[key] = _horizon_row(mats[k], scene.camera, size)
+                    horizons[key] = _horizon_row(mats[k], far, size)
                 horizon = horizons[key]
             rgb = draw_frame(px, depth, radii, focal[k], size, colour, background, floor_colour, horizon)
             energy.add(rgb)
@@ -282,11 +285,15 @@ def _point_light(figure: Figure, projected: list, radii: np.ndarray, spec: Point
     return shown, frames, np.full(shown.px.shape[1], float(radii[order].mean()))
 
 
-def _horizon_row(matrix: np.ndarray, camera: bpy.types.Object, size: tuple[int, int]) -> float:
-    """Image row of the floor's horizon, from a floor point far ahead of the (level) camera."""
+def _horizon_point(camera: bpy.types.Object) -> np.ndarray:
+    """``(1, 3)``: a floor point far ahead of the (level) camera, where the floor meets the sky."""
     m = np.array(camera.matrix_world)
     fwd = -m[:3, 2]
     fwd_h = fwd[:2] / max(np.linalg.norm(fwd[:2]), 1e-9)
-    far = np.array([m[0, 3] + 1e4 * fwd_h[0], m[1, 3] + 1e4 * fwd_h[1], 0.0])
-    px, _ = project(matrix, far[None], size)
+    return np.array([[m[0, 3] + 1e4 * fwd_h[0], m[1, 3] + 1e4 * fwd_h[1], 0.0]])
+
+
+def _horizon_row(matrix: np.ndarray, far: np.ndarray, size: tuple[int, int]) -> float:
+    """Image row of the floor's horizon: ``far`` (``_horizon_point``) seen by camera ``matrix``."""
+    px, _ = project(matrix, far, size)
     return float(px[0, 1])
